@@ -1,0 +1,5 @@
+"""Physical models: the drive plant of one track."""
+
+from trackan.model.drive import DriveParams
+
+__all__ = ["DriveParams"]

@@ -1,0 +1,56 @@
+"""trackan: analyse tracked-robot field logs, identify the drive plant and replay drive controllers.
+
+The public API, by name (see README.md for the glossary of signals and units).
+"""
+
+from trackan._version import __version__
+from trackan.control import (
+    TABLE1_ASSUMPTIONS,
+    AITSMGains,
+    PIDGains,
+    SMCGains,
+    StabilityReport,
+    predict_stability,
+    predict_stability_table,
+)
+from trackan.errors import (
+    ConfigError,
+    FieldRunError,
+    LogReadError,
+    ReplayError,
+    TrackanError,
+)
+from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
+from trackan.model.drive import DriveParams
+from trackan.replay import ReplayResult, reconstruct_load, replay, replay_batch
+from trackan.run import FieldRun, ImportReport, RunMeta, SourceReport, VehicleGeometry
+
+__all__ = [
+    "TABLE1_ASSUMPTIONS",
+    "AITSMGains",
+    "ConfigError",
+    "DriveParams",
+    "FieldRun",
+    "FieldRunError",
+    "ImportReport",
+    "LogReadError",
+    "Metrics",
+    "PIDGains",
+    "ReplayError",
+    "ReplayResult",
+    "RunMeta",
+    "SMCGains",
+    "SourceReport",
+    "StabilityReport",
+    "TrackanError",
+    "VehicleGeometry",
+    "VerdictThresholds",
+    "__version__",
+    "compute_metrics",
+    "improvement",
+    "predict_stability",
+    "predict_stability_table",
+    "reconstruct_load",
+    "replay",
+    "replay_batch",
+]

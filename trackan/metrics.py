@@ -16,9 +16,11 @@ Definitions, over the samples in the window (``n`` samples, span ``T = n·dt``):
   slow signal ≈ 0;
 * ``saturated_share`` [–]: share of samples with ``|u| >= u_max``.
 
-Verdicts (`VerdictThresholds`): ``diverged`` when the replay blew up; else ``saturated`` when
-``saturated_share > 0.5``; else ``chattering`` when ``hf_share > 0.2`` and
-``reversal_rate > 0.1·fs`` (fs the replay rate); else ``ok``.
+Verdicts (`VerdictThresholds`): ``diverged`` when the replay blew up (|ω| beyond its bound or a
+non-finite state); else ``chattering`` when ``hf_share > 0.1`` and ``reversal_rate > 0.1·fs``
+(fs the replay rate: Δu reverses on more than one step in ten) — bang-bang at the limits counts
+as chattering; else ``saturated`` when ``saturated_share > 0.5`` (pinned at the limit); else
+``ok``.
 """
 
 from __future__ import annotations
@@ -57,7 +59,7 @@ class VerdictThresholds:
     """Thresholds of the verdicts (see module docstring)."""
 
     saturated_share: float = 0.5
-    hf_share: float = 0.2
+    hf_share: float = 0.1
     reversal_share: float = 0.1  # reversal_rate / fs
 
 
@@ -145,13 +147,13 @@ def verdict(
     *, diverged: bool, saturated_share: float, hf_share: float, reversal_rate: float, dt: float,
     thresholds: VerdictThresholds = VerdictThresholds(),
 ) -> str:
-    """``diverged`` > ``saturated`` > ``chattering`` > ``ok`` (see module docstring)."""
+    """``diverged`` > ``chattering`` > ``saturated`` > ``ok`` (see module docstring)."""
     if diverged:
         return "diverged"
-    if saturated_share > thresholds.saturated_share:
-        return "saturated"
     if hf_share > thresholds.hf_share and reversal_rate * dt > thresholds.reversal_share:
         return "chattering"
+    if saturated_share > thresholds.saturated_share:
+        return "saturated"
     return "ok"
 
 

@@ -4,6 +4,7 @@ Each kernel runs the gain sets in the rows of ``G`` for one controller on one si
 reference, one load, one noise realisation shared by every set), `BLOCK` sets per `prange` task.
 ``G`` comes arranged by the caller (``engine._arrange``): its row count is a multiple of `BLOCK`
 and every block shares its exponent modes and variant, so those are loop-invariant scalars.
+Traces are written for the first ``tr.shape[0]`` rows only (the rest is padding).
 
 Why the code looks the way it does (see ../shared/design/PERFORMANCE.md): the inner loop over
 the sets of a block is auto-vectorised by LLVM only when it has no data-dependent branch and few
@@ -250,15 +251,16 @@ def aitsm_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound
                 e = w[j] + nk - rk
                 tae[j] = abs(e)
                 tas[j] = abs(e + lam[j] * ei[j])
+            # general powers: per-set exponents (a block shares modes, not values)
             if m1 == 0:
                 for j in range(BLOCK):
-                    tp1[j] = _pw(tae[j], mu1, 0)
+                    tp1[j] = _pw(tae[j], st[_A_G + 6, j], 0)
             if m2 == 0:
                 for j in range(BLOCK):
-                    tp2[j] = _pw(tae[j], mu2, 0)
+                    tp2[j] = _pw(tae[j], st[_A_G + 7, j], 0)
             if m3 == 0:
                 for j in range(BLOCK):
-                    tp3[j] = _pw(tas[j], mu3, 0)
+                    tp3[j] = _pw(tas[j], st[_A_G + 8, j], 0)
             for j in range(BLOCK):
                 wj = w[j]
                 wm = wj + nk
@@ -314,7 +316,7 @@ def aitsm_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound
                 st[_T_D1, j] = d1j
                 st[_T_W, j] = wj
             if record:
-                for j in range(BLOCK):
+                for j in range(min(BLOCK, tr.shape[0] - lo)):
                     tr[lo + j, 0, k] = st[_T_W, j]
                     tr[lo + j, 1, k] = st[_T_U, j]
                     tr[lo + j, 2, k] = st[_T_W, j] - rk
@@ -379,7 +381,7 @@ def smc_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, 
                 st[_S_TW, j] = wj
                 st[_S_TU, j] = u
             if record:
-                for j in range(BLOCK):
+                for j in range(min(BLOCK, tr.shape[0] - lo)):
                     tr[lo + j, 0, k] = st[_S_TW, j]
                     tr[lo + j, 1, k] = st[_S_TU, j]
                     tr[lo + j, 2, k] = st[_S_TW, j] - rk
@@ -449,7 +451,7 @@ def pid_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, 
                 st[_P_TW, j] = wj
                 st[_P_TU, j] = u
             if record:
-                for j in range(BLOCK):
+                for j in range(min(BLOCK, tr.shape[0] - lo)):
                     tr[lo + j, 0, k] = st[_P_TW, j]
                     tr[lo + j, 1, k] = st[_P_TU, j]
                     tr[lo + j, 2, k] = st[_P_TW, j] - rk

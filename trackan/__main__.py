@@ -1,0 +1,5 @@
+"""``python -m trackan``."""
+
+from trackan.cli import main
+
+main()

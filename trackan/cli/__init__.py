@@ -1,0 +1,47 @@
+"""The ``trackan`` command: a thin typer shell over the library (one module per command)."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from trackan._version import __version__
+from trackan.cli import _replay
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="trackan",
+    help="Analyse tracked-robot field logs and replay AITSM/SMC/PID drive controllers offline.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"trackan {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(  # noqa: B008
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """trackan: field-log analysis and controller replay for tracked robots."""
+
+
+app.command("replay")(_replay.replay_cmd)
+
+
+def main() -> None:
+    """Entry point of the ``trackan`` console script and ``python -m trackan``."""
+    app(prog_name="trackan")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

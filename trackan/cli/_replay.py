@@ -1,0 +1,103 @@
+"""``trackan replay``: replay AITSM/SMC/PID on a run and print the metrics."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from trackan.cli._common import (
+    cli_errors,
+    load_run,
+    parse_plant,
+    parse_window,
+    print_json,
+    read_gains_file,
+    read_params_file,
+)
+from trackan.errors import ConfigError
+
+__all__ = ["replay_cmd"]
+
+
+@cli_errors
+def replay_cmd(
+    run_path: Path = typer.Argument(..., metavar="RUN", help="Run file (Parquet FieldRun)."),  # noqa: B008
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Comma-separated."),
+    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML ([aitsm], [smc], [pid])."),  # noqa: B008
+    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", help="Params TOML ([left]/[right] m, n)."),  # noqa: B008
+    u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
+    window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
+    rate_hz: float | None = typer.Option(None, "--rate-hz", help="Controller rate [Hz]."),
+    noise: float = typer.Option(0.0, "--noise", help="Measurement-noise σ [rad/s]."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+) -> None:
+    """Replay controllers on RUN's logged references against the plant and the logged load."""
+    from trackan.replay.engine import replay
+
+    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    if plant is not None and params is not None:
+        raise ConfigError("give --plant or --params, not both")
+    pl: Any = None
+    if plant is not None:
+        pl = parse_plant(plant)
+    elif params is not None:
+        pl = read_params_file(params)
+    g = read_gains_file(gains) if gains is not None else None
+    run = load_run(run_path)
+    res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
+                 window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz)
+    records = []
+    for (c, s), row in res.metrics.iterrows():
+        rec = {"controller": c, "side": s}
+        rec.update(row.to_dict())
+        records.append(rec)
+    if as_json:
+        stab = [
+            {"controller": c, "side": s, **row.to_dict()}
+            for (c, s), row in res.stability.iterrows()
+        ]
+        print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
+                    "run": str(run_path), "rate_hz": res.rate_hz})
+        return
+    _print_table(run_path, res, records)
+
+
+def _fmt(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.4g}"
+
+
+def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> None:
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = Console(highlight=False)
+    if not con.is_terminal:
+        con = Console(highlight=False, width=160)
+    t = Table(title=escape(f"replay of {run_path} at {res.rate_hz:g} Hz, u_max = {res.u_max:g} V"))
+    cols = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate",
+            "saturated_share")
+    for h in ("controller", "side", *cols, "verdict"):
+        t.add_column(h, justify="left" if h in ("controller", "side", "verdict") else "right")
+    for r in records:
+        verdict = r["verdict"]
+        if r["diverged_at"] is not None:
+            verdict = f"diverged at t = {r['diverged_at']:.4g} s"
+        t.add_row(*(escape(str(x)) for x in (r["controller"], r["side"],
+                                             *[_fmt(r[c]) for c in cols], verdict)))
+    con.print(t)
+    con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
+              "reversal_rate [1/s]", markup=False)
+    for (c, s), row in res.stability.iterrows():
+        flag = "" if row["agrees"] is None or row["agrees"] else "  (replay disagrees)"
+        con.print(f"predicted {c} {s}: {row['predicted']} — {row['reason']}{flag}",
+                  markup=False)
+    for n in res.notes:
+        con.print(f"note: {n}", markup=False)

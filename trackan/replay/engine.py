@@ -1,0 +1,535 @@
+"""Offline replay of AITSM, SMC and PID on a FieldRun's references (CONTROLLERS.md).
+
+`replay` runs one gain set per controller and side and keeps traces; `replay_batch` runs a table
+of gain sets of one controller and keeps only metrics, for sweeps. Both go through the numba
+kernels of `_kernels.py`; `_reference.py` holds the plain-Python oracle they are tested against.
+
+The plant of each side is the drive model with (m, n) from ``plant`` (default nominal) and the
+load from ``disturbance``: ``"reconstructed"`` (from the log, see `disturbance.reconstruct_load`),
+``"none"``, or a mapping side → array [V] on the run's samples. With ``rate_hz`` above the log's
+rate the controller and plant run on a finer clock: the reference is interpolated linearly, the
+load held. A run diverges when |ω| exceeds ``omega_bound`` (default 1000 rad/s) or a state or
+command stops being finite; its trace ends there and its metrics cover what ran.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from trackan.control._gains import gains_from_mapping, gains_to_array
+from trackan.control.aitsm import AITSMGains
+from trackan.control.pid import PIDGains
+from trackan.control.smc import SMCGains
+from trackan.control.stability import predict_stability
+from trackan.errors import FieldRunError, ReplayError
+from trackan.metrics import METRIC_COLUMNS, VerdictThresholds, highpass_coeffs, window_slice
+from trackan.model.drive import M0, N0, DriveParams
+from trackan.replay import _kernels as K
+from trackan.replay._pow import pow_mode
+from trackan.replay.disturbance import reconstruct_load
+from trackan.run import SIDES, FieldRun
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_OMEGA_BOUND",
+    "TRACE_COLUMNS",
+    "ReplayResult",
+    "replay",
+    "replay_batch",
+]
+
+GainSet = AITSMGains | SMCGains | PIDGains
+
+#: Controller name → its gain dataclass.
+CONTROLLERS: Mapping[str, type[GainSet]] = {"aitsm": AITSMGains, "smc": SMCGains, "pid": PIDGains}
+
+#: Columns of the kernel traces per controller.
+TRACE_COLUMNS: Mapping[str, tuple[str, ...]] = {
+    "aitsm": ("omega", "u", "e", "s", "lambda_hat", "d0_hat", "d1_hat"),
+    "smc": ("omega", "u", "e"),
+    "pid": ("omega", "u", "e"),
+}
+
+#: |ω| [rad/s] beyond which a replay has diverged.
+DEFAULT_OMEGA_BOUND = 1e3
+
+
+@dataclass(frozen=True, slots=True)
+class _Side:
+    """What the kernels need for one side."""
+
+    t: np.ndarray
+    ref: np.ndarray
+    dref: np.ndarray
+    dist: np.ndarray
+    noise: np.ndarray
+    omega0: float
+    plant: DriveParams
+    dt: float
+    k0: int
+    k1: int
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Outcome of `replay`.
+
+    Attributes:
+        metrics: DataFrame indexed by (controller, side), columns `METRIC_COLUMNS`.
+        traces: (controller, side) → DataFrame indexed by t with ``omega_ref, omega, u, e, d``
+            (and for AITSM ``s, lambda_hat, d0_hat, d1_hat``), as long as the replay ran.
+        stability: DataFrame indexed by (controller, side): ``predicted`` (stable / unstable /
+            unknown), ``spectral_radius, band, escape, reason`` and ``agrees``: predicted stable
+            and the verdict is ok or chattering (inside the predicted band), or predicted
+            unstable and the verdict is diverged, chattering or saturated.
+        gains: controller → gain set used.
+        plant: side → plant used.
+        dt: replay period [s]; rate_hz: its rate [Hz].
+        notes: assumptions and observations worth reading.
+    """
+
+    metrics: pd.DataFrame
+    traces: Mapping[tuple[str, str], pd.DataFrame]
+    stability: pd.DataFrame
+    gains: Mapping[str, GainSet]
+    plant: Mapping[str, DriveParams]
+    dt: float
+    rate_hz: float
+    u_max: float
+    window: tuple[float, float] | None
+    disturbance: str
+    notes: tuple[str, ...] = field(default=())
+
+    def trace(self, controller: str, side: str) -> pd.DataFrame:
+        """The trace of one (controller, side)."""
+        try:
+            return self.traces[(controller, side)]
+        except KeyError:
+            raise KeyError(f"no trace for ({controller!r}, {side!r}); have {list(self.traces)}"
+                           ) from None
+
+    def table2(self, proposed: str = "aitsm", baselines: Sequence[str] = ("smc", "pid")
+               ) -> pd.DataFrame:
+        """The paper's Table 2 form: MAXE and RMSE per side, with improvements [%]."""
+        rows = []
+        for side in dict.fromkeys(self.metrics.index.get_level_values("side")):
+            for crit in ("maxe", "rmse"):
+                row: dict[str, Any] = {"side": side, "criterion": crit.upper()}
+                p = float(self.metrics.loc[(proposed, side), crit])
+                row[proposed] = p
+                for bl in baselines:
+                    if (bl, side) not in self.metrics.index:
+                        continue
+                    v = float(self.metrics.loc[(bl, side), crit])
+                    row[bl] = v
+                    row[f"improvement_vs_{bl}_pct"] = 100.0 * (v - p) / v if v else 0.0
+                rows.append(row)
+        return pd.DataFrame(rows).set_index(["side", "criterion"])
+
+
+# -- inputs -------------------------------------------------------------------------------------
+
+
+def _plants(plant: DriveParams | Mapping[str, DriveParams] | None, sides: Sequence[str]
+            ) -> dict[str, DriveParams]:
+    if plant is None:
+        return {s: DriveParams.nominal() for s in sides}
+    if isinstance(plant, DriveParams):
+        return {s: plant for s in sides}
+    missing = [s for s in sides if s not in plant]
+    if missing:
+        raise ReplayError(f"plant mapping has no entry for side(s) {', '.join(missing)}")
+    for s in sides:
+        if not isinstance(plant[s], DriveParams):
+            raise ReplayError(f"plant[{s!r}] must be a DriveParams, got {type(plant[s]).__name__}")
+    return {s: plant[s] for s in sides}
+
+
+def _side_array(name: str, side: str, values: Any, n: int) -> np.ndarray:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ReplayError(f"{name}[{side!r}] must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ReplayError(f"{name}[{side!r}] holds non-finite values")
+    return arr
+
+
+def _prepare(
+    run: FieldRun,
+    sides: Sequence[str],
+    plant: DriveParams | Mapping[str, DriveParams] | None,
+    disturbance: str | Mapping[str, Any],
+    noise: float | Mapping[str, Any] | None,
+    seed: int,
+    rate_hz: float | None,
+    window: tuple[float, float] | None,
+) -> tuple[dict[str, _Side], str]:
+    bad = [s for s in sides if s not in SIDES]
+    if bad or not sides:
+        raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
+    need = [f"{s}.omega_ref" for s in sides]
+    if isinstance(disturbance, str):
+        if disturbance not in ("reconstructed", "none"):
+            raise ReplayError(
+                f"disturbance must be 'reconstructed', 'none' or a mapping side → array, "
+                f"got {disturbance!r}"
+            )
+        if disturbance == "reconstructed":
+            need += [f"{s}.{g}" for s in sides for g in ("omega", "u")]
+        dist_name = disturbance
+    else:
+        dist_name = "given"
+    try:
+        run.validate(need)
+    except FieldRunError as err:
+        raise ReplayError(f"cannot replay: {err}") from err
+    plants = _plants(plant, sides)
+    t_log = run.t
+    dt_log = run.dt
+    n_log = t_log.size
+    if rate_hz is None:
+        dt, t = dt_log, t_log
+    else:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ReplayError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
+        dt = 1.0 / rate_hz
+        m = int(math.floor((t_log[-1] - t_log[0]) / dt + 1e-9)) + 1
+        t = t_log[0] + dt * np.arange(m)
+    if window is not None:
+        t0, t1 = window
+        if not t0 < t1:
+            raise ReplayError(f"window must satisfy t0 < t1, got {t0}:{t1}")
+    sl = window_slice(t, window)
+    if sl.stop - sl.start == 0:
+        raise ReplayError(
+            f"window {window[0]}:{window[1]} s holds no sample of the run "  # type: ignore[index]
+            f"({t[0]:.6g} to {t[-1]:.6g} s)"
+        )
+    hold = np.clip(np.floor((t - t_log[0]) / dt_log + 1e-9).astype(np.int64), 0, n_log - 1)
+    out: dict[str, _Side] = {}
+    for i, side in enumerate(sides):
+        ref_log = run.side(side, "omega_ref")
+        ref = ref_log if rate_hz is None else np.interp(t, t_log, ref_log)
+        dref = np.gradient(ref, dt) if ref.size > 1 else np.zeros_like(ref)
+        if isinstance(disturbance, str):
+            if disturbance == "none":
+                d_log = np.zeros(n_log)
+            else:
+                try:
+                    d_log = reconstruct_load(run.side(side, "omega"), run.side(side, "u"),
+                                             dt_log, plants[side])
+                except ValueError as err:
+                    raise ReplayError(f"{run.meta.source}: {side}: {err}") from err
+        else:
+            if side not in disturbance:
+                raise ReplayError(f"disturbance mapping has no entry for side {side!r}")
+            d_log = _side_array("disturbance", side, disturbance[side], n_log)
+        dist = d_log if rate_hz is None else d_log[hold]
+        if noise is None or (isinstance(noise, int | float) and noise == 0):
+            nz = np.zeros(t.size)
+        elif isinstance(noise, int | float):
+            if not (math.isfinite(noise) and noise > 0):
+                raise ReplayError(f"noise must be a finite standard deviation >= 0, got {noise!r}")
+            nz = float(noise) * np.random.default_rng([seed, i]).standard_normal(t.size)
+        else:
+            if side not in noise:
+                raise ReplayError(f"noise mapping has no entry for side {side!r}")
+            nz = _side_array("noise", side, noise[side], t.size)
+        cols = run.data.columns
+        w0 = float(run.data[f"{side}.omega"].iloc[0]) if f"{side}.omega" in cols else ref[0]
+        if not math.isfinite(w0):
+            w0 = float(ref[0])
+        out[side] = _Side(t, np.ascontiguousarray(ref), np.ascontiguousarray(dref),
+                          np.ascontiguousarray(dist), np.ascontiguousarray(nz), w0, plants[side],
+                          dt, sl.start, sl.stop)
+    return out, dist_name
+
+
+# -- kernels --------------------------------------------------------------------------------------
+
+
+def _group_key(g: GainSet) -> tuple[Any, ...]:
+    if isinstance(g, AITSMGains):
+        return (pow_mode(g.mu1), pow_mode(g.mu2), pow_mode(g.mu3), g.variant)
+    if isinstance(g, SMCGains):
+        return (g.variant,)
+    return ()
+
+
+def _arrange(mat: np.ndarray, gains: Sequence[GainSet]) -> tuple[np.ndarray, np.ndarray]:
+    """Sort sets so every block of `BLOCK` rows shares exponent modes and variant; pad groups.
+
+    Returns (arranged matrix, original index per row, −1 for padding).
+    """
+    keys = [_group_key(g) for g in gains]
+    order = sorted(range(len(gains)), key=lambda i: keys[i])
+    rows: list[int] = []
+    idx: list[int] = []
+    for _, grp in itertools.groupby(order, key=keys.__getitem__):
+        members = list(grp)
+        pad = (-len(members)) % K.BLOCK
+        rows += members + [members[-1]] * pad
+        idx += members + [-1] * pad
+    return np.ascontiguousarray(mat[rows]), np.asarray(idx, dtype=np.int64)
+
+
+def _run_kernel(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: _Side,
+                u_max: float, omega_bound: float, cutoff_hz: float, record: bool,
+                k0: int, k1: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Accumulators (S, N_ACC) in the order of ``gains``, and traces of the first set."""
+    G, idx = _arrange(mat, gains)
+    hb, ha, hzi = highpass_coeffs(sd.dt, cutoff_hz)
+    a, b = sd.plant.zoh(sd.dt)
+    n = sd.ref.size
+    ntr = len(TRACE_COLUMNS[controller])
+    # the recorded set must sit in row 0: with a single set it does (padding copies it)
+    tr = np.full((1, ntr, n), np.nan) if record else np.zeros((0, 1, 1))
+    out = np.zeros((G.shape[0], K.N_ACC))
+    args = (G, sd.ref, sd.dref, sd.dist, sd.noise, a, b, sd.dt, u_max, sd.omega0, omega_bound,
+            k0, k1, hb, ha, hzi)
+    if controller == "aitsm":
+        K.aitsm_kernel(*args, record, tr, out)
+    elif controller == "smc":
+        K.smc_kernel(*args, M0, N0, record, tr, out)
+    else:
+        K.pid_kernel(*args, record, tr, out)
+    res = np.empty((len(gains), K.N_ACC))
+    keep = idx >= 0
+    res[idx[keep]] = out[keep]
+    return res, (tr[0] if record else None)
+
+
+def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
+              ) -> dict[str, np.ndarray]:
+    n = acc[:, K.ACC_N]
+    nn = np.maximum(n, 1.0)
+    span = nn * sd.dt
+    den = acc[:, K.ACC_S2] - acc[:, K.ACC_S1] ** 2 / nn
+    hf = np.where(den > 0.0, acc[:, K.ACC_HF] / np.where(den > 0.0, den, 1.0), 0.0)
+    sat = acc[:, K.ACC_SAT] / nn
+    rev = acc[:, K.ACC_REV] / span
+    div = acc[:, K.ACC_DIV]
+    diverged = div >= 0
+    div_t = np.where(diverged, sd.t[0] + np.maximum(div, 0) * sd.dt, np.nan)
+    verdict = np.where(
+        diverged, "diverged",
+        np.where((hf > th.hf_share) & (rev * sd.dt > th.reversal_share), "chattering",
+                 np.where(sat > th.saturated_share, "saturated", "ok")),
+    )
+    return {
+        "rmse": np.sqrt(acc[:, K.ACC_SE2] / nn),
+        "maxe": acc[:, K.ACC_MAXE],
+        "iae": acc[:, K.ACC_SAE] * sd.dt,
+        "energy": acc[:, K.ACC_SU2] * sd.dt,
+        "tv_rate": acc[:, K.ACC_TV] / span,
+        "hf_share": hf,
+        "reversal_rate": rev,
+        "verdict": verdict.astype(object),
+        "diverged_at": div_t,
+        "saturated_share": sat,
+        "projection_share": acc[:, K.ACC_PROJ] / nn,
+        "samples": n,
+        "div_k": div,
+    }
+
+
+def _metrics_for(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: _Side,
+                 u_max: float, omega_bound: float, cutoff_hz: float, th: VerdictThresholds,
+                 record: bool) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    acc, tr = _run_kernel(controller, mat, gains, sd, u_max, omega_bound, cutoff_hz, record,
+                          sd.k0, sd.k1)
+    empty = np.flatnonzero(acc[:, K.ACC_N] == 0)
+    if empty.size and (sd.k0 > 0 or sd.k1 < sd.ref.size):
+        # diverged before the window: metrics over everything that ran instead
+        sub = [gains[i] for i in empty]
+        acc2, _ = _run_kernel(controller, mat[empty], sub, sd, u_max, omega_bound, cutoff_hz,
+                              False, 0, sd.ref.size)
+        acc[empty] = acc2
+    return _finalize(acc, sd, u_max, th), tr
+
+
+# -- public -------------------------------------------------------------------------------------
+
+
+def _agrees(stable: bool, verdict: str) -> bool:
+    """Does the replay's verdict match the prediction? Chattering fits both: a stable switching
+    law chatters inside its predicted band; an unstable one ends bang-bang at the limits."""
+    if stable:
+        return verdict in ("ok", "chattering")
+    return verdict in ("diverged", "chattering", "saturated")
+
+
+def _coerce_gains(controller: str, g: Any) -> GainSet:
+    cls = CONTROLLERS[controller]
+    if g is None:
+        return cls()
+    if isinstance(g, cls):
+        return g
+    if isinstance(g, Mapping):
+        return gains_from_mapping(cls, g, where=f"gains[{controller!r}]")
+    raise ReplayError(f"gains[{controller!r}] must be a {cls.__name__} or a mapping, got "
+                      f"{type(g).__name__}")
+
+
+def _check_common(u_max: float, omega_bound: float) -> None:
+    if not (u_max > 0):
+        raise ReplayError(f"u_max must be > 0 (use math.inf for no limit), got {u_max!r}")
+    if not (omega_bound > 0):
+        raise ReplayError(f"omega_bound must be > 0, got {omega_bound!r}")
+
+
+def _sides_of(side: str | Sequence[str]) -> tuple[str, ...]:
+    if isinstance(side, str):
+        return SIDES if side == "both" else (side,)
+    return tuple(side)
+
+
+def replay(
+    run: FieldRun,
+    controllers: Sequence[str] = ("aitsm", "smc", "pid"),
+    gains: Mapping[str, Any] | None = None,
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    disturbance: str | Mapping[str, Any] = "reconstructed",
+    u_max: float = 24.0,
+    window: tuple[float, float] | None = None,
+    noise: float | Mapping[str, Any] | None = None,
+    seed: int = 0,
+    rate_hz: float | None = None,
+    *,
+    sides: str | Sequence[str] = "both",
+    omega_bound: float = DEFAULT_OMEGA_BOUND,
+    cutoff_hz: float = 10.0,
+    thresholds: VerdictThresholds = VerdictThresholds(),
+) -> ReplayResult:
+    """Replay controllers on the logged references of ``run`` (see the module docstring).
+
+    Args:
+        run: the FieldRun (needs ``<side>.omega_ref``; ``omega`` and ``u`` for the reconstructed
+            load).
+        controllers: any of ``"aitsm"``, ``"smc"``, ``"pid"``.
+        gains: controller → gain dataclass or mapping of fields (defaults: paper Table 1).
+        plant: one DriveParams for both sides, or side → DriveParams (default nominal).
+        disturbance: ``"reconstructed"``, ``"none"`` or side → load array [V].
+        u_max: command limit [V].
+        window: (t0, t1) [s] for the metrics (the replay always runs the whole run).
+        noise: measurement-noise standard deviation [rad/s] added to the ω the controller sees
+            (seeded by ``seed`` and the side), or side → array on the replay clock.
+        seed: seed of the noise.
+        rate_hz: controller/plant rate (default the log's).
+        sides: ``"both"``, ``"left"``, ``"right"``.
+        omega_bound: |ω| beyond which the replay has diverged [rad/s].
+        cutoff_hz: high-pass cutoff of ``hf_share`` [Hz].
+        thresholds: verdict thresholds.
+    """
+    _check_common(u_max, omega_bound)
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers:
+        raise ReplayError(f"unknown controller(s) {unknown}; choose from {list(CONTROLLERS)}")
+    gains = dict(gains or {})
+    extra = [k for k in gains if k not in CONTROLLERS]
+    if extra:
+        raise ReplayError(f"gains for unknown controller(s) {extra}")
+    used = {c: _coerce_gains(c, gains.get(c)) for c in controllers}
+    sd_all, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
+                                 window)
+    rows: list[dict[str, Any]] = []
+    stab_rows: list[dict[str, Any]] = []
+    traces: dict[tuple[str, str], pd.DataFrame] = {}
+    notes: list[str] = []
+    for c in controllers:
+        g = used[c]
+        if isinstance(g, AITSMGains) and g.xi2 == AITSMGains().xi2:
+            notes.append("aitsm: ξ2 = 5 is trackan's assumption (the paper gives no ξ2)")
+        for side, sd in sd_all.items():
+            mat = np.array([g.as_row()], dtype=np.float64)
+            m, tr = _metrics_for(c, mat, [g], sd, u_max, omega_bound, cutoff_hz, thresholds,
+                                 True)
+            rec = {"controller": c, "side": side}
+            rec.update({k: m[k][0] for k in METRIC_COLUMNS})
+            rec["diverged_at"] = None if math.isnan(m["diverged_at"][0]) else float(
+                m["diverged_at"][0])
+            rows.append(rec)
+            if c == "aitsm" and m["projection_share"][0] > 0:
+                notes.append(f"aitsm {side}: λ̂/D̂ projection active in "
+                             f"{100 * m['projection_share'][0]:.1f} % of the steps")
+            assert tr is not None
+            dk = int(m["div_k"][0])
+            nrec = dk if dk >= 0 else sd.ref.size
+            df = pd.DataFrame({"omega_ref": sd.ref[:nrec]}, index=pd.Index(sd.t[:nrec], name="t"))
+            for i, col in enumerate(TRACE_COLUMNS[c]):
+                df[col] = tr[i, :nrec]
+            df["d"] = sd.dist[:nrec]
+            traces[(c, side)] = df
+            rep = predict_stability(g, sd.plant, sd.dt)
+            pred = "unknown" if rep.stable is None else ("stable" if rep.stable else "unstable")
+            agrees = None if rep.stable is None else _agrees(rep.stable, rec["verdict"])
+            stab_rows.append({"controller": c, "side": side, "predicted": pred,
+                              "spectral_radius": rep.spectral_radius, "band": rep.band,
+                              "escape": rep.escape, "reason": rep.reason, "agrees": agrees})
+            if agrees is False:
+                notes.append(f"{c} {side}: predicted {pred} but the replay says "
+                             f"{rec['verdict']}")
+    metrics = pd.DataFrame(rows).set_index(["controller", "side"])[list(METRIC_COLUMNS)]
+    stability = pd.DataFrame(stab_rows).set_index(["controller", "side"])
+    dt = next(iter(sd_all.values())).dt
+    return ReplayResult(
+        metrics=metrics, traces=traces, stability=stability, gains=used,
+        plant={s: sd.plant for s, sd in sd_all.items()}, dt=dt, rate_hz=1.0 / dt, u_max=u_max,
+        window=window, disturbance=dist_name, notes=tuple(dict.fromkeys(notes)),
+    )
+
+
+def replay_batch(
+    run: FieldRun,
+    controller: str,
+    gains_table: pd.DataFrame | Sequence[GainSet],
+    side: str = "both",
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    disturbance: str | Mapping[str, Any] = "reconstructed",
+    u_max: float = 24.0,
+    window: tuple[float, float] | None = None,
+    noise: float | Mapping[str, Any] | None = None,
+    seed: int = 0,
+    rate_hz: float | None = None,
+    *,
+    omega_bound: float = DEFAULT_OMEGA_BOUND,
+    cutoff_hz: float = 10.0,
+    thresholds: VerdictThresholds = VerdictThresholds(),
+) -> pd.DataFrame:
+    """Metrics of many gain sets of one controller, no traces (for sweeps).
+
+    ``gains_table``: a DataFrame whose columns are field names of the controller's gain
+    dataclass (absent columns take the defaults), or a list of gain dataclasses. Returns one row
+    per gain set and side: ``set`` (row number), ``side``, every gain field, then the metric
+    columns of `replay` plus ``projection_share``.
+    """
+    _check_common(u_max, omega_bound)
+    if controller not in CONTROLLERS:
+        raise ReplayError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
+    cls = CONTROLLERS[controller]
+    if isinstance(gains_table, pd.DataFrame):
+        mat, glist = gains_to_array(cls, gains_table)
+    else:
+        glist = [_coerce_gains(controller, g) for g in gains_table]
+        mat, glist = gains_to_array(cls, None, glist)
+    if not glist:
+        raise ReplayError("the gains table is empty")
+    sd_all, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
+    gain_cols = pd.DataFrame([g.to_dict() for g in glist])
+    frames = []
+    for s, sd in sd_all.items():
+        m, _ = _metrics_for(controller, mat, glist, sd, u_max, omega_bound, cutoff_hz,
+                            thresholds, False)
+        df = pd.DataFrame({"set": np.arange(len(glist)), "side": s})
+        df = pd.concat([df, gain_cols], axis=1)
+        for k in (*METRIC_COLUMNS, "projection_share"):
+            df[k] = m[k]
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True)

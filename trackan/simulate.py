@@ -1,0 +1,168 @@
+"""Synthetic runs for samples and tests.
+
+`drive_bench_run` makes a drive-bench run: both tracks follow a reference profile of steps,
+ramps and sinusoids under a known load, closed-loop with a chosen ("logged") controller on a
+known plant, through the same replay kernels as `trackan.replay`. The logged ω is the plant's
+ω plus the measurement noise the controller saw; ``u`` is the command it applied. Every input is
+stated in the returned run's import report, so a user can check identification and replay
+against the truth.
+
+``python -m trackan.simulate data_samples/`` regenerates the bundled samples byte for byte.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from trackan.control.aitsm import AITSMGains
+from trackan.model.drive import DriveParams
+from trackan.run import SIDES, FieldRun, ImportReport, RunMeta
+
+__all__ = ["BENCH_GAINS", "BENCH_PLANT", "drive_bench_run", "reference_profile"]
+
+#: Corrected-AITSM gains that track well at 100 Hz on the nominal plant (Table 1 otherwise).
+BENCH_GAINS = AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)
+
+#: The bench sample's plant: deliberately off nominal, so identification has something to find.
+BENCH_PLANT: Mapping[str, DriveParams] = {
+    "left": DriveParams(0.050, 0.95),
+    "right": DriveParams(0.047, 1.00),
+}
+
+# (start [s], kind, parameters) over one 60 s period; kinds: hold v | ramp v0 v1 | sine c a f
+_MIXED: tuple[tuple[float, str, tuple[float, ...]], ...] = (
+    (0.0, "ramp", (0.0, 3.0)),
+    (8.0, "hold", (3.0,)),
+    (14.0, "hold", (4.0,)),  # step +1 rad/s
+    (20.0, "sine", (4.0, 1.5, 0.25)),
+    (32.0, "ramp", (4.0, 6.0)),
+    (40.0, "hold", (6.0,)),
+    (46.0, "sine", (5.0, 1.0, 0.5)),  # step −1 rad/s, then a sine
+    (54.0, "ramp", (5.0, 0.0)),
+)
+_PERIOD = 60.0
+
+
+def reference_profile(t: np.ndarray, side: str = "left") -> np.ndarray:
+    """Wheel-speed reference [rad/s] of steps, ramps and sinusoids within [0, 6] rad/s.
+
+    One 60 s period (repeated): ramp 0→3, hold 3, step to 4, sine 4 ± 1.5 at 0.25 Hz, ramp 4→6,
+    hold 6, step to a sine 5 ± 1 at 0.5 Hz, ramp 5→0. The right side runs the same profile
+    scaled by 0.85 plus a slow 0.3 rad/s sine (a gentle turn), clipped to [0, 6].
+    """
+    t = np.asarray(t, dtype=np.float64)
+    ph = np.mod(t, _PERIOD)
+    out = np.zeros_like(ph)
+    starts = [s for s, _, _ in _MIXED] + [_PERIOD]
+    for (t0, kind, p), t1 in zip(_MIXED, starts[1:], strict=True):
+        m = (ph >= t0) & (ph < t1)
+        x = ph[m] - t0
+        if kind == "hold":
+            out[m] = p[0]
+        elif kind == "ramp":
+            out[m] = p[0] + (p[1] - p[0]) * x / (t1 - t0)
+        else:
+            out[m] = p[0] + p[1] * np.sin(2 * np.pi * p[2] * x)
+    if side == "right":
+        out = np.clip(0.85 * out + 0.3 * np.sin(2 * np.pi * t / 40.0), 0.0, 6.0)
+    return out
+
+
+def bench_load(t: np.ndarray, side: str = "left") -> np.ndarray:
+    """The bench load d [V]: 0.3 + 0.2·sin(t) on the left, 0.25 + 0.2·sin(1.3·t + 1) right."""
+    t = np.asarray(t, dtype=np.float64)
+    if side == "left":
+        return 0.3 + 0.2 * np.sin(t)
+    return 0.25 + 0.2 * np.sin(1.3 * t + 1.0)
+
+
+def drive_bench_run(
+    duration: float = 60.0,
+    dt: float = 0.01,
+    *,
+    controller: str = "aitsm",
+    gains: Any = None,
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    load: Mapping[str, np.ndarray] | None = None,
+    noise: float = 0.005,
+    seed: int = 0,
+    u_max: float = 24.0,
+    sides: Sequence[str] = SIDES,
+) -> FieldRun:
+    """A closed-loop drive-bench run (see the module docstring).
+
+    Args:
+        duration: run length [s]; dt: control period [s].
+        controller: the logged controller (``"aitsm"``, ``"smc"``, ``"pid"``).
+        gains: its gains (default `BENCH_GAINS` for AITSM, Table 1 otherwise).
+        plant: the true plant, one for both sides or per side (default `BENCH_PLANT`).
+        load: side → load [V] per sample (default `bench_load`).
+        noise: speed-sensor noise σ [rad/s], Gaussian, seeded.
+        seed: noise seed.
+    """
+    from trackan.replay.engine import replay
+
+    n = int(round(duration / dt))
+    t = np.arange(n) * dt
+    refs = {s: reference_profile(t, s) for s in sides}
+    frame = pd.DataFrame({f"{s}.omega_ref": refs[s] for s in sides}, index=pd.Index(t, name="t"))
+    base = FieldRun.from_frame(frame, dt=dt, source="simulate")
+    plant = plant if plant is not None else BENCH_PLANT
+    loads = dict(load) if load is not None else {s: bench_load(t, s) for s in sides}
+    rng = np.random.default_rng(seed)
+    nz = {s: noise * rng.standard_normal(n) for s in sides}
+    if gains is None and controller == "aitsm":
+        gains = BENCH_GAINS
+    res = replay(base, controllers=(controller,), gains={controller: gains} if gains else None,
+                 plant=plant, disturbance=loads, u_max=u_max, noise=nz, sides=list(sides))
+    cols: dict[str, np.ndarray] = {}
+    for s in sides:
+        tr = res.trace(controller, s)
+        if len(tr) != n:
+            raise RuntimeError(f"the logged {controller} diverged on the {s} side at "
+                               f"t = {tr.index[-1]:.3g} s; choose other gains")
+        cols[f"{s}.omega"] = tr["omega"].to_numpy() + nz[s]
+        cols[f"{s}.omega_ref"] = refs[s]
+        cols[f"{s}.u"] = tr["u"].to_numpy()
+    df = pd.DataFrame(cols, index=pd.Index(t, name="t"))
+    plants = res.plant
+    g = res.gains[controller]
+    report = ImportReport(
+        derived=(
+            f"simulated drive bench: logged controller {controller} with gains {g.to_dict()}",
+            *(f"{s}: true plant m = {plants[s].m:g}, n = {plants[s].n:g}" for s in sides),
+            f"load: {'given' if load is not None else 'bench_load (see trackan.simulate)'}",
+            f"speed noise σ = {noise:g} rad/s (seed {seed}); u limit {u_max:g} V",
+        ),
+    )
+    meta = RunMeta(source="simulate:drive_bench", format="simulated", dt=dt,
+                   import_report=report)
+    return FieldRun.from_frame(df, dt=dt, source="simulate:drive_bench", meta=meta)
+
+
+def make_samples(out_dir: Path) -> list[Path]:
+    """Write the bundled samples into ``out_dir`` (deterministic)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    run = drive_bench_run(60.0, 0.01, seed=0)
+    written.append(run.to_parquet(out_dir / "bench_mixed_aitsm.parquet"))
+    return written
+
+
+def _main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m trackan.simulate",
+                                 description="Regenerate trackan's bundled samples.")
+    ap.add_argument("out_dir", nargs="?", default="data_samples", type=Path)
+    args = ap.parse_args(argv)
+    for p in make_samples(args.out_dir):
+        print(p)  # noqa: T201
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _main()

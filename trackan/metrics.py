@@ -12,8 +12,9 @@ Definitions, over the samples in the window (``n`` samples, span ``T = n·dt``):
   from the previous nonzero Δu in the window) divided by T;
 * ``hf_share`` [–]: the energy of u passed through a 2nd-order Butterworth high-pass at
   ``cutoff_hz`` (default 10 Hz; run causally from the first sample, started at steady state),
-  divided by the energy of u about its window mean. A sine well above the cutoff gives ≈ 1, a
-  slow signal ≈ 0;
+  divided by the energy of u about its window mean, capped at 1. A sine well above the cutoff
+  gives ≈ 1, a slow signal ≈ 0, a u constant to round-off (energy about the mean below
+  ``HF_FLOOR``·Σu²) exactly 0;
 * ``saturated_share`` [–]: share of samples with ``|u| >= u_max``.
 
 Verdicts (`VerdictThresholds`): ``diverged`` when the replay blew up (|ω| beyond its bound or a
@@ -33,6 +34,7 @@ import pandas as pd
 from scipy import signal
 
 __all__ = [
+    "HF_FLOOR",
     "METRIC_COLUMNS",
     "Metrics",
     "VerdictThresholds",
@@ -47,6 +49,9 @@ __all__ = [
     "verdict",
     "window_slice",
 ]
+
+#: Relative energy below which u counts as constant for `hf_share`.
+HF_FLOOR = 1e-18
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate", "verdict",
@@ -130,7 +135,9 @@ def hf_share(u_full: np.ndarray, dt: float, cutoff_hz: float = 10.0,
     uw, yw = u_full[sl], y[sl]
     dev = uw - uw.mean() if uw.size else uw
     den = float(np.sum(dev * dev))
-    return float(np.sum(yw * yw) / den) if den > 0.0 else 0.0
+    if den <= HF_FLOOR * float(np.sum(uw * uw)) or den == 0.0:
+        return 0.0  # u constant to round-off: nothing above the cutoff
+    return min(1.0, float(np.sum(yw * yw) / den))
 
 
 def window_slice(t: np.ndarray, window: tuple[float, float] | None) -> slice:

@@ -24,7 +24,14 @@ from trackan.control.aitsm import AITSMGains
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun, ImportReport, RunMeta
 
-__all__ = ["BENCH_GAINS", "BENCH_PLANT", "drive_bench_run", "reference_profile"]
+__all__ = [
+    "BENCH_GAINS",
+    "BENCH_PLANT",
+    "bench_load",
+    "bench_noise",
+    "drive_bench_run",
+    "reference_profile",
+]
 
 #: Corrected-AITSM gains that track well at 100 Hz on the nominal plant (Table 1 otherwise).
 BENCH_GAINS = AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)
@@ -82,6 +89,13 @@ def bench_load(t: np.ndarray, side: str = "left") -> np.ndarray:
     return 0.25 + 0.2 * np.sin(1.3 * t + 1.0)
 
 
+def bench_noise(n: int, noise: float, seed: int, sides: Sequence[str] = SIDES
+                ) -> dict[str, np.ndarray]:
+    """The speed-sensor noise [rad/s] `drive_bench_run` adds (and its controller saw)."""
+    rng = np.random.default_rng(seed)
+    return {s: noise * rng.standard_normal(n) for s in sides}
+
+
 def drive_bench_run(
     duration: float = 60.0,
     dt: float = 0.01,
@@ -115,8 +129,7 @@ def drive_bench_run(
     base = FieldRun.from_frame(frame, dt=dt, source="simulate")
     plant = plant if plant is not None else BENCH_PLANT
     loads = dict(load) if load is not None else {s: bench_load(t, s) for s in sides}
-    rng = np.random.default_rng(seed)
-    nz = {s: noise * rng.standard_normal(n) for s in sides}
+    nz = bench_noise(n, noise, seed, sides)
     if gains is None and controller == "aitsm":
         gains = BENCH_GAINS
     res = replay(base, controllers=(controller,), gains={controller: gains} if gains else None,

@@ -2,13 +2,19 @@
 
 Reconstruction inverts the drive model of CONTROLLERS.md §1 on the logged signals::
 
-    d = u − m·dω/dt − n·ω
+    d = S[u] − m·S'[ω] − n·S[ω]
 
-with ω and dω/dt from a Savitzky–Golay filter (`scipy.signal.savgol_filter`, polynomial order
+where S and S' are one Savitzky–Golay filter and its derivative, applied alike to every term (the
+filter is linear, so this estimates the smoothed load; filtering u too matters: the raw command
+of a closed loop changes every period in ways the smoothed ω̇ cannot follow, and leaving it
+unfiltered puts that high-frequency content into d — on the bundled bench sample it made the
+load error five times larger). The filter is `scipy.signal.savgol_filter` (polynomial order
 ``SG_ORDER`` = 2, window ``SG_WINDOW_S`` = 0.11 s, i.e. 11 samples at 100 Hz, rounded to an odd
 count of at least 5; ``mode="interp"`` fits the ends). The window trades noise for bandwidth: on
-white speed noise of σ rad/s the estimate carries about ``m·σ·sqrt(12/(N(N²−1)))/dt`` of noise,
-0.41·σ V for the nominal plant at 100 Hz, and loads faster than about 1/(window) are smoothed.
+white speed noise of σ rad/s the estimate carries ``σ·sqrt((m·g_d)² + (n·g_s)²)`` of noise, with
+the derivative gain ``g_d = sqrt(12/(N(N²−1)))/dt`` and the smoothing gain
+``g_s = sqrt(3(3N²−7)/(4N(N²−4)))`` (the two terms are uncorrelated): 0.62·σ V for the nominal
+plant at 100 Hz. Loads faster than about 1/window are smoothed.
 """
 
 from __future__ import annotations
@@ -52,4 +58,5 @@ def reconstruct_load(
         )
     w = savgol_filter(omega, n, order, deriv=0, mode="interp")
     dw = savgol_filter(omega, n, order, deriv=1, delta=dt, mode="interp")
-    return np.asarray(u - plant.m * dw - plant.n * w, dtype=np.float64)
+    us = savgol_filter(u, n, order, deriv=0, mode="interp")
+    return np.asarray(us - plant.m * dw - plant.n * w, dtype=np.float64)

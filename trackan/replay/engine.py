@@ -29,7 +29,7 @@ from trackan.control.pid import PIDGains
 from trackan.control.smc import SMCGains
 from trackan.control.stability import predict_stability
 from trackan.errors import FieldRunError, ReplayError
-from trackan.metrics import METRIC_COLUMNS, VerdictThresholds, highpass_coeffs, window_slice
+from trackan.metrics import HF_FLOOR, METRIC_COLUMNS, VerdictThresholds, highpass_coeffs, window_slice
 from trackan.model.drive import M0, N0, DriveParams
 from trackan.replay import _kernels as K
 from trackan.replay._pow import pow_mode
@@ -312,7 +312,8 @@ def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
     nn = np.maximum(n, 1.0)
     span = nn * sd.dt
     den = acc[:, K.ACC_S2] - acc[:, K.ACC_S1] ** 2 / nn
-    hf = np.where(den > 0.0, acc[:, K.ACC_HF] / np.where(den > 0.0, den, 1.0), 0.0)
+    live = (den > HF_FLOOR * acc[:, K.ACC_SU2]) & (den > 0.0)
+    hf = np.minimum(1.0, np.where(live, acc[:, K.ACC_HF] / np.where(live, den, 1.0), 0.0))
     sat = acc[:, K.ACC_SAT] / nn
     rev = acc[:, K.ACC_REV] / span
     div = acc[:, K.ACC_DIV]
@@ -514,13 +515,13 @@ def replay_batch(
     if controller not in CONTROLLERS:
         raise ReplayError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
     cls = CONTROLLERS[controller]
+    if len(gains_table) == 0:
+        raise ReplayError("the gains table is empty")
     if isinstance(gains_table, pd.DataFrame):
         mat, glist = gains_to_array(cls, gains_table)
     else:
         glist = [_coerce_gains(controller, g) for g in gains_table]
         mat, glist = gains_to_array(cls, None, glist)
-    if not glist:
-        raise ReplayError("the gains table is empty")
     sd_all, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
     frames = []

@@ -1,0 +1,84 @@
+"""Metrics against closed forms, scipy's frequency response and the paper's Table 2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import signal
+
+import trackan as ta
+from trackan import metrics as M
+
+
+def test_rmse_maxe_iae_energy_closed_forms() -> None:
+    dt = 0.01
+    t = np.arange(10000) * dt
+    e = 0.3 * np.sin(2 * np.pi * t)  # whole periods
+    u = np.full_like(t, 2.0)
+    m = M.compute_metrics(t, e, u, dt=dt, u_max=24.0)
+    assert m.rmse == pytest.approx(0.3 / np.sqrt(2), rel=1e-9)
+    assert m.maxe == pytest.approx(0.3, rel=1e-6)
+    # Σ_{k<N}|sin(2πk/N)| = 2·cot(π/N) for even N (N = 100 samples a period, 100 periods)
+    assert m.iae == pytest.approx(0.3 * 2 / np.tan(np.pi / 100) * dt * 100, rel=1e-9)
+    assert m.energy == pytest.approx(4.0 * 100, rel=1e-9)
+    assert m.tv_rate == 0.0 and m.reversal_rate == 0.0 and m.hf_share == 0.0
+    assert m.verdict == "ok" and m.diverged_at is None
+
+
+def test_tv_and_reversals_of_a_square_wave() -> None:
+    dt = 0.01
+    u = np.tile([1.0, -1.0], 500)  # reverses every step
+    assert M.tv_rate(u, dt) == pytest.approx(2.0 * 999 / (1000 * dt))
+    assert M.reversal_rate(u, dt) == pytest.approx(998 / (1000 * dt))
+    ramp = np.linspace(0, 10, 1000)
+    assert M.reversal_rate(ramp, dt) == 0.0
+
+
+@pytest.mark.parametrize("f", [1.0, 5.0, 20.0, 40.0])
+def test_hf_share_of_a_sine_matches_the_filter_gain(f: float) -> None:
+    dt, fc = 0.01, 10.0
+    t = np.arange(200_000) * dt
+    u = 3.0 + np.sin(2 * np.pi * f * t)
+    b, a = signal.butter(2, fc, btype="highpass", fs=1 / dt)
+    _, h = signal.freqz(b, a, worN=[f], fs=1 / dt)
+    assert M.hf_share(u, dt, fc) == pytest.approx(abs(h[0]) ** 2, rel=2e-3, abs=1e-4)
+
+
+def test_window_and_fallback() -> None:
+    dt = 0.01
+    t = np.arange(1000) * dt
+    e = np.where(t < 1.0, 5.0, 0.01)
+    m = M.compute_metrics(t, e, np.zeros_like(t), dt=dt, u_max=24.0, window=(2.0, 9.0))
+    assert m.maxe == pytest.approx(0.01)
+    # a window with no samples that ran falls back to all of them
+    m2 = M.compute_metrics(t[:50], e[:50], np.zeros(50), dt=dt, u_max=24.0, window=(5.0, 9.0),
+                           diverged_at=0.5)
+    assert m2.maxe == 5.0 and m2.verdict == "diverged"
+
+
+def test_verdict_order() -> None:
+    kw = dict(dt=0.01)
+    assert M.verdict(diverged=True, saturated_share=1, hf_share=1, reversal_rate=99, **kw) == "diverged"
+    assert M.verdict(diverged=False, saturated_share=1, hf_share=0.9, reversal_rate=50, **kw) == "chattering"
+    assert M.verdict(diverged=False, saturated_share=0.9, hf_share=0.0, reversal_rate=1, **kw) == "saturated"
+    assert M.verdict(diverged=False, saturated_share=0, hf_share=0.01, reversal_rate=80, **kw) == "ok"
+
+
+def test_improvement_reproduces_table2() -> None:
+    # Table 2, L-shaped path: RMSE AITSM vs SMC and vs PID, MAXE vs PID (as printed)
+    assert ta.improvement(0.033, 0.023) == pytest.approx(0.303, abs=5e-4)
+    assert ta.improvement(0.027, 0.025) == pytest.approx(0.074, abs=5e-4)
+    assert ta.improvement(0.094, 0.023) == pytest.approx(0.755, abs=5e-4)
+    assert ta.improvement(0.413, 0.058) == pytest.approx(0.859, abs=1e-3)
+    assert ta.improvement(0.392, 0.047) == pytest.approx(0.880, abs=1e-3)
+    assert ta.improvement(0.0, 0.0) == 0.0
+    base = pd.DataFrame({"rmse": [0.1, 0.2]})
+    prop = pd.DataFrame({"rmse": [0.05, 0.2]})
+    out = ta.improvement(base, prop)
+    assert list(out["rmse"]) == [0.5, 0.0]
+
+
+def test_highpass_cutoff_must_be_below_nyquist() -> None:
+    with pytest.raises(ValueError, match="cutoff"):
+        M.highpass_coeffs(0.01, 60.0)

@@ -20,7 +20,8 @@ def test_nominal_is_the_paper() -> None:
                                            (0.2, 3.0, 0.05)])
 def test_zoh_matches_scipy_cont2discrete(m: float, n: float, dt: float) -> None:
     # dω/dt = −(n/m)·ω + (1/m)·(u − d)
-    ad, bd, *_ = signal.cont2discrete((np.array([[-n / m]]), np.array([[1 / m]]), np.eye(1), np.zeros((1, 1))), dt,
+    sys = (np.array([[-n / m]]), np.array([[1 / m]]), np.eye(1), np.zeros((1, 1)))
+    ad, bd, *_ = signal.cont2discrete(sys, dt,
                                       method="zoh")
     a, b = ta.DriveParams(m, n).zoh(dt)
     assert a == pytest.approx(float(ad[0, 0]), rel=1e-12)

@@ -41,7 +41,7 @@ def test_invalid_gains(cls: type, kw: dict[str, object], match: str) -> None:
 def test_from_mapping_reports_keys_and_types() -> None:
     g = gains_from_mapping(ta.AITSMGains, {"k1": 1, "variant": "paper"})
     assert g.k1 == 1.0 and g.variant == "paper"
-    with pytest.raises(ta.ConfigError, match="unknown key.*kk1"):
+    with pytest.raises(ta.ConfigError, match=r"unknown key.*kk1"):
         gains_from_mapping(ta.AITSMGains, {"kk1": 1.0})
     with pytest.raises(ta.ConfigError, match="k1 must be a number"):
         gains_from_mapping(ta.AITSMGains, {"k1": "big"})

@@ -8,7 +8,7 @@ import pytest
 from scipy import signal
 
 import trackan as ta
-from trackan import metrics as M
+from trackan import metrics as tm
 
 
 def test_rmse_maxe_iae_energy_closed_forms() -> None:
@@ -16,7 +16,7 @@ def test_rmse_maxe_iae_energy_closed_forms() -> None:
     t = np.arange(10000) * dt
     e = 0.3 * np.sin(2 * np.pi * t)  # whole periods
     u = np.full_like(t, 2.0)
-    m = M.compute_metrics(t, e, u, dt=dt, u_max=24.0)
+    m = tm.compute_metrics(t, e, u, dt=dt, u_max=24.0)
     assert m.rmse == pytest.approx(0.3 / np.sqrt(2), rel=1e-9)
     assert m.maxe == pytest.approx(0.3, rel=1e-6)
     # Σ_{k<N}|sin(2πk/N)| = 2·cot(π/N) for even N (N = 100 samples a period, 100 periods)
@@ -29,10 +29,10 @@ def test_rmse_maxe_iae_energy_closed_forms() -> None:
 def test_tv_and_reversals_of_a_square_wave() -> None:
     dt = 0.01
     u = np.tile([1.0, -1.0], 500)  # reverses every step
-    assert M.tv_rate(u, dt) == pytest.approx(2.0 * 999 / (1000 * dt))
-    assert M.reversal_rate(u, dt) == pytest.approx(998 / (1000 * dt))
+    assert tm.tv_rate(u, dt) == pytest.approx(2.0 * 999 / (1000 * dt))
+    assert tm.reversal_rate(u, dt) == pytest.approx(998 / (1000 * dt))
     ramp = np.linspace(0, 10, 1000)
-    assert M.reversal_rate(ramp, dt) == 0.0
+    assert tm.reversal_rate(ramp, dt) == 0.0
 
 
 @pytest.mark.parametrize("f", [1.0, 5.0, 20.0, 40.0])
@@ -42,27 +42,30 @@ def test_hf_share_of_a_sine_matches_the_filter_gain(f: float) -> None:
     u = 3.0 + np.sin(2 * np.pi * f * t)
     b, a = signal.butter(2, fc, btype="highpass", fs=1 / dt)
     _, h = signal.freqz(b, a, worN=[f], fs=1 / dt)
-    assert M.hf_share(u, dt, fc) == pytest.approx(abs(h[0]) ** 2, rel=2e-3, abs=1e-4)
+    assert tm.hf_share(u, dt, fc) == pytest.approx(abs(h[0]) ** 2, rel=2e-3, abs=1e-4)
 
 
 def test_window_and_fallback() -> None:
     dt = 0.01
     t = np.arange(1000) * dt
     e = np.where(t < 1.0, 5.0, 0.01)
-    m = M.compute_metrics(t, e, np.zeros_like(t), dt=dt, u_max=24.0, window=(2.0, 9.0))
+    m = tm.compute_metrics(t, e, np.zeros_like(t), dt=dt, u_max=24.0, window=(2.0, 9.0))
     assert m.maxe == pytest.approx(0.01)
     # a window with no samples that ran falls back to all of them
-    m2 = M.compute_metrics(t[:50], e[:50], np.zeros(50), dt=dt, u_max=24.0, window=(5.0, 9.0),
+    m2 = tm.compute_metrics(t[:50], e[:50], np.zeros(50), dt=dt, u_max=24.0, window=(5.0, 9.0),
                            diverged_at=0.5)
     assert m2.maxe == 5.0 and m2.verdict == "diverged"
 
 
 def test_verdict_order() -> None:
-    kw = dict(dt=0.01)
-    assert M.verdict(diverged=True, saturated_share=1, hf_share=1, reversal_rate=99, **kw) == "diverged"
-    assert M.verdict(diverged=False, saturated_share=1, hf_share=0.9, reversal_rate=50, **kw) == "chattering"
-    assert M.verdict(diverged=False, saturated_share=0.9, hf_share=0.0, reversal_rate=1, **kw) == "saturated"
-    assert M.verdict(diverged=False, saturated_share=0, hf_share=0.01, reversal_rate=80, **kw) == "ok"
+    def v(div: bool, sat: float, hf: float, rev: float) -> str:
+        return tm.verdict(diverged=div, saturated_share=sat, hf_share=hf, reversal_rate=rev,
+                          dt=0.01)
+
+    assert v(True, 1, 1, 99) == "diverged"
+    assert v(False, 1, 0.9, 50) == "chattering"
+    assert v(False, 0.9, 0.0, 1) == "saturated"
+    assert v(False, 0, 0.01, 80) == "ok"
 
 
 def test_improvement_reproduces_table2() -> None:
@@ -81,4 +84,4 @@ def test_improvement_reproduces_table2() -> None:
 
 def test_highpass_cutoff_must_be_below_nyquist() -> None:
     with pytest.raises(ValueError, match="cutoff"):
-        M.highpass_coeffs(0.01, 60.0)
+        tm.highpass_coeffs(0.01, 60.0)

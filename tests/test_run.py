@@ -51,7 +51,8 @@ def test_validate_names_column_and_time_of_nan() -> None:
     df = _frame()
     df.iloc[17, df.columns.get_loc("right.u")] = np.nan
     run = ta.FieldRun.from_frame(df, source="x.parquet")
-    with pytest.raises(ta.FieldRunError, match=r"x\.parquet: column 'right\.u' is not finite .* t = 0\.17 s"):
+    msg = r"x\.parquet: column 'right\.u' is not finite .* t = 0\.17 s"
+    with pytest.raises(ta.FieldRunError, match=msg):
         run.validate(drive=True)
     run.validate(["left.omega"])  # the other columns are fine
 
@@ -61,12 +62,12 @@ def test_validate_non_monotonic_and_non_uniform_time() -> None:
     t = df.index.to_numpy().copy()
     t[10], t[11] = t[11], t[10]
     run = ta.FieldRun.from_frame(df.set_axis(pd.Index(t, name="t")), dt=0.01)
-    with pytest.raises(ta.FieldRunError, match="not strictly increasing at t = 0.1 s"):
+    with pytest.raises(ta.FieldRunError, match=r"not strictly increasing at t = 0\.1 s"):
         run.validate()
     t = df.index.to_numpy().copy()
     t[30:] += 0.5  # a gap
     run = ta.FieldRun.from_frame(df.set_axis(pd.Index(t, name="t")), dt=0.01)
-    with pytest.raises(ta.FieldRunError, match="not uniform at t = 0.8 s"):
+    with pytest.raises(ta.FieldRunError, match=r"not uniform at t = 0\.8 s"):
         run.validate()
     # jitter within the stated tolerance passes
     t = df.index.to_numpy() + 0.5 * TIME_RTOL * 0.01 * np.sin(np.arange(50))
@@ -128,7 +129,7 @@ def test_truncated_parquet_is_a_log_read_error(tmp_path: Path) -> None:
     raw = p.read_bytes()
     cut = tmp_path / "cut.parquet"
     cut.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(ta.LogReadError, match="cut.parquet"):
+    with pytest.raises(ta.LogReadError, match=r"cut\.parquet"):
         ta.FieldRun.read_parquet(cut)
     with pytest.raises(ta.LogReadError, match="no such file"):
         ta.FieldRun.read_parquet(tmp_path / "missing.parquet")
@@ -145,7 +146,7 @@ def test_window_and_side_access() -> None:
     run = ta.FieldRun.from_frame(_frame())
     w = run.window(0.1, 0.2)
     assert w.t[0] == pytest.approx(0.1) and w.t[-1] == pytest.approx(0.2)
-    with pytest.raises(ta.FieldRunError, match="'left.current' is missing"):
+    with pytest.raises(ta.FieldRunError, match=r"'left\.current' is missing"):
         run.side("left", "current")
 
 

@@ -34,13 +34,14 @@ import pandas as pd
 from scipy import signal
 
 __all__ = [
+    "DEFAULT_THRESHOLDS",
     "HF_FLOOR",
     "METRIC_COLUMNS",
     "Metrics",
     "VerdictThresholds",
     "compute_metrics",
-    "highpass_coeffs",
     "hf_share",
+    "highpass_coeffs",
     "improvement",
     "maxe",
     "reversal_rate",
@@ -66,6 +67,10 @@ class VerdictThresholds:
     saturated_share: float = 0.5
     hf_share: float = 0.1
     reversal_share: float = 0.1  # reversal_rate / fs
+
+
+#: The thresholds the docs state.
+DEFAULT_THRESHOLDS = VerdictThresholds()
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +117,9 @@ def reversal_rate(u: np.ndarray, dt: float) -> float:
     return float(np.count_nonzero(sg[1:] != sg[:-1]) / (u.size * dt))
 
 
-def highpass_coeffs(dt: float, cutoff_hz: float = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def highpass_coeffs(
+    dt: float, cutoff_hz: float = 10.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(b, a, zi_unit) of the 2nd-order Butterworth high-pass used by `hf_share`."""
     fs = 1.0 / dt
     if not 0.0 < cutoff_hz < fs / 2.0:
@@ -152,7 +159,7 @@ def window_slice(t: np.ndarray, window: tuple[float, float] | None) -> slice:
 
 def verdict(
     *, diverged: bool, saturated_share: float, hf_share: float, reversal_rate: float, dt: float,
-    thresholds: VerdictThresholds = VerdictThresholds(),
+    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
 ) -> str:
     """``diverged`` > ``chattering`` > ``saturated`` > ``ok`` (see module docstring)."""
     if diverged:
@@ -174,7 +181,7 @@ def compute_metrics(
     window: tuple[float, float] | None = None,
     diverged_at: float | None = None,
     cutoff_hz: float = 10.0,
-    thresholds: VerdictThresholds = VerdictThresholds(),
+    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
 ) -> Metrics:
     """All metrics of one side's trace (``t, e, u`` as long as the replay ran).
 

@@ -78,15 +78,15 @@ def reference_profile(t: np.ndarray, side: str = "left") -> np.ndarray:
             out[m] = p[0] + p[1] * np.sin(2 * np.pi * p[2] * x)
     if side == "right":
         out = np.clip(0.85 * out + 0.3 * np.sin(2 * np.pi * t / 40.0), 0.0, 6.0)
-    return out
+    return np.asarray(out)
 
 
 def bench_load(t: np.ndarray, side: str = "left") -> np.ndarray:
     """The bench load d [V]: 0.3 + 0.2·sin(t) on the left, 0.25 + 0.2·sin(1.3·t + 1) right."""
     t = np.asarray(t, dtype=np.float64)
     if side == "left":
-        return 0.3 + 0.2 * np.sin(t)
-    return 0.25 + 0.2 * np.sin(1.3 * t + 1.0)
+        return np.asarray(0.3 + 0.2 * np.sin(t))
+    return np.asarray(0.25 + 0.2 * np.sin(1.3 * t + 1.0))
 
 
 def bench_noise(n: int, noise: float, seed: int, sides: Sequence[str] = SIDES
@@ -122,7 +122,7 @@ def drive_bench_run(
     """
     from trackan.replay.engine import replay
 
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     t = np.arange(n) * dt
     refs = {s: reference_profile(t, s) for s in sides}
     frame = pd.DataFrame({f"{s}.omega_ref": refs[s] for s in sides}, index=pd.Index(t, name="t"))
@@ -174,7 +174,7 @@ def _main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("out_dir", nargs="?", default="data_samples", type=Path)
     args = ap.parse_args(argv)
     for p in make_samples(args.out_dir):
-        print(p)  # noqa: T201
+        print(p)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -33,7 +33,8 @@ aitsm_gains = st.builds(
     eta0=st.floats(0.0, 300.0), eta1=st.floats(0.0, 60.0), eta2=st.floats(0.0, 300.0),
     mu1=_mu((2.5, 1.5, 2.0, 1.0, 3.0), 1.05, 3.0), mu2=_mu((0.5, 0.25, 0.75), 0.1, 0.95),
     mu3=_mu((0.25, 0.5), 0.1, 0.95), xi1=st.floats(0.0, 80.0), xi2=st.floats(0.0, 10.0),
-    eps1=st.floats(0.0, 3.0), eps2=st.floats(0.0, 0.01), variant=st.sampled_from(["corrected", "paper"]),
+    eps1=st.floats(0.0, 3.0), eps2=st.floats(0.0, 0.01),
+    variant=st.sampled_from(["corrected", "paper"]),
 )
 smc_gains = st.builds(ta.SMCGains, k=st.floats(0.0, 8.0), eta=st.floats(0.0, 2.0),
                       variant=st.sampled_from(["paper", "model"]),
@@ -53,7 +54,8 @@ def scenarios(draw: Any) -> dict[str, Any]:
         2 * np.pi * draw(st.floats(0.1, 3)) * t + draw(st.floats(0, 6)))
     k_step = draw(st.integers(0, n - 1))
     ref[k_step:] += draw(st.floats(-2, 2))
-    load = draw(st.floats(-0.5, 1.0)) + draw(st.floats(0, 0.5)) * np.sin(draw(st.floats(0.2, 5)) * t)
+    load = draw(st.floats(-0.5, 1.0)) + draw(st.floats(0, 0.5)) * np.sin(
+        draw(st.floats(0.2, 5)) * t)
     sigma = draw(st.sampled_from([0.0, 0.005, 0.02]))
     noise = sigma * np.random.default_rng(draw(st.integers(0, 99))).standard_normal(n)
     plant = ta.DriveParams(draw(st.floats(0.02, 0.2)), draw(st.floats(0.0, 3.0)))

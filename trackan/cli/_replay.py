@@ -51,20 +51,22 @@ def replay_cmd(
     run = load_run(run_path)
     res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
                  window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz)
-    records = []
-    for (c, s), row in res.metrics.iterrows():
-        rec = {"controller": c, "side": s}
-        rec.update(row.to_dict())
-        records.append(rec)
+    records = _records(res.metrics)
     if as_json:
-        stab = [
-            {"controller": c, "side": s, **row.to_dict()}
-            for (c, s), row in res.stability.iterrows()
-        ]
+        stab = _records(res.stability)
         print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
                     "run": str(run_path), "rate_hz": res.rate_hz})
         return
     _print_table(run_path, res, records)
+
+
+def _records(df: Any) -> list[dict[str, Any]]:
+    """(controller, side)-indexed frame → records with ``controller`` and ``side`` first."""
+    out = []
+    for key, row in df.iterrows():
+        c, s = key
+        out.append({"controller": c, "side": s, **{str(k): v for k, v in row.items()}})
+    return out
 
 
 def _fmt(v: float) -> str:

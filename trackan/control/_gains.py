@@ -49,9 +49,8 @@ def gains_from_mapping(cls: type[G], values: Mapping[str, Any], where: str = "ga
                 raise ConfigError(f"{where}: {k} must be a string, got {v!r}")
             kwargs[k] = v
         elif want in ("bool", bool):
-            if isinstance(v, bool | np.bool_):
-                kwargs[k] = bool(v)
-            elif isinstance(v, int | float | np.integer | np.floating) and float(v) in (0.0, 1.0):
+            numeric = isinstance(v, int | float | np.integer | np.floating)
+            if isinstance(v, bool | np.bool_) or (numeric and float(v) in (0.0, 1.0)):
                 kwargs[k] = bool(v)
             else:
                 raise ConfigError(f"{where}: {k} must be true or false, got {v!r}")

@@ -37,7 +37,9 @@ class SMCGains:
     def __post_init__(self) -> None:
         check_finite(self, ("k", "eta", "boundary"))
         if self.variant not in self.VARIANTS:
-            raise ValueError(f"SMCGains.variant must be one of {self.VARIANTS}, got {self.variant!r}")
+            raise ValueError(
+                f"SMCGains.variant must be one of {self.VARIANTS}, got {self.variant!r}"
+            )
         if self.boundary < 0:
             raise ValueError(f"SMCGains.boundary must be >= 0, got {self.boundary!r}")
 

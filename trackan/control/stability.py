@@ -95,7 +95,7 @@ def _terminal_interval(g: AITSMGains, dt: float, lam: float) -> tuple[float, flo
     """(band, escape) of the terminal dynamics at λ̂ = lam; (nan, nan) if no contraction."""
 
     def f(x: float) -> float:  # < 0 where a step contracts
-        return dt * lam * (g.k1 * x ** (g.mu1 - 1) + g.k2 * x ** (g.mu2 - 1)) - 2.0
+        return float(dt * lam * (g.k1 * x ** (g.mu1 - 1) + g.k2 * x ** (g.mu2 - 1)) - 2.0)
 
     xs = _GRID
     vals = dt * lam * (g.k1 * xs ** (g.mu1 - 1) + g.k2 * xs ** (g.mu2 - 1)) - 2.0

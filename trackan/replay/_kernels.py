@@ -12,7 +12,10 @@ distinct arrays. So all per-set state, gains and accumulators of a block live in
 ``st`` of fixed width `BLOCK` (one base pointer, constant strides: no runtime alias checks);
 conditions are selects (``x if c else y`` on booleans combined with ``&``/``|``, never
 ``and``/``or``, which become branches); divergence is a float mask — a set that diverged keeps
-stepping on a reset, harmless state and stops accumulating. exp/log remain scalar libm calls.
+stepping on a reset, harmless state and stops accumulating. ``error_model="numpy"`` drops the
+ZeroDivisionError branch numba puts on every float division (none here can divide by zero:
+dt > 0, λ̂(0) >= λ_min > 0, the boundary layer divides only when φ > 0). The general fractional
+power is computed in its own tight scalar pass (libm exp/log calls cannot be vectorised).
 
 The step is the one of `_reference.py` (see its docstring), which the tests compare against on
 random gains, references and loads.
@@ -42,7 +45,7 @@ H_ALIVE, H_Z1, H_Z2, H_UPREV, H_LASTSG, H_C = range(13, 19)
 _R0 = 19  # first controller-specific row
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _mode(mu):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     if mu == 1.0:
         return 1
@@ -63,7 +66,7 @@ def _mode(mu):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     return 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _pw(x, mu, mode):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """x**mu for x >= 0 by mode (same formulas as `_pow.pow_ref`); mode is block-invariant."""
     if mode == 1:
@@ -86,7 +89,7 @@ def _pw(x, mu, mode):  # type: ignore[no-untyped-def]  # pragma: no cover - comp
     return r if x > 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _pw_cheap(x, mode, pre):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """The cheap forms of `_pw` (no libm call, so the loop vectorises); mode 0 returns ``pre``,
     the general power computed in a separate pass."""
@@ -109,26 +112,26 @@ def _pw_cheap(x, mode, pre):  # type: ignore[no-untyped-def]  # pragma: no cover
     return pre
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _sign(x):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     return (1.0 if x > 0.0 else 0.0) - (1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _clip(x, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     y = lo if x < lo else x
     return hi if y > hi else y
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _init_common(st):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     for j in range(BLOCK):
         st[H_ALIVE, j] = 1.0
         st[ACC_DIV, j] = -1.0
 
 
-@njit(cache=True, inline="always")
-def _acc_step(st, j, k, inwin, first, valid, e, u, u_max, hb, ha, hzi):  # type: ignore[no-untyped-def]  # noqa: E501  # pragma: no cover
+@njit(cache=True, inline="always", error_model="numpy")
+def _acc_step(st, j, k, inwin, first, valid, e, u, u_max, hb, ha, hzi):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Accumulate sample k of set j; ``valid``: the set is alive and its command finite."""
     z1 = hzi[0] * u if k == 0 else st[H_Z1, j]
     z2 = hzi[1] * u if k == 0 else st[H_Z2, j]
@@ -160,7 +163,7 @@ def _acc_step(st, j, k, inwin, first, valid, e, u, u_max, hb, ha, hzi):  # type:
     st[H_UPREV, j] = u
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _mark(st, j, ok_u, ok_state, k):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Record the first divergence of set j: at k if its command was not finite, at k+1 if its
     state went bad after step k. Returns whether the set is still alive after step k."""
@@ -174,7 +177,7 @@ def _mark(st, j, ok_u, ok_state, k):  # type: ignore[no-untyped-def]  # pragma: 
     return still
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _store_out(st, out, lo):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     for j in range(BLOCK):
         for q in range(N_ACC):
@@ -184,12 +187,13 @@ def _store_out(st, out, lo):  # type: ignore[no-untyped-def]  # pragma: no cover
 # AITSM rows: gains (G columns 0..17), states, per-step temporaries
 _A_G = _R0
 _A_W, _A_EI, _A_LAM, _A_D0, _A_D1 = range(_R0 + 18, _R0 + 23)
-_T_AE, _T_AS, _T_P1, _T_P2, _T_P3, _T_W, _T_U, _T_S, _T_LAM, _T_D0, _T_D1 = range(_R0 + 23, _R0 + 34)
+(_T_AE, _T_AS, _T_P1, _T_P2, _T_P3, _T_W, _T_U, _T_S, _T_LAM, _T_D0,
+ _T_D1) = range(_R0 + 23, _R0 + 34)
 _A_ROWS = _R0 + 34
 
 
-@njit(cache=True, parallel=True)
-def aitsm_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]  # noqa: E501
+@njit(cache=True, parallel=True, error_model="numpy")
+def aitsm_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]
                  hb, ha, hzi, record, tr, out):  # pragma: no cover - compiled
     """AITSM over the gain sets in the rows of G (columns as AITSMGains.NUMERIC).
 
@@ -332,8 +336,8 @@ _S_K, _S_ETA, _S_VAR, _S_PHI, _S_W, _S_TW, _S_TU = range(_R0, _R0 + 7)
 _S_ROWS = _R0 + 7
 
 
-@njit(cache=True, parallel=True)
-def smc_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]  # noqa: E501
+@njit(cache=True, parallel=True, error_model="numpy")
+def smc_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]
                hb, ha, hzi, ff_m0, ff_n0, record, tr, out):  # pragma: no cover - compiled
     """SMC over the gain sets in the rows of G (k, eta, variant, boundary).
 
@@ -394,8 +398,8 @@ _P_KP, _P_KI, _P_KD, _P_AW, _P_TAU, _P_W, _P_I, _P_EP, _P_DF, _P_AL, _P_TW, _P_T
 _P_ROWS = _R0 + 12
 
 
-@njit(cache=True, parallel=True)
-def pid_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]  # noqa: E501
+@njit(cache=True, parallel=True, error_model="numpy")
+def pid_kernel(G, ref, dref, dist, noise, a, b, dt, u_max, omega0, omega_bound, k0, k1,  # type: ignore[no-untyped-def]
                hb, ha, hzi, record, tr, out):  # pragma: no cover - compiled
     """PID over the gain sets in the rows of G (kp, ki, kd, anti_windup, d_filter_tau).
 

@@ -29,9 +29,16 @@ from trackan.control.pid import PIDGains
 from trackan.control.smc import SMCGains
 from trackan.control.stability import predict_stability
 from trackan.errors import FieldRunError, ReplayError
-from trackan.metrics import HF_FLOOR, METRIC_COLUMNS, VerdictThresholds, highpass_coeffs, window_slice
+from trackan.metrics import (
+    DEFAULT_THRESHOLDS,
+    HF_FLOOR,
+    METRIC_COLUMNS,
+    VerdictThresholds,
+    highpass_coeffs,
+    window_slice,
+)
 from trackan.model.drive import M0, N0, DriveParams
-from trackan.replay import _kernels as K
+from trackan.replay import _kernels as kern
 from trackan.replay._pow import pow_mode
 from trackan.replay.disturbance import reconstruct_load
 from trackan.run import SIDES, FieldRun
@@ -200,7 +207,7 @@ def _prepare(
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ReplayError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
         dt = 1.0 / rate_hz
-        m = int(math.floor((t_log[-1] - t_log[0]) / dt + 1e-9)) + 1
+        m = math.floor((t_log[-1] - t_log[0]) / dt + 1e-9) + 1
         t = t_log[0] + dt * np.arange(m)
     if window is not None:
         t0, t1 = window
@@ -274,7 +281,7 @@ def _arrange(mat: np.ndarray, gains: Sequence[GainSet]) -> tuple[np.ndarray, np.
     idx: list[int] = []
     for _, grp in itertools.groupby(order, key=keys.__getitem__):
         members = list(grp)
-        pad = (-len(members)) % K.BLOCK
+        pad = (-len(members)) % kern.BLOCK
         rows += members + [members[-1]] * pad
         idx += members + [-1] * pad
     return np.ascontiguousarray(mat[rows]), np.asarray(idx, dtype=np.int64)
@@ -291,16 +298,16 @@ def _run_kernel(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: 
     ntr = len(TRACE_COLUMNS[controller])
     # the recorded set must sit in row 0: with a single set it does (padding copies it)
     tr = np.full((1, ntr, n), np.nan) if record else np.zeros((0, 1, 1))
-    out = np.zeros((G.shape[0], K.N_ACC))
+    out = np.zeros((G.shape[0], kern.N_ACC))
     args = (G, sd.ref, sd.dref, sd.dist, sd.noise, a, b, sd.dt, u_max, sd.omega0, omega_bound,
             k0, k1, hb, ha, hzi)
     if controller == "aitsm":
-        K.aitsm_kernel(*args, record, tr, out)
+        kern.aitsm_kernel(*args, record, tr, out)
     elif controller == "smc":
-        K.smc_kernel(*args, M0, N0, record, tr, out)
+        kern.smc_kernel(*args, M0, N0, record, tr, out)
     else:
-        K.pid_kernel(*args, record, tr, out)
-    res = np.empty((len(gains), K.N_ACC))
+        kern.pid_kernel(*args, record, tr, out)
+    res = np.empty((len(gains), kern.N_ACC))
     keep = idx >= 0
     res[idx[keep]] = out[keep]
     return res, (tr[0] if record else None)
@@ -308,15 +315,15 @@ def _run_kernel(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: 
 
 def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
               ) -> dict[str, np.ndarray]:
-    n = acc[:, K.ACC_N]
+    n = acc[:, kern.ACC_N]
     nn = np.maximum(n, 1.0)
     span = nn * sd.dt
-    den = acc[:, K.ACC_S2] - acc[:, K.ACC_S1] ** 2 / nn
-    live = (den > HF_FLOOR * acc[:, K.ACC_SU2]) & (den > 0.0)
-    hf = np.minimum(1.0, np.where(live, acc[:, K.ACC_HF] / np.where(live, den, 1.0), 0.0))
-    sat = acc[:, K.ACC_SAT] / nn
-    rev = acc[:, K.ACC_REV] / span
-    div = acc[:, K.ACC_DIV]
+    den = acc[:, kern.ACC_S2] - acc[:, kern.ACC_S1] ** 2 / nn
+    live = (den > HF_FLOOR * acc[:, kern.ACC_SU2]) & (den > 0.0)
+    hf = np.minimum(1.0, np.where(live, acc[:, kern.ACC_HF] / np.where(live, den, 1.0), 0.0))
+    sat = acc[:, kern.ACC_SAT] / nn
+    rev = acc[:, kern.ACC_REV] / span
+    div = acc[:, kern.ACC_DIV]
     diverged = div >= 0
     div_t = np.where(diverged, sd.t[0] + np.maximum(div, 0) * sd.dt, np.nan)
     verdict = np.where(
@@ -325,17 +332,17 @@ def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
                  np.where(sat > th.saturated_share, "saturated", "ok")),
     )
     return {
-        "rmse": np.sqrt(acc[:, K.ACC_SE2] / nn),
-        "maxe": acc[:, K.ACC_MAXE],
-        "iae": acc[:, K.ACC_SAE] * sd.dt,
-        "energy": acc[:, K.ACC_SU2] * sd.dt,
-        "tv_rate": acc[:, K.ACC_TV] / span,
+        "rmse": np.sqrt(acc[:, kern.ACC_SE2] / nn),
+        "maxe": acc[:, kern.ACC_MAXE],
+        "iae": acc[:, kern.ACC_SAE] * sd.dt,
+        "energy": acc[:, kern.ACC_SU2] * sd.dt,
+        "tv_rate": acc[:, kern.ACC_TV] / span,
         "hf_share": hf,
         "reversal_rate": rev,
         "verdict": verdict.astype(object),
         "diverged_at": div_t,
         "saturated_share": sat,
-        "projection_share": acc[:, K.ACC_PROJ] / nn,
+        "projection_share": acc[:, kern.ACC_PROJ] / nn,
         "samples": n,
         "div_k": div,
     }
@@ -346,10 +353,10 @@ def _metrics_for(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd:
                  record: bool) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
     acc, tr = _run_kernel(controller, mat, gains, sd, u_max, omega_bound, cutoff_hz, record,
                           sd.k0, sd.k1)
-    empty = np.flatnonzero(acc[:, K.ACC_N] == 0)
+    empty = np.flatnonzero(acc[:, kern.ACC_N] == 0)
     if empty.size and (sd.k0 > 0 or sd.k1 < sd.ref.size):
         # diverged before the window: metrics over everything that ran instead
-        sub = [gains[i] for i in empty]
+        sub = [gains[int(i)] for i in empty]
         acc2, _ = _run_kernel(controller, mat[empty], sub, sd, u_max, omega_bound, cutoff_hz,
                               False, 0, sd.ref.size)
         acc[empty] = acc2
@@ -407,7 +414,7 @@ def replay(
     sides: str | Sequence[str] = "both",
     omega_bound: float = DEFAULT_OMEGA_BOUND,
     cutoff_hz: float = 10.0,
-    thresholds: VerdictThresholds = VerdictThresholds(),
+    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
 ) -> ReplayResult:
     """Replay controllers on the logged references of ``run`` (see the module docstring).
 
@@ -452,7 +459,7 @@ def replay(
             mat = np.array([g.as_row()], dtype=np.float64)
             m, tr = _metrics_for(c, mat, [g], sd, u_max, omega_bound, cutoff_hz, thresholds,
                                  True)
-            rec = {"controller": c, "side": side}
+            rec: dict[str, Any] = {"controller": c, "side": side}
             rec.update({k: m[k][0] for k in METRIC_COLUMNS})
             rec["diverged_at"] = None if math.isnan(m["diverged_at"][0]) else float(
                 m["diverged_at"][0])
@@ -460,7 +467,8 @@ def replay(
             if c == "aitsm" and m["projection_share"][0] > 0:
                 notes.append(f"aitsm {side}: λ̂/D̂ projection active in "
                              f"{100 * m['projection_share'][0]:.1f} % of the steps")
-            assert tr is not None
+            if tr is None:  # pragma: no cover - record=True always returns traces
+                raise RuntimeError("the kernel returned no trace")
             dk = int(m["div_k"][0])
             nrec = dk if dk >= 0 else sd.ref.size
             df = pd.DataFrame({"omega_ref": sd.ref[:nrec]}, index=pd.Index(sd.t[:nrec], name="t"))
@@ -502,7 +510,7 @@ def replay_batch(
     *,
     omega_bound: float = DEFAULT_OMEGA_BOUND,
     cutoff_hz: float = 10.0,
-    thresholds: VerdictThresholds = VerdictThresholds(),
+    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
 ) -> pd.DataFrame:
     """Metrics of many gain sets of one controller, no traces (for sweeps).
 

@@ -1,0 +1,169 @@
+"""Replay speed, side by side in one run: controller-steps per second and ratios.
+
+    python benchmarks/bench_replay.py [--sets 10000] [--seconds 600] [--repeat 3]
+
+For AITSM and PID, on the same 100 Hz reference and load:
+
+* plain Python: the oracle loop of `trackan/replay/_reference.py` (one gain set, lists, also
+  recording traces);
+* python-control: `control.input_output_response` on an equivalent discrete-time
+  `NonlinearIOSystem` (plant + controller states, dt = 0.01 s), on a short span, scaled;
+* trackan `replay` with one gain set (traces on);
+* trackan `replay_batch` with N gain sets × the full span on every core (metrics only).
+
+Medians of ``--repeat`` runs; the first call of each kernel (numba compile or cache load) is
+excluded. Needs the ``dev`` extras (python-control).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import trackan as ta
+from trackan.replay._reference import aitsm_ref, pid_ref
+from trackan.simulate import reference_profile
+
+
+def _timed(fn: Callable[[], Any], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _control_system(name: str, g: Any, plant: ta.DriveParams, dt: float, ref: np.ndarray,
+                    dref: np.ndarray) -> Any:
+    import control as ct
+
+    a, b = plant.zoh(dt)
+
+    if name == "aitsm":
+        # states: ω, e_I, λ̂, D̂0, D̂1; input: load d and the step index k (for ω_d, dω_d/dt)
+        def upd(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
+            k = round(float(u[1]))
+            w, ei, lam, d0, d1 = x
+            e = w - ref[k]
+            sg = np.sign(e)
+            eid = (g.k1 * abs(e) ** g.mu1 + g.k2 * abs(e) ** g.mu2) * sg
+            s = e + lam * ei
+            ss = np.sign(s)
+            dh = d0 + d1 * abs(w)
+            v = g.n0 * w + g.m0 * (dref[k] - lam * eid - dh * ss - g.xi1 * s
+                                   - g.xi2 * abs(s) ** g.mu3 * ss)
+            v = min(max(v, -24.0), 24.0)
+            z1 = abs(s) if abs(s) >= g.eps1 else 0.0
+            z2 = s if abs(s) >= g.eps2 else 0.0
+            return np.array([
+                a * w + b * (v - u[0]), ei + dt * eid,
+                min(max(lam - dt * g.eta2 * ei * z2, g.lambda_min), g.lambda_max),
+                min(max(d0 + dt * g.eta0 * z1, 0.0), g.d_max),
+                min(max(d1 + dt * g.eta1 * z1 * abs(w), 0.0), g.d_max),
+            ])
+
+        x0 = [ref[0], 0.0, g.lambda0, 0.0, 0.0]
+    else:
+        # states: ω, ∫e_p, e_p(previous)
+        def upd(t: float, x: np.ndarray, u: np.ndarray, params: dict[str, Any]) -> np.ndarray:
+            k = round(float(u[1]))
+            w, integ, ep_prev = x
+            ep = ref[k] - w
+            v = g.kp * ep + g.ki * integ + g.kd * (ep - ep_prev) / dt
+            clamp = g.anti_windup and ((v > 24 and ep > 0) or (v < -24 and ep < 0))
+            v = min(max(v, -24.0), 24.0)
+            return np.array([a * w + b * (v - u[0]), integ if clamp else integ + dt * ep, ep])
+
+        x0 = [ref[0], 0.0, 0.0]
+
+    sys = ct.NonlinearIOSystem(upd, lambda t, x, u, params: x[:1], inputs=2, outputs=1,
+                               states=len(x0), dt=dt, name=name)
+    return sys, x0
+
+
+def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]:
+    dt = 0.01
+    n = round(seconds / dt)
+    t = np.arange(n) * dt
+    ref = reference_profile(t)
+    dref = np.gradient(ref, dt)
+    load = 0.3 + 0.2 * np.sin(t)
+    zeros = np.zeros(n)
+    plant = ta.DriveParams.nominal()
+    a, b = plant.zoh(dt)
+    run = ta.FieldRun.from_frame(pd.DataFrame({"left.omega_ref": ref},
+                                              index=pd.Index(t, name="t")))
+    if name == "aitsm":
+        g: Any = ta.AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)
+        rng = np.random.default_rng(0)
+        table = pd.DataFrame({"k1": rng.uniform(0.1, 2.0, sets), "k2": rng.uniform(0.5, 4, sets),
+                              "lambda0": rng.uniform(1, 10, sets), "eta2": 10.0})
+        ref_loop = aitsm_ref
+    else:
+        g = ta.PIDGains(kd=0.0)
+        rng = np.random.default_rng(0)
+        table = pd.DataFrame({"kp": rng.uniform(1, 10, sets), "ki": rng.uniform(0, 3, sets),
+                              "kd": 0.0})
+        ref_loop = pid_ref
+
+    out: dict[str, float] = {}
+    # plain Python (the oracle) on a shorter span, scaled
+    n_py = min(n, 60_000)
+    args = (list(ref[:n_py]), list(dref[:n_py]), list(load[:n_py]), [0.0] * n_py, a, b, dt,
+            24.0, ref[0], 1e3)
+    out["plain Python loop (1 set)"] = n_py / _timed(lambda: ref_loop(g, *args), repeat)
+    # python-control on a short span
+    import control as ct
+
+    n_ct = 2_000
+    sys, x0 = _control_system(name, g, plant, dt, ref, dref)
+    U = np.vstack([load[:n_ct], np.arange(n_ct, dtype=float)])
+    T = t[:n_ct]
+    out["python-control input_output_response (1 set)"] = n_ct / _timed(
+        lambda: ct.input_output_response(sys, T, U, x0), max(1, repeat - 1))
+    # trackan, one set with traces
+    kw = dict(disturbance={"left": load}, noise={"left": zeros}, sides="left")
+    ta.replay(run.window(0, 1), controllers=[name], gains={name: g},
+              disturbance={"left": load[:101]}, sides="left")  # compile / load cache
+    out["trackan replay (1 set, traces)"] = n / _timed(
+        lambda: ta.replay(run, controllers=[name], gains={name: g}, **kw), repeat)
+    # trackan batch
+    ta.replay_batch(run.window(0, 1), name, table.head(64), side="left",
+                    disturbance={"left": load[:101]})
+    el = _timed(lambda: ta.replay_batch(run, name, table, side="left",
+                                        disturbance={"left": load}), repeat)
+    out[f"trackan replay_batch ({sets} sets)"] = sets * n / el
+    out["_batch_seconds"] = el
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sets", type=int, default=10_000)
+    ap.add_argument("--seconds", type=float, default=600.0, help="run length [s] at 100 Hz")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    import numba
+
+    print(f"numba {numba.__version__}, threads {numba.get_num_threads()}; "
+          f"{args.sets} sets × {round(args.seconds / 0.01)} steps; medians of {args.repeat}")
+    for name in ("aitsm", "pid"):
+        res = bench(name, args.sets, args.seconds, args.repeat)
+        base = res["plain Python loop (1 set)"]
+        print(f"\n{name.upper()}  (controller-steps/s, ratio to the plain-Python loop)")
+        for k, v in res.items():
+            if k.startswith("_"):
+                continue
+            print(f"  {k:<48} {v:12.3e}   ×{v / base:10.1f}")
+        print(f"  batch wall time: {res['_batch_seconds']:.2f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -4,8 +4,8 @@
 
 For AITSM and PID, on the same 100 Hz reference and load:
 
-* plain Python: the oracle loop of `trackan/replay/_reference.py` (one gain set, lists, also
-  recording traces);
+* plain Python: a lean loop of the same step over lists (one gain set, metrics only, the
+  power forms of `trackan.replay._pow`), written out here as a user would;
 * python-control: `control.input_output_response` on an equivalent discrete-time
   `NonlinearIOSystem` (plant + controller states, dt = 0.01 s), on a short span, scaled;
 * trackan `replay` with one gain set (traces on);
@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 import trackan as ta
-from trackan.replay._reference import aitsm_ref, pid_ref
+from trackan.replay._pow import pow_mode, pow_ref
 from trackan.simulate import reference_profile
 
 
@@ -38,6 +38,50 @@ def _timed(fn: Callable[[], Any], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def _plain_aitsm(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,
+                 b: float, dt: float, u_max: float) -> float:
+    m1, m2, m3 = pow_mode(g.mu1), pow_mode(g.mu2), pow_mode(g.mu3)
+    w = ref[0]
+    lam, ei, d0, d1 = g.lambda0, 0.0, 0.0, 0.0
+    se = 0.0
+    for k in range(len(ref)):
+        e = w - ref[k]
+        ae = abs(e)
+        sg = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
+        eid = (g.k1 * pow_ref(ae, g.mu1, m1) + g.k2 * pow_ref(ae, g.mu2, m2)) * sg
+        s = e + lam * ei
+        a_s = abs(s)
+        ss = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
+        u = g.n0 * w + g.m0 * (dref[k] - lam * eid - (d0 + d1 * abs(w)) * ss - g.xi1 * s
+                               - g.xi2 * pow_ref(a_s, g.mu3, m3) * ss)
+        u = -u_max if u < -u_max else (u_max if u > u_max else u)
+        if a_s >= g.eps1:
+            d0 = min(d0 + dt * g.eta0 * a_s, g.d_max)
+            d1 = min(d1 + dt * g.eta1 * a_s * abs(w), g.d_max)
+        if a_s >= g.eps2:
+            lam = min(max(lam - dt * g.eta2 * ei * s, g.lambda_min), g.lambda_max)
+        ei += dt * eid
+        w = a * w + b * (u - dist[k])
+        se += e * e
+    return se
+
+
+def _plain_pid(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,
+               b: float, dt: float, u_max: float) -> float:
+    w = ref[0]
+    integ, e_prev, se = 0.0, 0.0, 0.0
+    for k in range(len(ref)):
+        ep = ref[k] - w
+        u = g.kp * ep + g.ki * integ + g.kd * (ep - e_prev) / dt
+        if not ((u > u_max and ep > 0) or (u < -u_max and ep < 0)):
+            integ += dt * ep
+        u = -u_max if u < -u_max else (u_max if u > u_max else u)
+        e_prev = ep
+        w = a * w + b * (u - dist[k])
+        se += ep * ep
+    return se
 
 
 def _control_system(name: str, g: Any, plant: ta.DriveParams, dt: float, ref: np.ndarray,
@@ -105,19 +149,18 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
         rng = np.random.default_rng(0)
         table = pd.DataFrame({"k1": rng.uniform(0.1, 2.0, sets), "k2": rng.uniform(0.5, 4, sets),
                               "lambda0": rng.uniform(1, 10, sets), "eta2": 10.0})
-        ref_loop = aitsm_ref
+        ref_loop = _plain_aitsm
     else:
         g = ta.PIDGains(kd=0.0)
         rng = np.random.default_rng(0)
         table = pd.DataFrame({"kp": rng.uniform(1, 10, sets), "ki": rng.uniform(0, 3, sets),
                               "kd": 0.0})
-        ref_loop = pid_ref
+        ref_loop = _plain_pid
 
     out: dict[str, float] = {}
     # plain Python (the oracle) on a shorter span, scaled
     n_py = min(n, 60_000)
-    args = (list(ref[:n_py]), list(dref[:n_py]), list(load[:n_py]), [0.0] * n_py, a, b, dt,
-            24.0, ref[0], 1e3)
+    args = (list(ref[:n_py]), list(dref[:n_py]), list(load[:n_py]), a, b, dt, 24.0)
     out["plain Python loop (1 set)"] = n_py / _timed(lambda: ref_loop(g, *args), repeat)
     # python-control on a short span
     import control as ct

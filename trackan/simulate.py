@@ -1,5 +1,11 @@
 """Synthetic runs for samples and tests.
 
+`simulate_field_run` drives the skid-steer vehicle of `trackan.model.vehicle` along an L- or
+U-shaped path on a soil of `trackan.model.terrain`, steered by pure pursuit, each track's drive
+closed-loop under a chosen controller (the paper's field tests, §4), and logs what a TR400 would:
+per side ω, ω_ref, u, current; x, y, v, yaw_rate, sinkage — with the sensor noise and
+quantisation of `SensorModel`.
+
 `drive_bench_run` makes a drive-bench run: both tracks follow a reference profile of steps,
 ramps and sinusoids under a known load, closed-loop with a chosen ("logged") controller on a
 known plant, through the same replay kernels as `trackan.replay`. The logged ω is the plant's
@@ -13,7 +19,9 @@ against the truth.
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,15 +30,29 @@ import pandas as pd
 
 from trackan.control.aitsm import AITSMGains
 from trackan.model.drive import DriveParams
-from trackan.run import SIDES, FieldRun, ImportReport, RunMeta
+from trackan.model.terrain import SoilParams
+from trackan.model.terrain import soil as terrain_soil
+from trackan.model.vehicle import (
+    PurePursuit,
+    VehicleParams,
+    VehicleState,
+    path_l,
+    path_u,
+    static_sinkage,
+    track_forces,
+    vehicle_step,
+)
+from trackan.run import SIDES, FieldRun, ImportReport, RunMeta, VehicleGeometry
 
 __all__ = [
     "BENCH_GAINS",
     "BENCH_PLANT",
+    "SensorModel",
     "bench_load",
     "bench_noise",
     "drive_bench_run",
     "reference_profile",
+    "simulate_field_run",
 ]
 
 #: Corrected-AITSM gains that track well at 100 Hz on the nominal plant (Table 1 otherwise).
@@ -157,6 +179,156 @@ def drive_bench_run(
     meta = RunMeta(source="simulate:drive_bench", format="simulated", dt=dt,
                    import_report=report)
     return FieldRun.from_frame(df, dt=dt, source="simulate:drive_bench", meta=meta)
+
+
+@dataclass(frozen=True, slots=True)
+class SensorModel:
+    """Sensor noise (Gaussian σ) and quantisation of a simulated field run.
+
+    Attributes:
+        omega: wheel-speed noise [rad/s]. omega_counts: encoder counts per drive-wheel turn
+            (4096-count motor encoder behind a 30:1 gear), speed differenced per period.
+        current: [A]. v: ground speed [m/s]. xy: position (RTK GNSS) [m].
+        yaw_rate: [rad/s]. sinkage: [m].
+    """
+
+    omega: float = 0.005
+    omega_counts: int = 4096 * 30
+    current: float = 0.05
+    v: float = 0.02
+    xy: float = 0.02
+    yaw_rate: float = 0.002
+    sinkage: float = 0.0005
+
+    @classmethod
+    def none(cls) -> SensorModel:
+        """Perfect sensors (no noise, no quantisation)."""
+        return cls(0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+#: Armature model for the logged current: i = (u − k_w·ω)/R [A] (TR400-like assumption).
+ARMATURE_R = 0.5
+BACK_EMF = 0.9
+
+
+def simulate_field_run(
+    path: str = "L",
+    soil: str | SoilParams = "sandy-loam",
+    controller: str = "aitsm",
+    gains: Any = None,
+    noise: SensorModel | None = None,
+    seed: int = 0,
+    duration: float | None = None,
+    *,
+    dt: float = 0.01,
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    vehicle: VehicleParams | None = None,
+    follower: PurePursuit | None = None,
+    u_max: float = 24.0,
+    max_duration: float = 300.0,
+    substeps: int = 10,
+) -> FieldRun:
+    """A closed-loop field run at 1/dt Hz (module docstring), deterministic for a seed.
+
+    Args:
+        path: ``"L"`` or ``"U"`` (`trackan.model.vehicle.path_l` / `path_u`).
+        soil: a preset name of `SOIL_PRESETS` or SoilParams.
+        controller: ``"aitsm"`` (default gains `BENCH_GAINS`), ``"smc"`` or ``"pid"`` (Table 1).
+        gains: the controller's gains.
+        noise: the sensor model (default `SensorModel()`; `SensorModel.none()` for none).
+        seed: noise seed.
+        duration: run exactly this long [s] (default: until the path end is reached, at most
+            ``max_duration``).
+        plant: drive plant, one or per side (default nominal, as on the TR400).
+        substeps: integration substeps per control period for the drives, terrain and vehicle
+            (the command is held over the period). The terrain load is stiff near standstill —
+            ∂d/∂ω reaches several V per rad/s against the drive's n ≈ 1 — so one explicit step
+            per 10 ms period would be unstable; 10 substeps of 1 ms are not.
+    """
+    from trackan.control.discrete import make_controller
+    from trackan.replay.engine import CONTROLLERS
+
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
+    if path not in ("L", "U"):
+        raise ValueError(f"path must be 'L' or 'U', got {path!r}")
+    sp = terrain_soil(soil)
+    vp = vehicle or VehicleParams()
+    sensors = noise if noise is not None else SensorModel()
+    if gains is None:
+        g = BENCH_GAINS if controller == "aitsm" else CONTROLLERS[controller]()
+    elif isinstance(gains, Mapping):
+        from trackan.control._gains import gains_from_mapping
+
+        g = gains_from_mapping(CONTROLLERS[controller], gains)
+    else:
+        g = gains
+    plants = {sd: plant for sd in SIDES} if isinstance(plant, DriveParams) else (
+        dict(plant) if plant is not None else {sd: DriveParams.nominal() for sd in SIDES})
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    h = dt / substeps
+    zoh = {sd: plants[sd].zoh(h) for sd in SIDES}
+    pp = follower or PurePursuit(path_l() if path == "L" else path_u())
+    rng = np.random.default_rng(seed)
+    ctl = {sd: make_controller(g, dt, u_max) for sd in SIDES}
+    st = VehicleState()
+    w = {"left": 0.0, "right": 0.0}
+    prev_ref = {"left": 0.0, "right": 0.0}
+    half = vp.track_gauge / 2
+    q = 2 * math.pi / (sensors.omega_counts * dt) if sensors.omega_counts else 0.0
+    z0 = static_sinkage(vp, sp)
+    n_max = round((duration if duration is not None else max_duration) / dt)
+    rows: list[tuple[float, ...]] = []
+    for k in range(n_max):
+        t = k * dt
+        v_cmd, kappa, done = pp.command(st, t)
+        if duration is None and done:
+            break
+        refs = {"left": v_cmd * (1 - kappa * half) / vp.sprocket_radius,
+                "right": v_cmd * (1 + kappa * half) / vp.sprocket_radius}
+        row: list[float] = [t]
+        u_held: dict[str, float] = {}
+        for sd in SIDES:
+            meas = w[sd] + sensors.omega * rng.standard_normal()
+            if q:
+                meas = round(meas / q) * q
+            dref = 0.0 if k == 0 else (refs[sd] - prev_ref[sd]) / dt
+            if k == 0:
+                ctl[sd].reset(meas - refs[sd])
+            _, u = ctl[sd].step(meas, refs[sd], dref)
+            cur = (u - BACK_EMF * w[sd]) / ARMATURE_R + sensors.current * rng.standard_normal()
+            row += [meas, refs[sd], u, cur]
+            u_held[sd] = u
+            prev_ref[sd] = refs[sd]
+        row += [st.x + sensors.xy * rng.standard_normal(),
+                st.y + sensors.xy * rng.standard_normal(),
+                st.v + sensors.v * rng.standard_normal(),
+                st.r + sensors.yaw_rate * rng.standard_normal(),
+                z0 + sensors.sinkage * rng.standard_normal()]
+        rows.append(tuple(row))
+        # the command is held over the period; drive, terrain and vehicle run on substeps
+        for _ in range(substeps):
+            f_l, f_r, _, _ = track_forces(st, w["left"], w["right"], vp, sp)
+            for sd, f in (("left", f_l), ("right", f_r)):
+                a, b = zoh[sd]
+                w[sd] = a * w[sd] + b * (u_held[sd] - vp.load_gain * f)
+            st = vehicle_step(st, f_l, f_r, vp, sp, h)
+    cols = ["t"] + [f"{sd}.{c}" for sd in SIDES for c in ("omega", "omega_ref", "u", "current")]
+    cols += ["x", "y", "v", "yaw_rate", "sinkage"]
+    df = pd.DataFrame(rows, columns=cols).set_index("t")
+    report = ImportReport(derived=(
+        f"simulated {path}-path field run on {sp.name} (n={sp.n:g}, kc={sp.kc:g}, "
+        f"kphi={sp.kphi:g}, c={sp.c:g} Pa, phi={math.degrees(sp.phi):.3g} deg, K={sp.K:g} m)",
+        f"controller {controller} with gains {g.to_dict()}",
+        *(f"{sd}: true plant m = {plants[sd].m:g}, n = {plants[sd].n:g}" for sd in SIDES),
+        f"vehicle {vp}",
+        f"sensors {sensors}; seed {seed}",
+    ))
+    geo = VehicleGeometry(vp.sprocket_radius, vp.track_gauge, vp.track_length, vp.track_width)
+    meta = RunMeta(source=f"simulate:{path}:{sp.name}:{controller}", format="simulated", dt=dt,
+                   vehicle=geo, import_report=report)
+    return FieldRun.from_frame(df, dt=dt, source=meta.source, meta=meta)
 
 
 def make_samples(out_dir: Path) -> list[Path]:

@@ -82,7 +82,7 @@ def test_bad_inputs_are_one_line_exit_2(sample_path: Path, tmp_path: Path) -> No
     _bad(["replay", str(empty)], "empty file")
     txt = tmp_path / "run.parquet"
     txt.write_text("t,left.omega\n0,1\n")
-    _bad(["replay", str(txt)], "not a format trackan reads")
+    _bad(["replay", str(txt)], "unrecognised content")
     garbled = tmp_path / "garbled.parquet"
     garbled.write_bytes(b"PAR1" + b"\x00" * 64)
     _bad(["replay", str(garbled)], "garbled.parquet")

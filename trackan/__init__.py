@@ -20,10 +20,12 @@ from trackan.errors import (
     ReplayError,
     TrackanError,
 )
+from trackan.io import open_run, sniff_format
 from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
 from trackan.model.drive import DriveParams
 from trackan.replay import ReplayResult, reconstruct_load, replay, replay_batch
 from trackan.run import FieldRun, ImportReport, RunMeta, SourceReport, VehicleGeometry
+from trackan.simulate import simulate_field_run
 
 __all__ = [
     "TABLE1_ASSUMPTIONS",
@@ -48,9 +50,12 @@ __all__ = [
     "__version__",
     "compute_metrics",
     "improvement",
+    "open_run",
     "predict_stability",
     "predict_stability_table",
     "reconstruct_load",
     "replay",
     "replay_batch",
+    "simulate_field_run",
+    "sniff_format",
 ]

@@ -351,7 +351,7 @@ class FieldRun:
         md = dict(table.schema.metadata or {})
         md[_META_KEY] = self.meta.to_json().encode()
         table = table.replace_schema_metadata(md)
-        pq.write_table(table, p)
+        pq.write_table(table, p, compression="zstd")
         return p
 
     @classmethod

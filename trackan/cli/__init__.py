@@ -7,7 +7,7 @@ import sys
 import typer
 
 from trackan._version import __version__
-from trackan.cli import _replay
+from trackan.cli import _io, _replay
 
 __all__ = ["app", "main"]
 
@@ -36,6 +36,9 @@ def _root(
 
 
 app.command("replay")(_replay.replay_cmd)
+app.command("info")(_io.info_cmd)
+app.command("import")(_io.import_cmd)
+app.command("simulate")(_io.simulate_cmd)
 
 
 def main() -> None:

@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 import typer
 
 from trackan.control._gains import gains_from_mapping
-from trackan.errors import ConfigError, LogReadError, TrackanError
+from trackan.errors import ConfigError, TrackanError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
@@ -32,8 +32,6 @@ __all__ = [
 EXIT_BAD_INPUT = 2
 F = TypeVar("F", bound=Callable[..., Any])
 
-_PARQUET_MAGIC = b"PAR1"
-
 
 def cli_errors(fn: F) -> F:
     """Turn trackan's errors into one line on stderr and exit code 2."""
@@ -49,30 +47,13 @@ def cli_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _sniff(path: Path) -> str:
-    with path.open("rb") as fh:
-        head = fh.read(16)
-    if head.startswith(_PARQUET_MAGIC):
-        return "parquet"
-    return "unknown"
+def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None = None,
+             vehicle: Path | None = None, rate_hz: float = 100.0) -> FieldRun:
+    """Open any supported log or run file by its content (`trackan.io.open_run`)."""
+    from trackan.io import open_run
 
-
-def load_run(path: Path) -> FieldRun:
-    """Open a run file by its content (not its suffix). Parquet FieldRuns are read here."""
-    if not path.exists():
-        raise LogReadError(path, "no such file or folder")
-    if path.is_dir():
-        raise LogReadError(path, "is a folder; give a run file (Parquet FieldRun)")
-    if path.stat().st_size == 0:
-        raise LogReadError(path, "empty file (0 bytes)")
-    kind = _sniff(path)
-    if kind == "parquet":
-        return FieldRun.read_parquet(path)
-    raise LogReadError(
-        path,
-        "not a format trackan reads (the content is not Parquet; MCAP, ROS bag, tlog and "
-        "DataFlash logs need the importers of `trackan import`)",
-    )
+    return open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
+                    rate_hz=rate_hz)
 
 
 def _read_toml(path: Path, what: str) -> dict[str, Any]:

@@ -24,7 +24,7 @@ __all__ = ["replay_cmd"]
 
 @cli_errors
 def replay_cmd(
-    run_path: Path = typer.Argument(..., metavar="RUN", help="Run file (Parquet FieldRun)."),  # noqa: B008
+    run_path: Path = typer.Argument(..., metavar="LOG", help="Log or run file (any format)."),  # noqa: B008
     controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Comma-separated."),
     gains: Path | None = typer.Option(None, "--gains", help="Gains TOML ([aitsm], [smc], [pid])."),  # noqa: B008
     plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
@@ -34,9 +34,12 @@ def replay_cmd(
     rate_hz: float | None = typer.Option(None, "--rate-hz", help="Controller rate [Hz]."),
     noise: float = typer.Option(0.0, "--noise", help="Measurement-noise σ [rad/s]."),
     seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
-    """Replay controllers on RUN's logged references against the plant and the logged load."""
+    """Replay controllers on LOG's references against the plant and the logged load."""
     from trackan.replay.engine import replay
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
@@ -48,7 +51,7 @@ def replay_cmd(
     elif params is not None:
         pl = read_params_file(params)
     g = read_gains_file(gains) if gains is not None else None
-    run = load_run(run_path)
+    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
                  window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz)
     records = _records(res.metrics)

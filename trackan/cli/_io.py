@@ -1,0 +1,114 @@
+"""``trackan info``, ``trackan import`` and ``trackan simulate``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from trackan.cli._common import cli_errors, load_run, print_json
+from trackan.errors import ConfigError
+
+__all__ = ["import_cmd", "info_cmd", "simulate_cmd"]
+
+
+def _fmt_rate(r: Any) -> str:
+    return "–" if r is None else f"{r:.4g}"
+
+
+@cli_errors
+def info_cmd(
+    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+) -> None:
+    """List a log's topics or message types with counts and rates, and what each preset finds."""
+    from trackan.io import log_info
+
+    doc = log_info(log)
+    if as_json:
+        print_json(doc)
+        return
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    con = Console(highlight=False, width=140)
+    t = Table(title=escape(f"{log}: {doc['format']}, {doc['duration_s']:.3f} s"))
+    for h in ("source", "type", "count", "rate_hz"):
+        t.add_column(h)
+    for s in doc["sources"]:
+        t.add_row(escape(str(s["name"])), escape(str(s["type"])), str(s["count"]),
+                  _fmt_rate(s["rate_hz"]))
+    con.print(t)
+    for name, pr in doc["presets"].items():
+        con.print(f"preset {name}: finds {len(pr['found'])} signal(s)"
+                  + (f"; missing {', '.join(pr['missing'])}" if pr["missing"] else ""),
+                  markup=False)
+
+
+def report_lines(run: Any) -> list[str]:
+    """The import report as lines."""
+    rep = run.meta.import_report
+    out = [f"{run.meta.source}: {run.meta.format}, {len(run.data)} samples at "
+           f"{1 / run.dt:g} Hz, {run.duration:.3f} s"]
+    for s in rep.sources:
+        out.append(f"  {s.name}: seen {s.seen}, decoded {s.decoded}, failed {s.failed}, "
+                   f"rate {_fmt_rate(s.rate_hz)} Hz")
+    out += [f"  derived: {d}" for d in rep.derived]
+    out += [f"  gap: {g[0]} {g[1]:.3f}–{g[2]:.3f} s" for g in rep.gaps]
+    if rep.missing:
+        out.append(f"  missing: {', '.join(rep.missing)}")
+    out += [f"  warning: {w}" for w in rep.warnings]
+    return out
+
+
+@cli_errors
+def import_cmd(
+    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
+    out: Path = typer.Option(..., "-o", "--output", help="FieldRun Parquet to write."),  # noqa: B008
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML."),  # noqa: B008
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    rate_hz: float = typer.Option(100.0, "--rate-hz", help="Control clock [Hz]."),
+    as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
+) -> None:
+    """Read LOG into a FieldRun (Parquet) and print the import report."""
+    import dataclasses
+
+    run = load_run(log, preset=preset, signal_map=map_path, vehicle=vehicle, rate_hz=rate_hz)
+    run.to_parquet(out)
+    if as_json:
+        print_json({"output": str(out), "samples": len(run.data), "duration_s": run.duration,
+                    "columns": list(run.data.columns),
+                    "report": dataclasses.asdict(run.meta.import_report)})
+        return
+    for line in report_lines(run):
+        typer.echo(line)
+    typer.echo(f"wrote {out}")
+
+
+@cli_errors
+def simulate_cmd(
+    path: str = typer.Option("L", "--path", help="L or U."),
+    soil: str = typer.Option("sandy-loam", "--soil", help="Soil preset."),
+    controller: str = typer.Option("aitsm", "--controller", help="aitsm, smc or pid."),
+    fmt: str = typer.Option("parquet", "--format",
+                            help="mcap, bag, ros2, ros2-mcap, tlog, bin or parquet."),
+    out: Path = typer.Option(..., "-o", "--output", help="File (or bag folder) to write."),  # noqa: B008
+    seed: int = typer.Option(0, "--seed"),
+    duration: float | None = typer.Option(None, "--duration", help="Seconds (default: to "
+                                                                    "the path end)."),
+) -> None:
+    """Simulate a closed-loop field run and write it in a log format."""
+    from trackan.io.write import WRITE_FORMATS, write_run
+    from trackan.simulate import simulate_field_run
+
+    if fmt not in WRITE_FORMATS:
+        raise ConfigError(f"--format must be one of {', '.join(WRITE_FORMATS)}, got {fmt!r}")
+    try:
+        run = simulate_field_run(path, soil, controller, seed=seed, duration=duration)
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+    write_run(run, out, fmt, compress=True)
+    typer.echo(f"wrote {out} ({fmt}, {len(run.data)} samples, {run.duration:.2f} s)")

@@ -1,0 +1,373 @@
+"""Reading field logs into a FieldRun: `open_run`, `sniff_format`, `log_info`; writers in
+`trackan.io.write`.
+
+Formats are recognised by content, never by suffix: Parquet (``PAR1``), MCAP (``\\x89MCAP0``),
+ROS1 bag (``#ROSBAG V2.0``), ROS2 bag folder (``metadata.yaml``), DataFlash (``A3 95`` and an
+FMT record), MAVLink tlog (8-byte timestamp then a MAVLink 1/2 frame, twice in a row).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trackan.errors import ConfigError, LogReadError
+from trackan.io.align import GAP_PERIODS, Series, align
+from trackan.io.mapping import PRESETS, SignalMap, load_map, load_vehicle, preset_map
+from trackan.run import DRIVE_SIGNALS, SIDES, FieldRun, ImportReport, RunMeta, SourceReport
+
+__all__ = ["FAMILY", "FORMATS", "PRESETS", "log_info", "open_run", "sniff_format"]
+
+#: format → family of signal maps.
+FAMILY: Mapping[str, str] = {"mcap": "ros", "bag": "ros", "ros2": "ros", "tlog": "mavlink",
+                             "bin": "dataflash"}
+FORMATS = ("parquet", *FAMILY)
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_BAG_MAGIC = b"#ROSBAG V2.0\n"
+_SQLITE = b"SQLite format 3\x00"
+
+
+def _looks_tlog(head: bytes) -> bool:
+    def frame_len(off: int) -> int | None:
+        if len(head) < off + 11:
+            return None
+        m = head[off + 8]
+        if m == 0xFD:
+            return 8 + 12 + head[off + 9] + (13 if head[off + 10] & 1 else 0)
+        if m == 0xFE:
+            return 8 + 8 + head[off + 9]
+        return None
+
+    first = frame_len(0)
+    if first is None:
+        return False
+    if len(head) <= first:
+        return True  # a single record
+    return frame_len(first) is not None
+
+
+def sniff_format(path: str | Path) -> str:
+    """The format of ``path`` by its content; raises `LogReadError` saying why not."""
+    p = Path(path)
+    if not p.exists():
+        raise LogReadError(p, "no such file or folder")
+    if p.is_dir():
+        if (p / "metadata.yaml").is_file():
+            return "ros2"
+        raise LogReadError(p, "a folder without metadata.yaml is not a ROS2 bag")
+    size = p.stat().st_size
+    if size == 0:
+        raise LogReadError(p, "empty file (0 bytes)")
+    with p.open("rb") as fh:
+        head = fh.read(4096)
+    if head.startswith(b"PAR1"):
+        return "parquet"
+    if head.startswith(_MCAP_MAGIC):
+        return "mcap"
+    if head.startswith(_BAG_MAGIC):
+        return "bag"
+    if head.startswith(_SQLITE):
+        raise LogReadError(p, "an SQLite file: a ROS2 .db3 storage file is read through its "
+                              "bag folder (the folder holding metadata.yaml)")
+    if head.startswith(b"\xa3\x95\x80"):
+        return "bin"
+    if _looks_tlog(head):
+        return "tlog"
+    if head[:1].isascii() and b"FMT," in head[:400]:
+        raise LogReadError(p, "a text DataFlash log; trackan reads binary DataFlash (.bin)")
+    raise LogReadError(p, "unrecognised content (not Parquet, MCAP, a ROS bag, a MAVLink tlog "
+                          "or a DataFlash log)")
+
+
+# -- reading the mapped sources ----------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class _Collected:
+    """Series times are relative to ``base`` [s]; ``base`` is an epoch time when absolute."""
+
+    series: dict[str, tuple[list[float], list[float]]]
+    sources: list[SourceReport]
+    warnings: list[str]
+    absolute: bool
+    base: float = 0.0
+
+
+def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
+    from trackan.io._extract import FieldMissingError, extract
+    from trackan.io.ros import RosStats, iter_ros
+
+    topics = smap.sources()
+    stats = RosStats()
+    by_topic: dict[str, list[str]] = {}
+    for sig, spec in smap.signals.items():
+        by_topic.setdefault(spec.source.source, []).append(sig)
+    acc: dict[str, tuple[list[float], list[float]]] = {s: ([], []) for s in smap.signals}
+    first: dict[str, float] = {}
+    last: dict[str, float] = {}
+    missing_field: dict[str, str] = {}
+    base_ns: int | None = None
+    for rm in iter_ros(path, fmt, topics, stats):
+        ns = rm.log_ns
+        hdr = getattr(rm.msg, "header", None)
+        if smap.time == "header" and hdr is not None and hasattr(hdr, "stamp"):
+            st = hdr.stamp
+            stamp = int(st.sec) * 10**9 + int(st.nanosec)
+            ns = stamp if stamp > 0 else ns
+        if base_ns is None:
+            base_ns = ns
+        t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
+        first.setdefault(rm.topic, t)
+        last[rm.topic] = t
+        for sig in by_topic.get(rm.topic, ()):
+            try:
+                val = extract(rm.msg, smap.signals[sig].source)
+            except FieldMissingError as err:
+                missing_field.setdefault(sig, str(err))
+                continue
+            except (TypeError, ValueError):
+                continue
+            if val is not None:
+                acc[sig][0].append(t)
+                acc[sig][1].append(val)
+    warnings = list(stats.warnings)
+    for sig, f in missing_field.items():
+        warnings.append(f"{sig}: messages on {smap.signals[sig].source.source} have no field "
+                        f"{f!r} ({smap.signals[sig].source})")
+    sources = []
+    for tp in sorted(topics):
+        seen = stats.seen.get(tp, 0)
+        failed = stats.failed.get(tp, 0)
+        exp = stats.expected.get(tp)
+        if exp is not None and seen < exp:
+            warnings.append(f"{tp}: the file lists {exp} message(s), {seen} could be read")
+        f0, f1 = first.get(tp), last.get(tp)
+        rate = (seen - failed - 1) / (f1 - f0) if f0 is not None and f1 and f1 > f0 else None
+        sources.append(SourceReport(tp, "", exp if exp is not None else seen, seen - failed,
+                                    failed, f0, f1, rate))
+    return _Collected(acc, sources, warnings, absolute=True,
+                      base=(base_ns or 0) * 1e-9)
+
+
+def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
+    from trackan.io._extract import FieldMissingError, extract
+    from trackan.io.mavlink import TlogStats, iter_tlog
+
+    stats = TlogStats()
+    wanted = smap.sources()
+    acc: dict[str, tuple[list[float], list[float]]] = {s: ([], []) for s in smap.signals}
+    by_type: dict[str, list[str]] = {}
+    for sig, spec in smap.signals.items():
+        by_type.setdefault(spec.source.source, []).append(sig)
+    first: dict[str, float] = {}
+    last: dict[str, float] = {}
+    warnings: list[str] = []
+    bad: set[str] = set()
+    base_us: int | None = None
+    for t_us, msg in iter_tlog(path, wanted, stats):
+        name = msg.get_type()
+        if base_us is None:
+            base_us = t_us
+        t = (t_us - base_us) * 1e-6
+        first.setdefault(name, t)
+        last[name] = t
+        for sig in by_type.get(name, ()):
+            try:
+                val = extract(msg, smap.signals[sig].source)
+            except FieldMissingError as err:
+                if sig not in bad:
+                    warnings.append(f"{sig}: {name} has no field {err}")
+                    bad.add(sig)
+                continue
+            if val is not None:
+                acc[sig][0].append(t)
+                acc[sig][1].append(val)
+    if stats.skipped_bytes:
+        warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as MAVLink and were "
+                        "skipped")
+    sources = []
+    for name in sorted(wanted):
+        ok = stats.decoded.get(name, 0)
+        bad_n = stats.failed.get(name, 0)
+        if bad_n:
+            warnings.append(f"{name}: {bad_n} frame(s) failed to decode (CRC or length)")
+        f0, f1 = first.get(name), last.get(name)
+        rate = (ok - 1) / (f1 - f0) if f0 is not None and f1 and f1 > f0 else None
+        sources.append(SourceReport(name, "MAVLink", ok + bad_n, ok, bad_n, f0, f1, rate))
+    return _Collected(acc, sources, warnings, absolute=True, base=(base_us or 0) * 1e-6)
+
+
+def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
+    from trackan.io.mavlink import DFStats, read_dataflash
+
+    stats = DFStats()
+    wanted = smap.sources()
+    tables = read_dataflash(path, wanted, stats)
+    acc: dict[str, tuple[list[float], list[float]]] = {}
+    warnings: list[str] = [f"FMT {b}" for b in stats.bad_fmt]
+    if stats.skipped_bytes:
+        warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as DataFlash records and "
+                        "were skipped")
+    sources = []
+    for sig, spec in smap.signals.items():
+        tab = tables.get(spec.source.source)
+        field_name = spec.source.fields[0]
+        if tab is None:
+            acc[sig] = ([], [])
+            continue
+        if field_name not in tab or "TimeUS" not in tab:
+            warnings.append(f"{sig}: {spec.source.source} has no field {field_name!r} (or no "
+                            "TimeUS)")
+            acc[sig] = ([], [])
+            continue
+        vals = np.asarray(tab[field_name], dtype=np.float64)
+        if spec.source.index is not None:
+            warnings.append(f"{sig}: DataFlash fields are scalars; index ignored")
+        acc[sig] = (list(np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6), list(vals))
+    for name in sorted(wanted):
+        tab = tables.get(name)
+        times = tab["TimeUS"] * 1e-6 if tab is not None and "TimeUS" in tab else np.zeros(0)
+        n = int(times.size)
+        span = float(times[-1] - times[0]) if n > 1 else 0.0
+        sources.append(SourceReport(name, "DataFlash", n, n, 0,
+                                    float(times[0]) if n else None,
+                                    float(times[-1]) if n else None,
+                                    (n - 1) / span if span > 0 else None))
+    return _Collected(acc, sources, warnings, absolute=False)
+
+
+_COLLECT: dict[str, Callable[[Path, str, SignalMap], _Collected]] = {
+    "ros": _collect_ros,
+    "mavlink": lambda p, f, m: _collect_tlog(p, m),
+    "dataflash": lambda p, f, m: _collect_dataflash(p, m),
+}
+
+
+def _resolve_map(fmt: str, signal_map: str | Path | SignalMap | None, preset: str | None,
+                 vehicle: str | Path | None) -> SignalMap:
+    geo = load_vehicle(vehicle) if vehicle is not None else None
+    if signal_map is not None and preset is not None:
+        raise ConfigError("give a signal map or a preset, not both")
+    if isinstance(signal_map, SignalMap):
+        smap = signal_map
+        return dataclasses.replace(smap, vehicle=geo) if geo else smap
+    if signal_map is not None:
+        return load_map(signal_map, geo)
+    return preset_map(preset or "trackan", FAMILY[fmt], geo)
+
+
+def open_run(
+    path: str | Path,
+    *,
+    signal_map: str | Path | SignalMap | None = None,
+    preset: str | None = None,
+    vehicle: str | Path | None = None,
+    rate_hz: float = 100.0,
+    gap_periods: int = GAP_PERIODS,
+) -> FieldRun:
+    """Read any supported log into a FieldRun on a ``rate_hz`` control clock.
+
+    The format is sniffed from the content. ``signal_map`` (a TOML path or `SignalMap`) or
+    ``preset`` (default ``"trackan"``) says which sources become which signals; ``vehicle`` is
+    a TOML file with the geometry used by derivations. Raises `LogReadError` naming the file and
+    the problem; damage that leaves data is reported in ``meta.import_report``.
+    """
+    p = Path(path)
+    fmt = sniff_format(p)
+    if fmt == "parquet":
+        return FieldRun.read_parquet(p)
+    if not (rate_hz > 0 and np.isfinite(rate_hz)):
+        raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
+    smap = _resolve_map(fmt, signal_map, preset, vehicle)
+    try:
+        col = _COLLECT[FAMILY[fmt]](p, fmt, smap)
+    except LogReadError:
+        raise
+    except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError) as err:
+        raise LogReadError(p, f"cannot be read as {fmt} ({type(err).__name__}: {err})") from err
+    series: dict[str, Series] = {}
+    missing: list[str] = []
+    derived: list[str] = []
+    geo = smap.vehicle
+    for sig, spec in smap.signals.items():
+        t, v = col.series.get(sig, ([], []))
+        if len(t) < 2:
+            missing.append(sig)
+            continue
+        tt = np.asarray(t)
+        vv = np.asarray(v) * spec.scale + spec.offset
+        if spec.per:
+            vv = vv / getattr(geo, spec.per)
+        if spec.derive == "rate":
+            vv = np.gradient(vv, tt)
+            derived.append(f"{sig} = d/dt of {spec.describe()}")
+        series[sig] = Series(tt, vv, spec.kind)
+    if not series:
+        raise LogReadError(p, f"no data for any mapped signal; the map ({smap.name}) needs "
+                              f"{', '.join(sorted(smap.sources()))}")
+    try:
+        al = align(series, rate_hz, gap_periods)
+    except ValueError as err:
+        raise LogReadError(p, str(err)) from err
+    drive_missing = [f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS
+                     if f"{s}.{g}" not in al.frame.columns]
+    warnings = col.warnings + al.warnings
+    if missing:
+        warnings.append(f"no data for {', '.join(missing)}")
+    t_abs = col.base + al.t0
+    start = datetime.fromtimestamp(t_abs, tz=UTC) if col.absolute and t_abs > 1e8 else None
+    report = ImportReport(sources=tuple(col.sources), gaps=tuple(al.gaps),
+                          derived=tuple(derived),
+                          missing=tuple(dict.fromkeys(missing + drive_missing)),
+                          warnings=tuple(warnings))
+    meta = RunMeta(source=str(p), format=fmt, start_time=start, dt=1.0 / rate_hz, vehicle=geo,
+                   signal_map=smap.applied(), import_report=report)
+    return FieldRun.from_frame(al.frame, dt=1.0 / rate_hz, source=str(p), meta=meta)
+
+
+def log_info(path: str | Path) -> dict[str, Any]:
+    """Format, duration, sources (name, type, count, rate) and what each preset would find."""
+    from trackan.io.mapping import preset_map as _pm
+
+    p = Path(path)
+    fmt = sniff_format(p)
+    sources: list[dict[str, Any]] = []
+    duration = 0.0
+    if fmt == "parquet":
+        run = FieldRun.read_parquet(p)
+        sources = [{"name": c, "type": "column", "count": len(run.data),
+                    "rate_hz": 1.0 / run.dt} for c in run.data.columns]
+        duration = run.duration
+    elif FAMILY[fmt] == "ros":
+        from trackan.io.ros import ros_topics
+
+        tops = ros_topics(p, fmt)
+        lo = min((t.first_ns for t in tops if t.first_ns), default=None)
+        hi = max((t.last_ns for t in tops if t.last_ns), default=None)
+        duration = (hi - lo) * 1e-9 if lo is not None and hi is not None else 0.0
+        for t in tops:
+            rate = t.count / duration if duration > 0 else None
+            sources.append({"name": t.name, "type": t.type, "count": t.count, "rate_hz": rate})
+    else:
+        from trackan.io.mavlink import dataflash_types, tlog_types
+
+        counts = tlog_types(p) if fmt == "tlog" else dataflash_types(p)
+        sources = [{"name": k, "type": "MAVLink" if fmt == "tlog" else "DataFlash", "count": v,
+                    "rate_hz": None} for k, v in sorted(counts.items())]
+    names = {s["name"] for s in sources}
+    presets: dict[str, Any] = {}
+    if fmt != "parquet":
+        for pr in PRESETS:
+            try:
+                m = _pm(pr, FAMILY[fmt])
+            except ConfigError:
+                continue
+            found = sorted(s for s, spec in m.signals.items() if spec.source.source in names)
+            presets[pr] = {"found": found, "missing": sorted(set(m.signals) - set(found))}
+    return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets}

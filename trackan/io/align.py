@@ -1,0 +1,112 @@
+"""Multi-rate sources onto one uniform control clock.
+
+Every source keeps its own timestamps. The clock runs at ``rate_hz`` over the span that every
+mapped signal covers (the import report says what was trimmed). Continuous signals are
+interpolated linearly; commands (references, voltages) are held (zero-order hold). A source
+interval longer than ``gap_periods`` control periods (and three of the source's own median
+intervals) is a gap: the clock samples inside it are NaN and the gap is recorded, never
+interpolated across silently. Non-finite samples are dropped and counted; samples whose time
+goes backwards or repeats are put in order (repeats keep the last value) and counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["GAP_PERIODS", "Aligned", "Series", "align"]
+
+#: A source interval longer than this many control periods is a gap.
+GAP_PERIODS = 5
+
+
+@dataclass
+class Series:
+    """One canonical signal as read: absolute time [s], values, and how to resample."""
+
+    t: np.ndarray
+    v: np.ndarray
+    kind: str = "continuous"
+
+
+@dataclass
+class Aligned:
+    """The aligned frame (index t from 0) and what was done."""
+
+    frame: pd.DataFrame
+    t0: float
+    gaps: list[tuple[str, float, float]]
+    warnings: list[str]
+
+
+def _clean(name: str, s: Series, warnings: list[str]) -> Series:
+    t = np.asarray(s.t, dtype=np.float64)
+    v = np.asarray(s.v, dtype=np.float64)
+    ok = np.isfinite(t) & np.isfinite(v)
+    if not ok.all():
+        warnings.append(f"{name}: dropped {int((~ok).sum())} non-finite sample(s)")
+        t, v = t[ok], v[ok]
+    if t.size > 1:
+        back = int(np.count_nonzero(np.diff(t) < 0))
+        if back:
+            warnings.append(f"{name}: {back} sample(s) with time going backwards, put in order")
+            order = np.argsort(t, kind="stable")
+            t, v = t[order], v[order]
+        rep = np.flatnonzero(np.diff(t) == 0)
+        if rep.size:
+            warnings.append(f"{name}: {rep.size} repeated timestamp(s), kept the last value")
+            keep = np.ones(t.size, dtype=bool)
+            keep[rep] = False
+            t, v = t[keep], v[keep]
+    return Series(t, v, s.kind)
+
+
+def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERIODS
+          ) -> Aligned:
+    """Resample ``series`` onto a uniform clock (module docstring). Raises ValueError when a
+    signal has fewer than 2 usable samples or the signals share no time span."""
+    warnings: list[str] = []
+    clean: dict[str, Series] = {}
+    for name, s in series.items():
+        c = _clean(name, s, warnings)
+        if c.t.size < 2:
+            raise ValueError(f"signal {name} has {c.t.size} usable sample(s); need at least 2")
+        clean[name] = c
+    start = max(float(c.t[0]) for c in clean.values())
+    end = min(float(c.t[-1]) for c in clean.values())
+    first = min(float(c.t[0]) for c in clean.values())
+    last = max(float(c.t[-1]) for c in clean.values())
+    if not end > start:
+        spans = ", ".join(f"{k} {c.t[0]:.3f}–{c.t[-1]:.3f} s" for k, c in clean.items())
+        raise ValueError(f"the mapped signals share no time span ({spans})")
+    if start - first > 1e-9 or last - end > 1e-9:
+        warnings.append(f"clock trimmed to the span every signal covers: {start - first:.3f} s "
+                        f"cut at the start, {last - end:.3f} s at the end")
+    dt = 1.0 / rate_hz
+    n = int(np.floor((end - start) / dt + 1e-9)) + 1
+    grid = start + dt * np.arange(n)
+    cols: dict[str, np.ndarray] = {}
+    gaps: list[tuple[str, float, float]] = []
+    for name, c in clean.items():
+        if c.kind == "command":
+            # hold: the last sample at or before each clock tick (1e-6·dt tolerance for
+            # timestamps that round a hair past the tick)
+            idx = np.searchsorted(c.t, grid + 1e-6 * dt, side="right") - 1
+            idx = np.clip(idx, 0, c.t.size - 1)
+            out = c.v[idx]
+        else:
+            out = np.interp(grid, c.t, c.v)
+        steps = np.diff(c.t)
+        limit = max(gap_periods * dt, 3.0 * float(np.median(steps)))
+        for k in np.flatnonzero(steps > limit):
+            a, b = float(c.t[k]), float(c.t[k + 1])
+            inside = (grid > a) & (grid < b)
+            out = np.where(inside, np.nan, out)
+            gaps.append((name, a - start, b - start))
+        cols[name] = out
+    frame = pd.DataFrame(cols, index=pd.Index(grid - start, name="t"))
+    if gaps:
+        warnings.append(f"{len(gaps)} gap(s) longer than {gap_periods} periods left as gaps")
+    return Aligned(frame, start, gaps, warnings)

@@ -1,0 +1,270 @@
+"""Signal maps: which source field becomes which canonical signal.
+
+A map is TOML (README, "Signal maps")::
+
+    [vehicle]                      # optional: sprocket_radius, track_gauge, track_length, ...
+    sprocket_radius = 0.12
+
+    [options]                      # optional
+    time = "header"                # "header" (stamp/TimeUS when present) or "log"
+
+    [signals]
+    "left.omega" = { source = "/joint_states:velocity[left_sprocket_joint]" }
+    "left.u" = { source = "/motor_voltage:data[0]", scale = 1.0, offset = 0.0 }
+    "v" = { source = "/odom:twist.twist.linear.x", kind = "continuous" }
+
+A source is ``TOPIC_OR_MESSAGE:FIELD.PATH[INDEX_OR_NAME]``: the part before the first ``:`` is
+the topic (ROS) or message type (MAVLink, DataFlash); the field path is dotted attribute access;
+a trailing ``[i]`` indexes an array, ``[name]`` picks the element whose parallel ``name`` entry
+is ``name`` (JointState) or keeps only messages whose ``name`` field equals it (MAVLink
+NAMED_VALUE_FLOAT). Per signal: ``scale`` and ``offset`` (value·scale + offset), ``per`` (divide
+by a vehicle geometry value, e.g. ``"sprocket_radius"``), ``derive = "rate"`` (time derivative,
+for cumulative distances), ``kind`` (``"continuous"``: interpolated; ``"command"``: held; default
+by signal: references and voltages are commands). Nothing in a map is evaluated: the grammar is
+parsed, numbers must be numbers, names must be among those listed here.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from trackan.errors import ConfigError
+from trackan.run import SIGNAL_UNITS, VehicleGeometry
+
+__all__ = [
+    "PRESETS",
+    "SignalMap",
+    "SignalSpec",
+    "SourcePath",
+    "load_map",
+    "parse_source",
+    "preset_map",
+]
+
+_SRC = re.compile(r"^(?P<src>[^:]+):(?P<path>[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)"
+                  r"(?:\[(?P<idx>[^\[\]]+)\])?$")
+_KINDS = ("continuous", "command")
+_DERIVE = (None, "rate")
+_PER = (None, "sprocket_radius", "track_gauge", "track_length", "track_width")
+_COMMANDS = {"left.omega_ref", "right.omega_ref", "left.u", "right.u"}
+
+
+@dataclass(frozen=True, slots=True)
+class SourcePath:
+    """A parsed ``TOPIC:FIELD.PATH[INDEX_OR_NAME]``."""
+
+    source: str
+    fields: tuple[str, ...]
+    index: int | None = None
+    name: str | None = None
+
+    def __str__(self) -> str:
+        tail = f"[{self.index}]" if self.index is not None else (
+            f"[{self.name}]" if self.name is not None else "")
+        return f"{self.source}:{'.'.join(self.fields)}{tail}"
+
+
+def parse_source(text: str) -> SourcePath:
+    """Parse a source string; raise `ConfigError` saying what is wrong."""
+    if not isinstance(text, str):
+        raise ConfigError(f"source must be a string like '/topic:field[0]', got {text!r}")
+    m = _SRC.match(text.strip())
+    if not m:
+        raise ConfigError(
+            f"source {text!r} is not TOPIC_OR_MESSAGE:FIELD.PATH[INDEX_OR_NAME] "
+            "(e.g. '/joint_states:velocity[left_sprocket_joint]', 'WENC:Dist0')"
+        )
+    idx = m.group("idx")
+    index: int | None = None
+    name: str | None = None
+    if idx is not None:
+        idx = idx.strip()
+        if re.fullmatch(r"-?\d+", idx):
+            index = int(idx)
+        else:
+            name = idx
+    return SourcePath(m.group("src"), tuple(m.group("path").split(".")), index, name)
+
+
+@dataclass(frozen=True, slots=True)
+class SignalSpec:
+    """How one canonical signal is made from a source."""
+
+    signal: str
+    source: SourcePath
+    scale: float = 1.0
+    offset: float = 0.0
+    per: str | None = None
+    derive: str | None = None
+    kind: str = "continuous"
+
+    def describe(self) -> str:
+        parts = [str(self.source)]
+        if self.scale != 1.0 or self.offset != 0.0:
+            parts.append(f"×{self.scale:g}+{self.offset:g}")
+        if self.per:
+            parts.append(f"/{self.per}")
+        if self.derive:
+            parts.append(f"d/dt ({self.derive})")
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class SignalMap:
+    """A parsed signal map: specs per canonical signal, vehicle geometry, time option."""
+
+    signals: Mapping[str, SignalSpec]
+    vehicle: VehicleGeometry = field(default_factory=VehicleGeometry)
+    time: str = "header"
+    name: str = "custom"
+
+    def sources(self) -> set[str]:
+        """The topics or message types the map needs."""
+        return {s.source.source for s in self.signals.values()}
+
+    def applied(self) -> tuple[tuple[str, str], ...]:
+        """(signal, description) pairs for `RunMeta.signal_map`."""
+        return tuple((k, f"{self.name}: {v.describe()}") for k, v in self.signals.items())
+
+
+def _num(where: str, key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{where}: {key} must be a number, got {v!r}")
+    return float(v)
+
+
+def _from_doc(doc: Mapping[str, Any], where: str, name: str,
+              vehicle: VehicleGeometry | None = None) -> SignalMap:
+    unknown = sorted(set(doc) - {"vehicle", "options", "signals"})
+    if unknown:
+        raise ConfigError(f"{where}: unknown table(s) {', '.join(unknown)}; "
+                          "expected [vehicle], [options], [signals]")
+    geo = vehicle or _vehicle(doc.get("vehicle", {}), where)
+    opts = doc.get("options", {})
+    if not isinstance(opts, Mapping):
+        raise ConfigError(f"{where}: [options] must be a table")
+    time = opts.get("time", "header")
+    if time not in ("header", "log"):
+        raise ConfigError(f"{where}: options.time must be 'header' or 'log', got {time!r}")
+    sigs = doc.get("signals")
+    if not isinstance(sigs, Mapping) or not sigs:
+        raise ConfigError(f"{where}: [signals] table is missing or empty")
+    specs: dict[str, SignalSpec] = {}
+    for sig, raw_spec in sigs.items():
+        spec = {"source": raw_spec} if isinstance(raw_spec, str) else raw_spec
+        if sig not in SIGNAL_UNITS:
+            raise ConfigError(f"{where}: {sig!r} is not a canonical signal; known: "
+                              f"{', '.join(SIGNAL_UNITS)}")
+        if not isinstance(spec, Mapping) or "source" not in spec:
+            raise ConfigError(f"{where}: signals.{sig!r} needs a source")
+        bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind"})
+        if bad:
+            raise ConfigError(f"{where}: signals.{sig!r}: unknown key(s) {', '.join(bad)}")
+        per = spec.get("per")
+        derive = spec.get("derive")
+        kind = spec.get("kind", "command" if sig in _COMMANDS else "continuous")
+        if per not in _PER:
+            raise ConfigError(f"{where}: signals.{sig!r}: per must be one of "
+                              f"{[p for p in _PER if p]}, got {per!r}")
+        if derive not in _DERIVE:
+            raise ConfigError(f"{where}: signals.{sig!r}: derive must be 'rate', got {derive!r}")
+        if kind not in _KINDS:
+            raise ConfigError(f"{where}: signals.{sig!r}: kind must be one of {_KINDS}")
+        specs[sig] = SignalSpec(
+            sig, parse_source(spec["source"]),
+            _num(where, f"signals.{sig}.scale", spec.get("scale", 1.0)),
+            _num(where, f"signals.{sig}.offset", spec.get("offset", 0.0)),
+            per, derive, kind)
+    return SignalMap(specs, geo, time, name)
+
+
+def _vehicle(tab: Any, where: str) -> VehicleGeometry:
+    if not isinstance(tab, Mapping):
+        raise ConfigError(f"{where}: [vehicle] must be a table")
+    known = {"sprocket_radius", "track_gauge", "track_length", "track_width"}
+    bad = sorted(set(tab) - known)
+    if bad:
+        raise ConfigError(f"{where}: [vehicle] unknown key(s) {', '.join(bad)}; known: "
+                          f"{', '.join(sorted(known))}")
+    try:
+        return VehicleGeometry(**{k: _num(where, f"vehicle.{k}", v) for k, v in tab.items()})
+    except ValueError as err:
+        raise ConfigError(f"{where}: {err}") from err
+
+
+def _read_toml(path: Path, what: str) -> dict[str, Any]:
+    if not path.is_file():
+        raise ConfigError(f"{path}: {what} file not found")
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML ({err})") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: cannot read {what} file ({err})") from err
+
+
+def load_map(path: str | Path, vehicle: VehicleGeometry | None = None) -> SignalMap:
+    """Read a signal-map TOML file."""
+    p = Path(path)
+    return _from_doc(_read_toml(p, "signal map"), str(p), p.stem, vehicle)
+
+
+def load_vehicle(path: str | Path) -> VehicleGeometry:
+    """Read a vehicle TOML file (a ``[vehicle]`` table, or its keys at the top level)."""
+    p = Path(path)
+    doc = _read_toml(p, "vehicle")
+    return _vehicle(doc.get("vehicle", doc), str(p))
+
+
+# -- presets ----------------------------------------------------------------------------------
+# family → map document. "ros" serves MCAP and ROS1/ROS2 bags, "mavlink" tlogs, "dataflash" .bin.
+
+_TRACKAN_ROS = {
+    "signals": {
+        "left.omega": "/joint_states:velocity[left_sprocket_joint]",
+        "right.omega": "/joint_states:velocity[right_sprocket_joint]",
+        "left.current": "/joint_states:effort[left_sprocket_joint]",
+        "right.current": "/joint_states:effort[right_sprocket_joint]",
+        "left.omega_ref": "/wheel_cmd:data[0]",
+        "right.omega_ref": "/wheel_cmd:data[1]",
+        "left.u": "/motor_voltage:data[0]",
+        "right.u": "/motor_voltage:data[1]",
+        "x": "/odom:pose.pose.position.x",
+        "y": "/odom:pose.pose.position.y",
+        "v": "/odom:twist.twist.linear.x",
+        "yaw_rate": "/odom:twist.twist.angular.z",
+        "sinkage": "/sinkage:data",
+    },
+}
+#: Order of the values in trackan's DEBUG_FLOAT_ARRAY (tlog) and TRK record (DataFlash).
+TRACKAN_ARRAY = ("left.omega", "left.omega_ref", "left.u", "left.current", "right.omega",
+                 "right.omega_ref", "right.u", "right.current", "x", "y", "v", "yaw_rate",
+                 "sinkage")
+TRACKAN_DF_LABELS = ("WL", "WRL", "UL", "IL", "WR", "WRR", "UR", "IR", "X", "Y", "V", "YawR",
+                     "Snk")
+_TRACKAN_MAV = {"signals": {s: f"DEBUG_FLOAT_ARRAY:data[{i}]"
+                            for i, s in enumerate(TRACKAN_ARRAY)}}
+_TRACKAN_DF = {"signals": {s: f"TRK:{lab}" for s, lab in zip(TRACKAN_ARRAY, TRACKAN_DF_LABELS,
+                                                             strict=True)}}
+
+#: preset → family → map document.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "trackan": {"ros": _TRACKAN_ROS, "mavlink": _TRACKAN_MAV, "dataflash": _TRACKAN_DF},
+}
+
+
+def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None) -> SignalMap:
+    """The signal map of a built-in preset for a format family."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; built in: {', '.join(PRESETS)}")
+    fams = PRESETS[preset]
+    if family not in fams:
+        raise ConfigError(f"preset {preset!r} has no map for {family} logs "
+                          f"(it covers {', '.join(fams)})")
+    return _from_doc(fams[family], f"preset {preset}", preset, vehicle)

@@ -10,6 +10,8 @@ import pytest
 import trackan as ta
 from trackan.simulate import BENCH_PLANT, drive_bench_run, make_samples, reference_profile
 
+GAINS = Path(__file__).resolve().parent / "data" / "tuned_gains.toml"
+
 
 def test_reference_profile_shape() -> None:
     t = np.arange(12000) * 0.01
@@ -43,9 +45,39 @@ def test_bench_run_obeys_the_plant() -> None:
                                    atol=1e-12)
 
 
+def _files(p: Path) -> dict[str, bytes]:
+    if p.is_dir():
+        return {str(f.relative_to(p)): f.read_bytes() for f in sorted(p.rglob("*")) if f.is_file()}
+    return {p.name: p.read_bytes()}
+
+
 def test_bundled_samples_regenerate_byte_for_byte(tmp_path: Path) -> None:
     repo = Path(__file__).resolve().parents[1] / "data_samples"
-    for p in make_samples(tmp_path):
-        assert p.read_bytes() == (repo / p.name).read_bytes(), p.name
+    made = make_samples(tmp_path)
+    assert len(made) == 1 + 4 * 6
+    for p in made:
+        assert _files(p) == _files(repo / p.name), p.name
+    total = sum(f.stat().st_size for f in repo.rglob("*") if f.is_file())
+    assert total < 10 * 2**20, total
     run = ta.FieldRun.read_parquet(repo / "bench_mixed_aitsm.parquet")
     assert run.duration == pytest.approx(59.99)
+
+
+SAMPLES = sorted(p for p in (Path(__file__).resolve().parents[1] / "data_samples").iterdir()
+                 if p.name != "README.md")
+
+
+@pytest.mark.parametrize("path", SAMPLES, ids=lambda p: p.name)
+def test_replay_works_on_every_sample(path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from trackan.cli import app
+
+    r = CliRunner().invoke(app, ["replay", str(path), "--controllers", "aitsm,smc", "--gains",
+                                 str(GAINS), "--json"])
+    assert r.exit_code == 0, r.output
+    import json
+
+    recs = {(m["controller"], m["side"]): m for m in json.loads(r.stdout)["metrics"]}
+    assert recs[("aitsm", "left")]["verdict"] == "ok"
+    assert recs[("aitsm", "left")]["rmse"] < 0.1

@@ -13,12 +13,11 @@ known plant, through the same replay kernels as `trackan.replay`. The logged ω 
 stated in the returned run's import report, so a user can check identification and replay
 against the truth.
 
-``python -m trackan.simulate data_samples/`` regenerates the bundled samples byte for byte.
+``python tools/make_samples.py`` regenerates the bundled samples byte for byte (`make_samples`).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -331,23 +330,31 @@ def simulate_field_run(
     return FieldRun.from_frame(df, dt=dt, source=meta.source, meta=meta)
 
 
+#: The bundled field runs: (path, soil) pairs; paths at sample scale (see `sample_follower`).
+SAMPLE_RUNS = (("L", "sandy-loam"), ("L", "dry-sand"), ("U", "sandy-loam"), ("U", "dry-sand"))
+#: Formats each bundled field run is written in, with file-name suffixes.
+SAMPLE_FORMATS = (("mcap", ".mcap"), ("bag", ".bag"), ("ros2", "_ros2"), ("tlog", ".tlog"),
+                  ("bin", ".bin"), ("parquet", ".parquet"))
+
+
+def sample_follower(path: str) -> PurePursuit:
+    """The bundled runs' paths: L of 8 m + 6 m straights, U of 6 m lanes 5 m apart, radius
+    2.5 m, at 0.8 m/s (shorter than the defaults to keep the samples small)."""
+    pts = path_l(8.0, 6.0, 2.5) if path == "L" else path_u(6.0, 2.5)
+    return PurePursuit(pts, lookahead=1.0, speed=0.8)
+
+
 def make_samples(out_dir: Path) -> list[Path]:
-    """Write the bundled samples into ``out_dir`` (deterministic)."""
+    """Write the bundled samples into ``out_dir`` (deterministic, byte for byte)."""
+    from trackan.io.write import write_run
+
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     run = drive_bench_run(60.0, 0.01, seed=0)
     written.append(run.to_parquet(out_dir / "bench_mixed_aitsm.parquet"))
+    for i, (path, soil_name) in enumerate(SAMPLE_RUNS):
+        fr = simulate_field_run(path, soil_name, seed=10 + i, follower=sample_follower(path))
+        stem = f"field_{path}_{soil_name.replace('-', '_')}_aitsm"
+        for fmt, suffix in SAMPLE_FORMATS:
+            written.append(write_run(fr, out_dir / f"{stem}{suffix}", fmt, compress=True))
     return written
-
-
-def _main(argv: Sequence[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m trackan.simulate",
-                                 description="Regenerate trackan's bundled samples.")
-    ap.add_argument("out_dir", nargs="?", default="data_samples", type=Path)
-    args = ap.parse_args(argv)
-    for p in make_samples(args.out_dir):
-        print(p)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    _main()

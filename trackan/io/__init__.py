@@ -47,9 +47,17 @@ def _looks_tlog(head: bytes) -> bool:
     first = frame_len(0)
     if first is None:
         return False
-    if len(head) <= first:
-        return True  # a single record
-    return frame_len(first) is not None
+    if len(head) <= first or frame_len(first) is not None:
+        return True
+    # the next record does not frame (a damaged tail): trust the first frame only if its CRC
+    # checks under the MAVLink 2 dialect
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    try:
+        mav2.MAVLink(None).decode(bytearray(head[8:first]))
+    except Exception:  # any pymavlink decode error: not a tlog
+        return False
+    return True
 
 
 def sniff_format(path: str | Path) -> str:
@@ -309,8 +317,13 @@ def open_run(
             derived.append(f"{sig} = d/dt of {spec.describe()}")
         series[sig] = Series(tt, vv, spec.kind)
     if not series:
+        listed = {s.name: s.seen for s in col.sources if s.seen}
+        lost = [f"{s.name} lists {s.seen}, {s.decoded} decoded" for s in col.sources
+                if s.seen and not s.decoded]
+        why = (f"; the file lists messages that could not be read ({'; '.join(lost)})"
+               if lost else "" if listed else "; the file has no messages on them")
         raise LogReadError(p, f"no data for any mapped signal; the map ({smap.name}) needs "
-                              f"{', '.join(sorted(smap.sources()))}")
+                              f"{', '.join(sorted(smap.sources()))}{why}")
     try:
         al = align(series, rate_hz, gap_periods)
     except ValueError as err:
@@ -357,9 +370,10 @@ def log_info(path: str | Path) -> dict[str, Any]:
     else:
         from trackan.io.mavlink import dataflash_types, tlog_types
 
-        counts = tlog_types(p) if fmt == "tlog" else dataflash_types(p)
+        counts, duration = tlog_types(p) if fmt == "tlog" else dataflash_types(p)
         sources = [{"name": k, "type": "MAVLink" if fmt == "tlog" else "DataFlash", "count": v,
-                    "rate_hz": None} for k, v in sorted(counts.items())]
+                    "rate_hz": v / duration if duration > 0 else None}
+                   for k, v in sorted(counts.items())]
     names = {s["name"] for s in sources}
     presets: dict[str, Any] = {}
     if fmt != "parquet":

@@ -76,16 +76,19 @@ def _frames(data: bytes | memoryview, stats: TlogStats) -> Iterator[tuple[int, i
         pos += 8 + flen
 
 
-def tlog_types(path: Path) -> dict[str, int]:
-    """Message type → count in a tlog (frames walked, nothing decoded)."""
+def tlog_types(path: Path) -> tuple[dict[str, int], float]:
+    """(message type → count, duration [s]) of a tlog (frames walked, nothing decoded)."""
     mav = _mav2()
     stats = TlogStats()
     data = _read(path)
     counts: dict[str, int] = {}
-    for _, _, _, msgid in _frames(data, stats):
+    lo = hi = None
+    for ts, _, _, msgid in _frames(data, stats):
         name = mav.mavlink_map[msgid].msgname if msgid in mav.mavlink_map else f"ID{msgid}"
         counts[name] = counts.get(name, 0) + 1
-    return counts
+        lo = ts if lo is None else min(lo, ts)
+        hi = ts if hi is None else max(hi, ts)
+    return counts, ((hi - lo) * 1e-6 if lo is not None and hi is not None else 0.0)
 
 
 def _read(path: Path) -> bytes:
@@ -199,10 +202,22 @@ def _walk_df(data: bytes, stats: DFStats) -> tuple[dict[int, DFType], dict[int, 
     return types, offsets
 
 
-def dataflash_types(path: Path) -> dict[str, int]:
-    """Message type → count in a DataFlash log."""
-    types, _ = _walk_df(_read(path), DFStats())
-    return {t.name: t.count for t in types.values() if t.count}
+def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
+    """(message type → count, duration [s] from the TimeUS fields) of a DataFlash log."""
+    data = _read(path)
+    types, offsets = _walk_df(data, DFStats())
+    lo, hi = np.inf, -np.inf
+    buf = np.frombuffer(data, dtype=np.uint8)
+    for t in types.values():
+        if not t.count or not t.labels or t.labels[0] != "TimeUS" or t.fmt[:1] != "Q":
+            continue
+        offs = np.asarray(offsets[t.type_id], dtype=np.int64)
+        us = buf[offs[:, None] + 3 + np.arange(8)[None, :]].copy().view("<u8").reshape(-1)
+        us = us[us < 2**53]
+        if us.size:
+            lo, hi = min(lo, float(us.min())), max(hi, float(us.max()))
+    counts = {t.name: t.count for t in types.values() if t.count}
+    return counts, ((hi - lo) * 1e-6 if hi > lo else 0.0)
 
 
 def read_dataflash(path: Path, wanted: set[str], stats: DFStats

@@ -194,7 +194,7 @@ def _any_reader(path: Path) -> Any:
     from rosbags.highlevel import AnyReader
 
     try:
-        reader = AnyReader([path])
+        reader = AnyReader([path], default_typestore=_typestore("ros2"))
         reader.open()
     except Exception as err:  # rosbags raises its own error types per storage
         raise LogReadError(path, f"not a readable ROS bag ({type(err).__name__}: {err})") from err
@@ -220,6 +220,34 @@ def iter_bag(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessa
         reader.close()
 
 
+def iter_sqlite_direct(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessage]:
+    """Messages of a ROS2 sqlite3 bag read straight from its ``messages`` table (read-only),
+    for bags whose reader yields fewer messages than the metadata lists."""
+    import sqlite3
+
+    ts = _typestore("ros2")
+    for db in sorted(path.glob("*.db3")):
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            rows = con.execute("SELECT id, name, type FROM topics").fetchall()
+            tmap = {tid: (name, typ) for tid, name, typ in rows if name in topics}
+            for tid, (name, typ) in tmap.items():
+                for ns, data in con.execute(
+                        "SELECT timestamp, data FROM messages WHERE topic_id = ? "
+                        "ORDER BY timestamp", (tid,)):
+                    stats.seen[name] = stats.seen.get(name, 0) + 1
+                    try:
+                        msg = ts.deserialize_cdr(bytes(data), typ)
+                    except Exception:  # malformed message or unknown type: count it
+                        stats.failed[name] = stats.failed.get(name, 0) + 1
+                        continue
+                    yield RosMessage(name, int(ns), msg)
+        except sqlite3.DatabaseError as err:
+            stats.warnings.append(f"{db.name}: sqlite storage unreadable ({err})")
+        finally:
+            con.close()
+
+
 def ros_topics(path: Path, fmt: str) -> list[TopicInfo]:
     """Topics of a ROS-family log."""
     return mcap_topics(path) if fmt == "mcap" else bag_topics(path)
@@ -233,15 +261,20 @@ def iter_ros(path: Path, fmt: str, topics: set[str], stats: RosStats) -> Iterato
         return
     msgs = list(iter_bag(path, topics, stats))
     short = {t: n for t, n in stats.expected.items() if stats.seen.get(t, 0) < n}
-    if short and fmt == "ros2" and sorted(path.glob("*.mcap")):
+    direct = fmt == "ros2" and (sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3")))
+    if short and direct:
+        expected = dict(stats.expected)
         stats.warnings.append(
             f"{path}: the bag reader yielded fewer messages than metadata.yaml lists "
             f"({', '.join(f'{t}: {stats.seen.get(t, 0)}/{n}' for t, n in short.items())}); "
-            "read the MCAP storage files directly instead")
+            "read the storage files directly instead")
         stats.seen.clear()
         stats.failed.clear()
-        stats.expected.clear()
-        for f in sorted(path.glob("*.mcap")):
-            yield from iter_mcap(f, topics, stats)
+        if sorted(path.glob("*.mcap")):
+            for f in sorted(path.glob("*.mcap")):
+                yield from iter_mcap(f, topics, stats)
+        else:
+            yield from iter_sqlite_direct(path, topics, stats)
+        stats.expected = expected
         return
     yield from msgs

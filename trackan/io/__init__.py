@@ -16,9 +16,17 @@ from typing import Any
 
 import numpy as np
 
-from trackan.errors import ConfigError, LogReadError
+from trackan.errors import ConfigError, FieldRunError, LogReadError
 from trackan.io.align import GAP_PERIODS, Series, align
-from trackan.io.mapping import PRESETS, SignalMap, load_map, load_vehicle, preset_map
+from trackan.io.mapping import (
+    PRESETS,
+    SignalMap,
+    SignalSpec,
+    SourcePath,
+    load_map,
+    load_vehicle,
+    preset_map,
+)
 from trackan.run import DRIVE_SIGNALS, SIDES, FieldRun, ImportReport, RunMeta, SourceReport
 
 __all__ = ["FAMILY", "FORMATS", "PRESETS", "log_info", "open_run", "sniff_format"]
@@ -107,16 +115,31 @@ class _Collected:
     base: float = 0.0
 
 
+def _leaves(smap: SignalMap) -> dict[str, SourcePath]:
+    """Every source a map may read: key ``sig@level`` (and ``sig@level#with``)."""
+    out: dict[str, SourcePath] = {}
+    for sig, spec in smap.signals.items():
+        level = 0
+        sp: SignalSpec | None = spec
+        while sp is not None:
+            out[f"{sig}@{level}"] = sp.source
+            if sp.with_ is not None:
+                out[f"{sig}@{level}#with"] = sp.with_
+            sp, level = sp.alt, level + 1
+    return out
+
+
 def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
     from trackan.io._extract import FieldMissingError, extract
     from trackan.io.ros import RosStats, iter_ros
 
     topics = smap.sources()
     stats = RosStats()
+    leaves = _leaves(smap)
     by_topic: dict[str, list[str]] = {}
-    for sig, spec in smap.signals.items():
-        by_topic.setdefault(spec.source.source, []).append(sig)
-    acc: dict[str, tuple[list[float], list[float]]] = {s: ([], []) for s in smap.signals}
+    for key, sp in leaves.items():
+        by_topic.setdefault(sp.source, []).append(key)
+    acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
     first: dict[str, float] = {}
     last: dict[str, float] = {}
     missing_field: dict[str, str] = {}
@@ -133,21 +156,22 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
         t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
         first.setdefault(rm.topic, t)
         last[rm.topic] = t
-        for sig in by_topic.get(rm.topic, ()):
+        for key in by_topic.get(rm.topic, ()):
             try:
-                val = extract(rm.msg, smap.signals[sig].source)
+                val = extract(rm.msg, leaves[key])
             except FieldMissingError as err:
-                missing_field.setdefault(sig, str(err))
+                missing_field.setdefault(key, str(err))
                 continue
             except (TypeError, ValueError):
                 continue
             if val is not None:
-                acc[sig][0].append(t)
-                acc[sig][1].append(val)
+                acc[key][0].append(t)
+                acc[key][1].append(val)
     warnings = list(stats.warnings)
-    for sig, f in missing_field.items():
-        warnings.append(f"{sig}: messages on {smap.signals[sig].source.source} have no field "
-                        f"{f!r} ({smap.signals[sig].source})")
+    for key, f in missing_field.items():
+        if not acc[key][0]:
+            warnings.append(f"{key.split('@')[0]}: messages on {leaves[key].source} have no "
+                            f"field {f!r} ({leaves[key]})")
     sources = []
     for tp in sorted(topics):
         seen = stats.seen.get(tp, 0)
@@ -169,10 +193,11 @@ def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
 
     stats = TlogStats()
     wanted = smap.sources()
-    acc: dict[str, tuple[list[float], list[float]]] = {s: ([], []) for s in smap.signals}
+    leaves = _leaves(smap)
+    acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
     by_type: dict[str, list[str]] = {}
-    for sig, spec in smap.signals.items():
-        by_type.setdefault(spec.source.source, []).append(sig)
+    for key, sp in leaves.items():
+        by_type.setdefault(sp.source, []).append(key)
     first: dict[str, float] = {}
     last: dict[str, float] = {}
     warnings: list[str] = []
@@ -185,17 +210,17 @@ def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
         t = (t_us - base_us) * 1e-6
         first.setdefault(name, t)
         last[name] = t
-        for sig in by_type.get(name, ()):
+        for key in by_type.get(name, ()):
             try:
-                val = extract(msg, smap.signals[sig].source)
+                val = extract(msg, leaves[key])
             except FieldMissingError as err:
-                if sig not in bad:
-                    warnings.append(f"{sig}: {name} has no field {err}")
-                    bad.add(sig)
+                if key not in bad:
+                    warnings.append(f"{key.split('@')[0]}: {name} has no field {err}")
+                    bad.add(key)
                 continue
             if val is not None:
-                acc[sig][0].append(t)
-                acc[sig][1].append(val)
+                acc[key][0].append(t)
+                acc[key][1].append(val)
     if stats.skipped_bytes:
         warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as MAVLink and were "
                         "skipped")
@@ -223,21 +248,21 @@ def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
         warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as DataFlash records and "
                         "were skipped")
     sources = []
-    for sig, spec in smap.signals.items():
-        tab = tables.get(spec.source.source)
-        field_name = spec.source.fields[0]
+    for key, sp in _leaves(smap).items():
+        tab = tables.get(sp.source)
+        field_name = sp.fields[0]
         if tab is None:
-            acc[sig] = ([], [])
+            acc[key] = ([], [])
             continue
         if field_name not in tab or "TimeUS" not in tab:
-            warnings.append(f"{sig}: {spec.source.source} has no field {field_name!r} (or no "
-                            "TimeUS)")
-            acc[sig] = ([], [])
+            warnings.append(f"{key.split('@')[0]}: {sp.source} has no field {field_name!r} "
+                            "(or no TimeUS)")
+            acc[key] = ([], [])
             continue
         vals = np.asarray(tab[field_name], dtype=np.float64)
-        if spec.source.index is not None:
-            warnings.append(f"{sig}: DataFlash fields are scalars; index ignored")
-        acc[sig] = (list(np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6), list(vals))
+        if sp.index is not None:
+            warnings.append(f"{key.split('@')[0]}: DataFlash fields are scalars; index ignored")
+        acc[key] = (list(np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6), list(vals))
     for name in sorted(wanted):
         tab = tables.get(name)
         times = tab["TimeUS"] * 1e-6 if tab is not None and "TimeUS" in tab else np.zeros(0)
@@ -302,19 +327,38 @@ def open_run(
     series: dict[str, Series] = {}
     missing: list[str] = []
     derived: list[str] = []
+    used: dict[str, SignalSpec] = {}
     geo = smap.vehicle
-    for sig, spec in smap.signals.items():
-        t, v = col.series.get(sig, ([], []))
-        if len(t) < 2:
+    for sig, top in smap.signals.items():
+        spec: SignalSpec | None = top
+        level = 0
+        while spec is not None:
+            t, v = col.series.get(f"{sig}@{level}", ([], []))
+            tw, vw = col.series.get(f"{sig}@{level}#with", ([], []))
+            if len(t) >= 2 and (spec.with_ is None or len(tw) >= 2):
+                break
+            spec, level = spec.alt, level + 1
+        if spec is None:
             missing.append(sig)
             continue
-        tt = np.asarray(t)
-        vv = np.asarray(v) * spec.scale + spec.offset
+        used[sig] = spec
+        tt = np.asarray(t, dtype=np.float64)
+        vv = np.asarray(v, dtype=np.float64) * spec.scale + spec.offset
         if spec.per:
             vv = vv / getattr(geo, spec.per)
         if spec.derive == "rate":
             vv = np.gradient(vv, tt)
             derived.append(f"{sig} = d/dt of {spec.describe()}")
+        elif spec.derive in ("skid_left", "skid_right"):
+            r = np.interp(tt, np.asarray(tw, dtype=np.float64), np.asarray(vw, dtype=np.float64))
+            sgn = -1.0 if spec.derive == "skid_left" else 1.0
+            vv = (vv + sgn * r * geo.track_gauge / 2) / geo.sprocket_radius
+            derived.append(f"{sig} = ({spec.source} {'−' if sgn < 0 else '+'} "
+                           f"{spec.with_}·B/2)/r_s with B = {geo.track_gauge:g} m, "
+                           f"r_s = {geo.sprocket_radius:g} m (derived from the body twist)")
+        if level > 0:
+            derived.append(f"{sig}: primary source had no data; used alternative "
+                           f"{spec.describe()}")
         series[sig] = Series(tt, vv, spec.kind)
     if not series:
         listed = {s.name: s.seen for s in col.sources if s.seen}
@@ -339,9 +383,13 @@ def open_run(
                           derived=tuple(derived),
                           missing=tuple(dict.fromkeys(missing + drive_missing)),
                           warnings=tuple(warnings))
+    applied = tuple((k, f"{smap.name}: {v.describe()}") for k, v in used.items())
     meta = RunMeta(source=str(p), format=fmt, start_time=start, dt=1.0 / rate_hz, vehicle=geo,
-                   signal_map=smap.applied(), import_report=report)
-    return FieldRun.from_frame(al.frame, dt=1.0 / rate_hz, source=str(p), meta=meta)
+                   signal_map=applied, import_report=report)
+    try:
+        return FieldRun.from_frame(al.frame, dt=1.0 / rate_hz, source=str(p), meta=meta)
+    except FieldRunError as err:
+        raise LogReadError(p, str(err).removeprefix(f"{p}: ")) from err
 
 
 def log_info(path: str | Path) -> dict[str, Any]:
@@ -382,6 +430,8 @@ def log_info(path: str | Path) -> dict[str, Any]:
                 m = _pm(pr, FAMILY[fmt])
             except ConfigError:
                 continue
-            found = sorted(s for s, spec in m.signals.items() if spec.source.source in names)
+            found = sorted(s for s in m.signals if any(
+                k.split("@")[0] == s and sp.source in names for k, sp in _leaves(m).items()
+                if "#" not in k))
             presets[pr] = {"found": found, "missing": sorted(set(m.signals) - set(found))}
     return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets}

@@ -86,6 +86,9 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
                         f"cut at the start, {last - end:.3f} s at the end")
     dt = 1.0 / rate_hz
     n = int(np.floor((end - start) / dt + 1e-9)) + 1
+    if n < 2:
+        raise ValueError(f"the mapped signals share only {end - start:.6g} s, less than two "
+                         f"control periods at {rate_hz:g} Hz")
     grid = start + dt * np.arange(n)
     cols: dict[str, np.ndarray] = {}
     gaps: list[tuple[str, float, float]] = []

@@ -49,7 +49,7 @@ __all__ = [
 _SRC = re.compile(r"^(?P<src>[^:]+):(?P<path>[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)"
                   r"(?:\[(?P<idx>[^\[\]]+)\])?$")
 _KINDS = ("continuous", "command")
-_DERIVE = (None, "rate")
+_DERIVE = (None, "rate", "skid_left", "skid_right")
 _PER = (None, "sprocket_radius", "track_gauge", "track_length", "track_width")
 _COMMANDS = {"left.omega_ref", "right.omega_ref", "left.u", "right.u"}
 
@@ -93,7 +93,12 @@ def parse_source(text: str) -> SourcePath:
 
 @dataclass(frozen=True, slots=True)
 class SignalSpec:
-    """How one canonical signal is made from a source."""
+    """How one canonical signal is made from a source.
+
+    ``derive = "skid_left"|"skid_right"``: the source is a body speed v [m/s] and ``with_`` a
+    yaw rate r [rad/s]; the signal is the track's sprocket speed ``(v ∓ r·B/2)/r_s`` [rad/s].
+    ``alt``: the spec to use when this one finds no data.
+    """
 
     signal: str
     source: SourcePath
@@ -102,15 +107,21 @@ class SignalSpec:
     per: str | None = None
     derive: str | None = None
     kind: str = "continuous"
+    with_: SourcePath | None = None
+    alt: SignalSpec | None = None
 
     def describe(self) -> str:
         parts = [str(self.source)]
+        if self.with_ is not None:
+            parts.append(f"with {self.with_}")
         if self.scale != 1.0 or self.offset != 0.0:
             parts.append(f"×{self.scale:g}+{self.offset:g}")
         if self.per:
             parts.append(f"/{self.per}")
-        if self.derive:
-            parts.append(f"d/dt ({self.derive})")
+        if self.derive == "rate":
+            parts.append("d/dt")
+        elif self.derive:
+            parts.append(f"({self.derive} kinematics)")
         return " ".join(parts)
 
 
@@ -124,8 +135,16 @@ class SignalMap:
     name: str = "custom"
 
     def sources(self) -> set[str]:
-        """The topics or message types the map needs."""
-        return {s.source.source for s in self.signals.values()}
+        """The topics or message types the map needs (alternatives included)."""
+        out: set[str] = set()
+        for spec in self.signals.values():
+            sp: SignalSpec | None = spec
+            while sp is not None:
+                out.add(sp.source.source)
+                if sp.with_ is not None:
+                    out.add(sp.with_.source)
+                sp = sp.alt
+        return out
 
     def applied(self) -> tuple[tuple[str, str], ...]:
         """(signal, description) pairs for `RunMeta.signal_map`."""
@@ -156,31 +175,45 @@ def _from_doc(doc: Mapping[str, Any], where: str, name: str,
         raise ConfigError(f"{where}: [signals] table is missing or empty")
     specs: dict[str, SignalSpec] = {}
     for sig, raw_spec in sigs.items():
-        spec = {"source": raw_spec} if isinstance(raw_spec, str) else raw_spec
         if sig not in SIGNAL_UNITS:
             raise ConfigError(f"{where}: {sig!r} is not a canonical signal; known: "
                               f"{', '.join(SIGNAL_UNITS)}")
-        if not isinstance(spec, Mapping) or "source" not in spec:
-            raise ConfigError(f"{where}: signals.{sig!r} needs a source")
-        bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind"})
-        if bad:
-            raise ConfigError(f"{where}: signals.{sig!r}: unknown key(s) {', '.join(bad)}")
-        per = spec.get("per")
-        derive = spec.get("derive")
-        kind = spec.get("kind", "command" if sig in _COMMANDS else "continuous")
-        if per not in _PER:
-            raise ConfigError(f"{where}: signals.{sig!r}: per must be one of "
-                              f"{[p for p in _PER if p]}, got {per!r}")
-        if derive not in _DERIVE:
-            raise ConfigError(f"{where}: signals.{sig!r}: derive must be 'rate', got {derive!r}")
-        if kind not in _KINDS:
-            raise ConfigError(f"{where}: signals.{sig!r}: kind must be one of {_KINDS}")
-        specs[sig] = SignalSpec(
-            sig, parse_source(spec["source"]),
-            _num(where, f"signals.{sig}.scale", spec.get("scale", 1.0)),
-            _num(where, f"signals.{sig}.offset", spec.get("offset", 0.0)),
-            per, derive, kind)
+        specs[sig] = _spec(where, sig, raw_spec, depth=0)
     return SignalMap(specs, geo, time, name)
+
+
+def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
+    spec = {"source": raw} if isinstance(raw, str) else raw
+    if not isinstance(spec, Mapping) or "source" not in spec:
+        raise ConfigError(f"{where}: signals.{sig!r} needs a source")
+    bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind", "with", "or"})
+    if bad:
+        raise ConfigError(f"{where}: signals.{sig!r}: unknown key(s) {', '.join(bad)}")
+    per = spec.get("per")
+    derive = spec.get("derive")
+    kind = spec.get("kind", "command" if sig in _COMMANDS else "continuous")
+    if per not in _PER:
+        raise ConfigError(f"{where}: signals.{sig!r}: per must be one of "
+                          f"{[p for p in _PER if p]}, got {per!r}")
+    if derive not in _DERIVE:
+        raise ConfigError(f"{where}: signals.{sig!r}: derive must be one of "
+                          f"{[d for d in _DERIVE if d]}, got {derive!r}")
+    if kind not in _KINDS:
+        raise ConfigError(f"{where}: signals.{sig!r}: kind must be one of {_KINDS}")
+    with_ = spec.get("with")
+    if derive in ("skid_left", "skid_right") and with_ is None:
+        raise ConfigError(f"{where}: signals.{sig!r}: derive = {derive!r} needs with = "
+                          "'<yaw-rate source>'")
+    alt = spec.get("or")
+    if alt is not None and depth > 3:
+        raise ConfigError(f"{where}: signals.{sig!r}: alternatives nest too deep")
+    return SignalSpec(
+        sig, parse_source(spec["source"]),
+        _num(where, f"signals.{sig}.scale", spec.get("scale", 1.0)),
+        _num(where, f"signals.{sig}.offset", spec.get("offset", 0.0)),
+        per, derive, kind,
+        parse_source(with_) if with_ is not None else None,
+        _spec(where, sig, alt, depth + 1) if alt is not None else None)
 
 
 def _vehicle(tab: Any, where: str) -> VehicleGeometry:
@@ -253,9 +286,57 @@ _TRACKAN_MAV = {"signals": {s: f"DEBUG_FLOAT_ARRAY:data[{i}]"
 _TRACKAN_DF = {"signals": {s: f"TRK:{lab}" for s, lab in zip(TRACKAN_ARRAY, TRACKAN_DF_LABELS,
                                                              strict=True)}}
 
-#: preset → family → map document.
+def _skid(side: str, v: str, r: str) -> dict[str, Any]:
+    return {"source": v, "derive": f"skid_{side}", "with": r}
+
+
+def _wheel(side: str) -> dict[str, Any]:
+    odom = _skid(side, "/odom:twist.twist.linear.x", "/odom:twist.twist.angular.z")
+    husky = _skid(side, "/husky_velocity_controller/odom:twist.twist.linear.x",
+                  "/husky_velocity_controller/odom:twist.twist.angular.z")
+    odom["or"] = husky
+    return {"source": f"/joint_states:velocity[{side}_wheel_joint]",
+            "or": {"source": f"/joint_states:velocity[{side}_sprocket_joint]", "or": odom}}
+
+
+def _cmd(side: str) -> dict[str, Any]:
+    plain = _skid(side, "/cmd_vel:linear.x", "/cmd_vel:angular.z")
+    plain["kind"] = "command"
+    stamped = _skid(side, "/cmd_vel:twist.linear.x", "/cmd_vel:twist.angular.z")
+    stamped["kind"] = "command"
+    plain["or"] = stamped
+    return plain
+
+
+_ROS_DIFF_DRIVE = {
+    "signals": {
+        "left.omega": _wheel("left"),
+        "right.omega": _wheel("right"),
+        "left.omega_ref": _cmd("left"),
+        "right.omega_ref": _cmd("right"),
+        "left.u": {"source": "/motor_voltage:data[0]"},
+        "right.u": {"source": "/motor_voltage:data[1]"},
+        "left.current": {"source": "/joint_states:effort[left_wheel_joint]"},
+        "right.current": {"source": "/joint_states:effort[right_wheel_joint]"},
+        "v": {"source": "/odom:twist.twist.linear.x",
+              "or": {"source": "/husky_velocity_controller/odom:twist.twist.linear.x"}},
+        "yaw_rate": {"source": "/odom:twist.twist.angular.z",
+                     "or": {"source": "/husky_velocity_controller/odom:twist.twist.angular.z"}},
+        "x": {"source": "/odom:pose.pose.position.x",
+              "or": {"source": "/husky_velocity_controller/odom:pose.pose.position.x"}},
+        "y": {"source": "/odom:pose.pose.position.y",
+              "or": {"source": "/husky_velocity_controller/odom:pose.pose.position.y"}},
+    },
+}
+
+#: preset → family → map document. ``ros-diff-drive``: JointState velocity/effort by joint
+#: name (``<side>_wheel_joint``, then ``<side>_sprocket_joint``), else per-side speeds from
+#: the Odometry body twist (flagged derived); ``cmd_vel`` (Twist or TwistStamped) → per-side
+#: references through the track gauge and sprocket radius; Odometry → v, yaw_rate, x, y;
+#: ``/motor_voltage`` (Float64MultiArray) → u.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "trackan": {"ros": _TRACKAN_ROS, "mavlink": _TRACKAN_MAV, "dataflash": _TRACKAN_DF},
+    "ros-diff-drive": {"ros": _ROS_DIFF_DRIVE},
 }
 
 

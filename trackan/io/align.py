@@ -6,7 +6,9 @@ interpolated linearly; commands (references, voltages) are held (zero-order hold
 interval longer than ``gap_periods`` control periods (and three of the source's own median
 intervals) is a gap: the clock samples inside it are NaN and the gap is recorded, never
 interpolated across silently. Non-finite samples are dropped and counted; samples whose time
-goes backwards or repeats are put in order (repeats keep the last value) and counted.
+goes backwards or repeats are put in order (repeats keep the last value) and counted; a source
+whose clock jumps by more than an hour (a corrupted or reset timestamp) keeps its longest
+continuous stretch, and the warning says how many samples were dropped.
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ __all__ = ["GAP_PERIODS", "Aligned", "Series", "align"]
 
 #: A source interval longer than this many control periods is a gap.
 GAP_PERIODS = 5
+#: A time step longer than this (and than 1000 median steps) is a clock jump, not a gap.
+JUMP_S = 3600.0
+#: The most control-clock samples one import makes (10 days at 100 Hz).
+MAX_SAMPLES = 86_400_000
 
 
 @dataclass
@@ -54,6 +60,18 @@ def _clean(name: str, s: Series, warnings: list[str]) -> Series:
             warnings.append(f"{name}: {back} sample(s) with time going backwards, put in order")
             order = np.argsort(t, kind="stable")
             t, v = t[order], v[order]
+        steps = np.diff(t)
+        pos = steps[steps > 0]
+        med = float(np.median(pos)) if pos.size else 0.0
+        jumps = np.flatnonzero(steps > max(1e3 * med, JUMP_S))
+        if jumps.size:
+            # corrupted or reset clocks: keep the longest stretch without a jump
+            edges = np.concatenate([[0], jumps + 1, [t.size]])
+            k = int(np.argmax(np.diff(edges)))
+            lo, hi = int(edges[k]), int(edges[k + 1])
+            warnings.append(f"{name}: {jumps.size} time jump(s) of more than {JUMP_S:g} s; kept "
+                            f"the longest continuous stretch ({hi - lo} of {t.size} samples)")
+            t, v = t[lo:hi], v[lo:hi]
         rep = np.flatnonzero(np.diff(t) == 0)
         if rep.size:
             warnings.append(f"{name}: {rep.size} repeated timestamp(s), kept the last value")
@@ -89,6 +107,9 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
     if n < 2:
         raise ValueError(f"the mapped signals share only {end - start:.6g} s, less than two "
                          f"control periods at {rate_hz:g} Hz")
+    if n > MAX_SAMPLES:
+        raise ValueError(f"the mapped signals span {end - start:.6g} s, {n} control periods: "
+                         "more than trackan aligns in one run (corrupted timestamps?)")
     grid = start + dt * np.arange(n)
     cols: dict[str, np.ndarray] = {}
     gaps: list[tuple[str, float, float]] = []

@@ -84,13 +84,11 @@ def _open_mcap(path: Path) -> Any:
 
 def mcap_topics(path: Path) -> list[TopicInfo]:
     """Channels of an MCAP file with counts (from its summary, else by a scan)."""
-    from mcap.exceptions import McapError
-
     fh, reader = _open_mcap(path)
     try:
         try:
             summ = reader.get_summary()
-        except (McapError, ValueError, OSError, EOFError, KeyError):
+        except Exception:  # any reader error on a damaged summary: scan instead
             summ = None
         out: dict[int, TopicInfo] = {}
         if summ is not None and summ.channels:
@@ -110,23 +108,22 @@ def mcap_topics(path: Path) -> list[TopicInfo]:
             ti.first_ns = msg.log_time if ti.first_ns is None else ti.first_ns
             ti.last_ns = msg.log_time
         return list(out.values())
-    except (McapError, ValueError, OSError, EOFError) as err:
-        raise LogReadError(path, f"not a readable MCAP file ({err})") from err
+    except Exception as err:  # damaged data: name the file and the library's reason
+        raise LogReadError(path, f"not a readable MCAP file ({type(err).__name__}: {err})"
+                           ) from err
     finally:
         fh.close()
 
 
 def iter_mcap(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessage]:
     """Decoded messages of the wanted topics of one MCAP file."""
-    from mcap.exceptions import McapError
-
     fh, reader = _open_mcap(path)
     stores: dict[str, Any] = {}
     bad_schema: set[int] = set()
     try:
         try:
             summ = reader.get_summary()
-        except (McapError, ValueError, OSError, EOFError, KeyError):
+        except Exception:  # any reader error on a damaged summary: scan instead
             summ = None
             stats.warnings.append(f"{path.name}: no readable summary (truncated?); scanning")
         if summ is not None and summ.statistics is not None:
@@ -141,9 +138,10 @@ def iter_mcap(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMess
                 sc, ch, m = next(it)
             except StopIteration:
                 break
-            except (McapError, ValueError, OSError, EOFError, KeyError) as err:
-                stats.warnings.append(f"{path.name}: stopped at damaged data ({err}); kept "
-                                      "what was read before it")
+            except Exception as err:  # the mcap reader raises McapError, zstd/lz4, struct errors
+                stats.warnings.append(f"{path.name}: stopped at damaged data "
+                                      f"({type(err).__name__}: {err}); kept what was read "
+                                      "before it")
                 break
             stats.seen[ch.topic] = stats.seen.get(ch.topic, 0) + 1
             try:
@@ -208,7 +206,17 @@ def iter_bag(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessa
         conns = [c for c in reader.connections if c.topic in topics]
         for c in conns:
             stats.expected[c.topic] = stats.expected.get(c.topic, 0) + c.msgcount
-        for conn, ns, raw in reader.messages(connections=conns):
+        it = reader.messages(connections=conns)
+        while True:
+            try:
+                conn, ns, raw = next(it)
+            except StopIteration:
+                break
+            except Exception as err:  # rosbags raises ReaderError, AssertionError, lz4/bz2 errors
+                stats.warnings.append(f"{path.name}: stopped at damaged data "
+                                      f"({type(err).__name__}: {err}); kept what was read "
+                                      "before it")
+                break
             stats.seen[conn.topic] = stats.seen.get(conn.topic, 0) + 1
             try:
                 msg = reader.deserialize(raw, conn.msgtype)

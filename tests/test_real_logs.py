@@ -121,3 +121,56 @@ def test_dataflash_bulk_decode_equals_pymavlink_on_real_logs() -> None:
         for i, f in enumerate(fields):
             np.testing.assert_allclose(ours[f], ref_a[:, i], rtol=1e-7, atol=1e-9,
                                        err_msg=f"{name} {typ}.{f}")
+
+
+@pytest.mark.parametrize("name", ["solar_vehicle_sitl_rover_mav.tlog", "mobile_crawler_mav.tlog",
+                                  "dronekit-la-testdata_fs-batt.log"])
+def test_tlog_bulk_decode_equals_pymavlink_on_real_logs(name: str) -> None:
+    """Every message type of the log: our bulk decode vs pymavlink's per-message decode."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    from trackan.io.mavlink import TlogStats, read_tlog, tlog_types
+
+    path = LOGS / "ardupilot" / name
+    raw = path.read_bytes()
+    parser = mav2.MAVLink(None)
+    ref: dict[str, list[object]] = {}
+    rejected = 0
+    pos = 0
+    while pos + 16 <= len(raw):  # plain-Python framing, pymavlink decoding
+        magic = raw[pos + 8]
+        if magic not in (0xFD, 0xFE):
+            pos += 1
+            continue
+        flen = (12 + raw[pos + 9] + (13 if raw[pos + 10] & 1 else 0)) if magic == 0xFD else (
+            8 + raw[pos + 9])
+        if pos + 8 + flen > len(raw):
+            break
+        try:
+            m = parser.decode(bytearray(raw[pos + 8:pos + 8 + flen]))
+        except mav2.MAVError:  # a frame pymavlink rejects (CRC, length): counted below
+            rejected += 1
+        else:
+            ref.setdefault(m.get_type(), []).append(m)
+        pos += 8 + flen
+    types, _ = tlog_types(path)
+    wanted = {t for t in types if not t.startswith("ID") and t in ref}
+    stats = TlogStats()
+    ours = read_tlog(path, wanted, stats)
+    assert wanted
+    # frames of known types that fail their CRC are dropped by both decoders alike
+    assert sum(stats.failed.values()) <= rejected
+    for t in wanted:
+        _, rec = ours[t]
+        msgs = ref[t]
+        assert len(rec) == len(msgs), t
+        for field in rec.dtype.names or ():
+            want = [getattr(m, field) for m in msgs]
+            got = rec[field]
+            if got.dtype.kind == "S":
+                assert [g.split(b"\x00", 1)[0].decode("latin-1") for g in got] == [
+                    w if isinstance(w, str) else w.decode("latin-1") for w in want], (t, field)
+            else:
+                np.testing.assert_array_equal(got.astype(np.float64).reshape(len(msgs), -1),
+                                              np.asarray(want, dtype=np.float64).reshape(
+                                                  len(msgs), -1), err_msg=f"{t}.{field}")

@@ -108,7 +108,7 @@ def sniff_format(path: str | Path) -> str:
 class _Collected:
     """Series times are relative to ``base`` [s]; ``base`` is an epoch time when absolute."""
 
-    series: dict[str, tuple[list[float], list[float]]]
+    series: dict[str, tuple[Any, Any]]  # (times, values): lists or arrays
     sources: list[SourceReport]
     warnings: list[str]
     absolute: bool
@@ -140,6 +140,7 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
     for key, sp in leaves.items():
         by_topic.setdefault(sp.source, []).append(key)
     acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
+    by_topic_leaves = {tp: [(k, leaves[k]) for k in keys] for tp, keys in by_topic.items()}
     first: dict[str, float] = {}
     last: dict[str, float] = {}
     missing_field: dict[str, str] = {}
@@ -156,9 +157,9 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
         t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
         first.setdefault(rm.topic, t)
         last[rm.topic] = t
-        for key in by_topic.get(rm.topic, ()):
+        for key, leaf in by_topic_leaves.get(rm.topic, ()):
             try:
-                val = extract(rm.msg, leaves[key])
+                val = extract(rm.msg, leaf)
             except FieldMissingError as err:
                 missing_field.setdefault(key, str(err))
                 continue
@@ -187,40 +188,53 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
                       base=(base_ns or 0) * 1e-9)
 
 
+def _column(rec: np.ndarray, sp: SourcePath) -> np.ndarray | None:
+    """Values of ``sp`` from structured MAVLink records (None: no such field); a ``[name]``
+    filter on a scalar ``name`` field gives NaN where the name does not match."""
+    f = sp.fields[0]
+    if len(sp.fields) != 1 or rec.dtype.names is None or f not in rec.dtype.names:
+        return None
+    col = rec[f]
+    if sp.index is not None:
+        if col.ndim != 2 or not -col.shape[1] <= sp.index < col.shape[1]:
+            return None
+        return col[:, sp.index].astype(np.float64)
+    if sp.name is not None:
+        if "name" not in rec.dtype.names:
+            return None
+        # char arrays are NUL-terminated (what follows the first NUL is padding)
+        names = np.array([b.split(b"\x00", 1)[0] for b in rec["name"]], dtype=object)
+        return np.where(names == sp.name.encode(), col.astype(np.float64), np.nan)
+    return col.astype(np.float64) if col.ndim == 1 else None
+
+
 def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
-    from trackan.io._extract import FieldMissingError, extract
-    from trackan.io.mavlink import TlogStats, iter_tlog
+    from trackan.io.mavlink import TlogStats, read_tlog
 
     stats = TlogStats()
     wanted = smap.sources()
-    leaves = _leaves(smap)
-    acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
-    by_type: dict[str, list[str]] = {}
-    for key, sp in leaves.items():
-        by_type.setdefault(sp.source, []).append(key)
-    first: dict[str, float] = {}
-    last: dict[str, float] = {}
+    tables = read_tlog(path, wanted, stats)
+    base_us = min((int(ts[0]) for ts, _ in tables.values() if ts.size), default=0)
+    acc: dict[str, tuple[Any, Any]] = {}
     warnings: list[str] = []
-    bad: set[str] = set()
-    base_us: int | None = None
-    for t_us, msg in iter_tlog(path, wanted, stats):
-        name = msg.get_type()
-        if base_us is None:
-            base_us = t_us
-        t = (t_us - base_us) * 1e-6
-        first.setdefault(name, t)
-        last[name] = t
-        for key in by_type.get(name, ()):
-            try:
-                val = extract(msg, leaves[key])
-            except FieldMissingError as err:
-                if key not in bad:
-                    warnings.append(f"{key.split('@')[0]}: {name} has no field {err}")
-                    bad.add(key)
-                continue
-            if val is not None:
-                acc[key][0].append(t)
-                acc[key][1].append(val)
+    rel_t: dict[str, np.ndarray] = {}
+    for key, sp in _leaves(smap).items():
+        ts, rec = tables.get(sp.source, (np.zeros(0, np.int64), np.zeros(0)))
+        if not ts.size:
+            acc[key] = ([], [])
+            continue
+        col = _column(rec, sp)
+        if col is None:
+            warnings.append(f"{key.split('@')[0]}: {sp.source} has no field {sp}")
+            acc[key] = ([], [])
+            continue
+        if sp.name is not None:
+            keep = np.isfinite(col)
+            acc[key] = ((ts[keep] - base_us) * 1e-6, col[keep])
+        else:
+            if sp.source not in rel_t:
+                rel_t[sp.source] = (ts - base_us) * 1e-6
+            acc[key] = (rel_t[sp.source], col)
     if stats.skipped_bytes:
         warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as MAVLink and were "
                         "skipped")
@@ -229,11 +243,13 @@ def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
         ok = stats.decoded.get(name, 0)
         bad_n = stats.failed.get(name, 0)
         if bad_n:
-            warnings.append(f"{name}: {bad_n} frame(s) failed to decode (CRC or length)")
-        f0, f1 = first.get(name), last.get(name)
-        rate = (ok - 1) / (f1 - f0) if f0 is not None and f1 and f1 > f0 else None
+            warnings.append(f"{name}: {bad_n} frame(s) failed the CRC check and were dropped")
+        ts, _ = tables.get(name, (np.zeros(0, np.int64), None))
+        f0 = (int(ts[0]) - base_us) * 1e-6 if ts.size else None
+        f1 = (int(ts[-1]) - base_us) * 1e-6 if ts.size else None
+        rate = (ok - 1) / (f1 - f0) if f0 is not None and f1 is not None and f1 > f0 else None
         sources.append(SourceReport(name, "MAVLink", ok + bad_n, ok, bad_n, f0, f1, rate))
-    return _Collected(acc, sources, warnings, absolute=True, base=(base_us or 0) * 1e-6)
+    return _Collected(acc, sources, warnings, absolute=True, base=base_us * 1e-6)
 
 
 def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
@@ -242,12 +258,14 @@ def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
     stats = DFStats()
     wanted = smap.sources()
     tables = read_dataflash(path, wanted, stats)
-    acc: dict[str, tuple[list[float], list[float]]] = {}
+    acc: dict[str, tuple[Any, Any]] = {}
     warnings: list[str] = [f"FMT {b}" for b in stats.bad_fmt]
     if stats.skipped_bytes:
         warnings.append(f"{stats.skipped_bytes} byte(s) did not frame as DataFlash records and "
                         "were skipped")
     sources = []
+    times = {n: np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6
+             for n, tab in tables.items() if "TimeUS" in tab}
     for key, sp in _leaves(smap).items():
         tab = tables.get(sp.source)
         field_name = sp.fields[0]
@@ -262,15 +280,15 @@ def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
         vals = np.asarray(tab[field_name], dtype=np.float64)
         if sp.index is not None:
             warnings.append(f"{key.split('@')[0]}: DataFlash fields are scalars; index ignored")
-        acc[key] = (list(np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6), list(vals))
+        acc[key] = (times[sp.source], vals)
     for name in sorted(wanted):
         tab = tables.get(name)
-        times = tab["TimeUS"] * 1e-6 if tab is not None and "TimeUS" in tab else np.zeros(0)
-        n = int(times.size)
-        span = float(times[-1] - times[0]) if n > 1 else 0.0
+        tus = tab["TimeUS"] * 1e-6 if tab is not None and "TimeUS" in tab else np.zeros(0)
+        n = int(tus.size)
+        span = float(tus[-1] - tus[0]) if n > 1 else 0.0
         sources.append(SourceReport(name, "DataFlash", n, n, 0,
-                                    float(times[0]) if n else None,
-                                    float(times[-1]) if n else None,
+                                    float(tus[0]) if n else None,
+                                    float(tus[-1]) if n else None,
                                     (n - 1) / span if span > 0 else None))
     return _Collected(acc, sources, warnings, absolute=False)
 
@@ -342,7 +360,7 @@ def open_run(
             missing.append(sig)
             continue
         used[sig] = spec
-        tt = np.asarray(t, dtype=np.float64)
+        tt = np.asarray(t, dtype=np.float64)  # an array stays the same object: shared times
         vv = np.asarray(v, dtype=np.float64) * spec.scale + spec.offset
         if spec.per:
             vv = vv / getattr(geo, spec.per)

@@ -41,7 +41,7 @@ def extract(msg: Any, sp: SourcePath) -> float | None:
             nm = names.decode(errors="replace") if isinstance(names, bytes) else names
             return float(obj) if nm.rstrip("\x00") == sp.name else None
         try:
-            i = list(names).index(sp.name)
+            i = names.index(sp.name) if isinstance(names, list) else list(names).index(sp.name)
         except ValueError:
             return None
         try:

@@ -47,37 +47,56 @@ class Aligned:
     warnings: list[str]
 
 
-def _clean(name: str, s: Series, warnings: list[str]) -> Series:
-    t = np.asarray(s.t, dtype=np.float64)
-    v = np.asarray(s.v, dtype=np.float64)
-    ok = np.isfinite(t) & np.isfinite(v)
-    if not ok.all():
-        warnings.append(f"{name}: dropped {int((~ok).sum())} non-finite sample(s)")
-        t, v = t[ok], v[ok]
-    if t.size > 1:
-        back = int(np.count_nonzero(np.diff(t) < 0))
+def _clean_time(name: str, t: np.ndarray, warnings: list[str]) -> np.ndarray | None:
+    """Indices into ``t`` that keep finite, increasing, unique times of the longest stretch
+    without a clock jump (module docstring), or None when ``t`` is already clean; warnings
+    say what was done."""
+    if t.size > 1 and np.isfinite(t[0]) and np.isfinite(t[-1]):
+        steps = np.diff(t)
+        if steps.size and steps.min() > 0 and steps.max() <= max(1e3 * np.median(steps), JUMP_S):
+            return None  # the common case: nothing to repair
+    idx = np.flatnonzero(np.isfinite(t))
+    if idx.size < t.size:
+        warnings.append(f"{name}: dropped {t.size - idx.size} sample(s) with non-finite time")
+    tt = t[idx]
+    if tt.size > 1:
+        steps = np.diff(tt)
+        back = int(np.count_nonzero(steps < 0))
         if back:
             warnings.append(f"{name}: {back} sample(s) with time going backwards, put in order")
-            order = np.argsort(t, kind="stable")
-            t, v = t[order], v[order]
-        steps = np.diff(t)
+            order = np.argsort(tt, kind="stable")
+            idx, tt = idx[order], tt[order]
+            steps = np.diff(tt)
         pos = steps[steps > 0]
         med = float(np.median(pos)) if pos.size else 0.0
         jumps = np.flatnonzero(steps > max(1e3 * med, JUMP_S))
         if jumps.size:
             # corrupted or reset clocks: keep the longest stretch without a jump
-            edges = np.concatenate([[0], jumps + 1, [t.size]])
+            edges = np.concatenate([[0], jumps + 1, [tt.size]])
             k = int(np.argmax(np.diff(edges)))
             lo, hi = int(edges[k]), int(edges[k + 1])
             warnings.append(f"{name}: {jumps.size} time jump(s) of more than {JUMP_S:g} s; kept "
-                            f"the longest continuous stretch ({hi - lo} of {t.size} samples)")
-            t, v = t[lo:hi], v[lo:hi]
-        rep = np.flatnonzero(np.diff(t) == 0)
+                            f"the longest continuous stretch ({hi - lo} of {tt.size} samples)")
+            idx, tt = idx[lo:hi], tt[lo:hi]
+            steps = np.diff(tt)
+        rep = np.flatnonzero(steps == 0)
         if rep.size:
             warnings.append(f"{name}: {rep.size} repeated timestamp(s), kept the last value")
-            keep = np.ones(t.size, dtype=bool)
+            keep = np.ones(tt.size, dtype=bool)
             keep[rep] = False
-            t, v = t[keep], v[keep]
+            idx = idx[keep]
+    return idx
+
+
+def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) -> Series:
+    t = np.asarray(s.t, dtype=np.float64)
+    v = np.asarray(s.v, dtype=np.float64)
+    if idx is not None:
+        t, v = t[idx], v[idx]
+    ok = np.isfinite(v)
+    if not ok.all():
+        warnings.append(f"{name}: dropped {int((~ok).sum())} non-finite sample(s)")
+        t, v = t[ok], v[ok]
     return Series(t, v, s.kind)
 
 
@@ -87,8 +106,13 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
     signal has fewer than 2 usable samples or the signals share no time span."""
     warnings: list[str] = []
     clean: dict[str, Series] = {}
+    cleaned_t: dict[int, np.ndarray | None] = {}  # series sharing one time array: cleaned once
     for name, s in series.items():
-        c = _clean(name, s, warnings)
+        t_arr = np.asarray(s.t, dtype=np.float64)
+        key = id(s.t)
+        if key not in cleaned_t:
+            cleaned_t[key] = _clean_time(name, t_arr, warnings)
+        c = _clean(name, s, cleaned_t[key], warnings)
         if c.t.size < 2:
             raise ValueError(f"signal {name} has {c.t.size} usable sample(s); need at least 2")
         clean[name] = c
@@ -113,8 +137,17 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
     grid = start + dt * np.arange(n)
     cols: dict[str, np.ndarray] = {}
     gaps: list[tuple[str, float, float]] = []
+    on_clock: dict[int, bool] = {}
+    gap_steps: dict[int, np.ndarray] = {}
     for name, c in clean.items():
-        if c.kind == "command":
+        key = id(c.t)
+        if key not in on_clock:
+            # a source sampled on the control clock itself needs no resampling
+            on_clock[key] = c.t.size >= n and bool(
+                np.abs(c.t[:n] - grid).max() <= 1e-6 * dt)
+        if on_clock[key]:
+            out = c.v[:n]
+        elif c.kind == "command":
             # hold: the last sample at or before each clock tick (1e-6·dt tolerance for
             # timestamps that round a hair past the tick)
             idx = np.searchsorted(c.t, grid + 1e-6 * dt, side="right") - 1
@@ -122,9 +155,11 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
             out = c.v[idx]
         else:
             out = np.interp(grid, c.t, c.v)
-        steps = np.diff(c.t)
-        limit = max(gap_periods * dt, 3.0 * float(np.median(steps)))
-        for k in np.flatnonzero(steps > limit):
+        if key not in gap_steps:
+            steps = np.diff(c.t)
+            limit = max(gap_periods * dt, 3.0 * float(np.median(steps)))
+            gap_steps[key] = np.flatnonzero(steps > limit)
+        for k in gap_steps[key]:  # gaps: few, so the loop is cheap
             a, b = float(c.t[k]), float(c.t[k + 1])
             inside = (grid > a) & (grid < b)
             out = np.where(inside, np.nan, out)

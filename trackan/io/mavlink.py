@@ -5,10 +5,12 @@ contains ``/bin/`` and opens sockets for some path shapes): both formats are fra
 decoded with pymavlink's parsers only.
 
 * tlog: records of an 8-byte big-endian µs timestamp and a MAVLink 1 (0xFE) or 2 (0xFD) frame.
-  Frames are walked once; only the wanted message ids are decoded, with the MAVLink 2
-  ardupilotmega dialect imported explicitly (WHEEL_DISTANCE exists only there), whose decoder
-  checks the CRC. Bytes that do not frame are skipped until the next plausible record and
-  counted.
+  Frames are walked once in a compiled pass (`trackan.io._bulk`); the wanted message ids have
+  their X.25 CRC checked (with the dialect's CRC extra) and are decoded in bulk with numpy
+  dtypes built from pymavlink's own definitions (field order, types, array lengths) of the
+  MAVLink 2 ardupilotmega dialect, imported explicitly (WHEEL_DISTANCE exists only there).
+  MAVLink 2 trims trailing zero bytes: payloads are zero-padded to full length first. Bytes
+  that do not frame are skipped until the next plausible record and counted.
 * DataFlash: records ``A3 95 <type> <payload>``; FMT records (type 128) give each type's length,
   name, format characters and labels; wanted types are decoded in bulk with numpy structured
   dtypes built from the FMT format (scaled types c/C/e/E ×0.01, L ×1e-7). A declared length
@@ -18,7 +20,6 @@ decoded with pymavlink's parsers only.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,8 @@ import numpy as np
 
 from trackan.errors import LogReadError
 
-__all__ = ["DFType", "dataflash_types", "iter_tlog", "read_dataflash", "tlog_types"]
+__all__ = ["DFType", "dataflash_types", "mavlink_dtype", "read_dataflash", "read_tlog",
+           "tlog_types"]
 
 _MAX_LOG = 16 << 30  # refuse absurd sizes rather than allocate
 
@@ -46,80 +48,95 @@ class TlogStats:
     decoded: dict[str, int] = field(default_factory=dict)
     failed: dict[str, int] = field(default_factory=dict)
     skipped_bytes: int = 0
-    counts: dict[str, int] = field(default_factory=dict)
 
 
-def _frames(data: bytes | memoryview, stats: TlogStats) -> Iterator[tuple[int, int, int, int]]:
-    """(timestamp_us, frame_start, frame_len, msgid) of every record."""
-    n = len(data)
-    pos = 0
-    while pos + 8 + 8 <= n:
-        magic = data[pos + 8]
-        if magic == 0xFD:
-            plen = data[pos + 9]
-            flen = 12 + plen + (13 if data[pos + 10] & 0x01 else 0)
-            msgid = data[pos + 15] | (data[pos + 16] << 8) | (data[pos + 17] << 16)
-        elif magic == 0xFE:
-            plen = data[pos + 9]
-            flen = 8 + plen
-            msgid = data[pos + 13]
+def _map(path: Path) -> np.ndarray:
+    """The file as a read-only uint8 memory map (bounded memory for large logs)."""
+    size = path.stat().st_size
+    if size > _MAX_LOG:
+        raise LogReadError(path, f"{size} bytes is beyond what trackan reads in one piece")
+    if size == 0:
+        return np.zeros(0, dtype=np.uint8)
+    return np.memmap(path, dtype=np.uint8, mode="r")
+
+
+_STRUCT_NP = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4",
+              "Q": "<u8", "q": "<i8", "f": "<f4", "d": "<f8", "c": "S1"}
+
+
+def mavlink_dtype(cls: Any) -> np.dtype[Any]:
+    """A numpy dtype for a pymavlink message class, from its own wire format (field order,
+    types and array lengths)."""
+    import re
+
+    fmt = cls.unpacker.format
+    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+    tokens = re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<"))
+    if len(tokens) != len(cls.ordered_fieldnames):
+        raise ValueError(f"{cls.msgname}: format {fmt} does not match its fields")
+    fields: list[tuple[Any, ...]] = []
+    for (count, ch), name in zip(tokens, cls.ordered_fieldnames, strict=True):
+        if ch == "s":
+            fields.append((name, f"S{count or 1}"))
+        elif count:
+            fields.append((name, _STRUCT_NP[ch], (int(count),)))
         else:
-            stats.skipped_bytes += 1
-            pos += 1
-            continue
-        if pos + 8 + flen > n:
-            stats.skipped_bytes += n - pos
-            return
-        ts = int.from_bytes(data[pos:pos + 8], "big")
-        stats.frames += 1
-        yield ts, pos + 8, flen, msgid
-        pos += 8 + flen
+            fields.append((name, _STRUCT_NP[ch]))
+    dt = np.dtype(fields)
+    if dt.itemsize != cls.unpacker.size:
+        raise ValueError(f"{cls.msgname}: dtype of {dt.itemsize} bytes vs {cls.unpacker.size}")
+    return dt
 
 
 def tlog_types(path: Path) -> tuple[dict[str, int], float]:
     """(message type → count, duration [s]) of a tlog (frames walked, nothing decoded)."""
+    from trackan.io._bulk import tlog_scan
+
     mav = _mav2()
-    stats = TlogStats()
-    data = _read(path)
-    counts: dict[str, int] = {}
-    lo = hi = None
-    for ts, _, _, msgid in _frames(data, stats):
-        name = mav.mavlink_map[msgid].msgname if msgid in mav.mavlink_map else f"ID{msgid}"
-        counts[name] = counts.get(name, 0) + 1
-        lo = ts if lo is None else min(lo, ts)
-        hi = ts if hi is None else max(hi, ts)
-    return counts, ((hi - lo) * 1e-6 if lo is not None and hi is not None else 0.0)
+    counts, _, first, last = tlog_scan(_map(path))
+    out: dict[str, int] = {}
+    for msgid in np.flatnonzero(counts):
+        cls = mav.mavlink_map.get(int(msgid))
+        out[cls.msgname if cls else f"ID{msgid}"] = int(counts[msgid])
+    dur = (last - first) * 1e-6 if first >= 0 and last >= first else 0.0
+    return out, float(dur)
 
 
-def _read(path: Path) -> bytes:
-    size = path.stat().st_size
-    if size > _MAX_LOG:
-        raise LogReadError(path, f"{size} bytes is beyond what trackan reads in one piece")
-    return path.read_bytes()
+def read_tlog(path: Path, wanted: set[str], stats: TlogStats
+              ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Wanted type → (timestamps [µs], structured records), decoded in bulk; frames whose CRC
+    fails are counted and dropped."""
+    from trackan.io._bulk import N_IDS, gather_rows, tlog_collect, tlog_scan
 
-
-def iter_tlog(path: Path, wanted: set[str], stats: TlogStats) -> Iterator[tuple[int, Any]]:
-    """(timestamp [µs], decoded message) for the wanted message types."""
     mav = _mav2()
-    ids = {cls.id: cls.msgname for cls in mav.mavlink_map.values() if cls.msgname in wanted}
-    unknown = wanted - set(ids.values())
+    classes = {cls.msgname: cls for cls in mav.mavlink_map.values()}
+    unknown = wanted - set(classes)
     if unknown:
         raise LogReadError(path, f"message type(s) {', '.join(sorted(unknown))} are not in the "
                                  "MAVLink 2 ardupilotmega dialect")
-    parser = mav.MAVLink(None)
-    parser.robust_parsing = True
-    data = _read(path)
-    for ts, start, flen, msgid in _frames(data, stats):
-        name = ids.get(msgid)
-        if name is None:
-            continue
-        try:
-            msg = parser.decode(bytearray(data[start:start + flen]))
-        except Exception:  # pymavlink raises MAVError and struct errors on bad frames
-            stats.failed[name] = stats.failed.get(name, 0) + 1
-            continue
-        stats.decoded[name] = stats.decoded.get(name, 0) + 1
-        yield ts, msg
+    buf = _map(path)
+    counts, skipped, _, _ = tlog_scan(buf)
+    stats.frames = int(counts.sum())
+    stats.skipped_bytes = int(skipped)
+    extra = np.full(N_IDS, -1, dtype=np.int64)
+    total = 0
+    for name in wanted:
+        cls = classes[name]
+        if cls.id < N_IDS:
+            extra[cls.id] = cls.crc_extra
+            total += int(counts[cls.id])
+    ts, start, plen, ids, ok = tlog_collect(buf, extra, total)
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name in wanted:
+        cls = classes[name]
+        sel = ids == cls.id
+        good = sel & ok
+        stats.failed[name] = int(np.count_nonzero(sel & ~ok))
+        stats.decoded[name] = int(np.count_nonzero(good))
+        dt = mavlink_dtype(cls)
+        rows = gather_rows(buf, start[good], plen[good], dt.itemsize)
+        out[name] = (ts[good], rows.view(dt).reshape(-1))
+    return out
 
 
 # -- DataFlash --------------------------------------------------------------------------------
@@ -166,53 +183,42 @@ class DFStats:
     bad_fmt: list[str] = field(default_factory=list)
 
 
-def _walk_df(data: bytes, stats: DFStats) -> tuple[dict[int, DFType], dict[int, list[int]]]:
-    """FMT table and the offsets of every record, by type."""
+def _fmt_table(buf: np.ndarray, fmts: np.ndarray) -> dict[int, DFType]:
     types: dict[int, DFType] = {128: DFType(128, "FMT", 89, "BBnNZ",
                                             ("Type", "Length", "Name", "Format", "Columns"))}
-    offsets: dict[int, list[int]] = {}
-    n = len(data)
-    pos = 0
-    while pos + 3 <= n:
-        if data[pos] != 0xA3 or data[pos + 1] != 0x95:
-            stats.skipped_bytes += 1
-            pos += 1
+    for off in fmts:
+        raw = bytes(buf[int(off) + 3:int(off) + 89])
+        ftid, flen, name, fmt, labels = struct.unpack("<BB4s16s64s", raw)
+        if ftid == 128 or flen < 3:
             continue
-        tid = data[pos + 2]
-        t = types.get(tid)
-        if t is None:
-            stats.skipped_bytes += 1
-            pos += 1
-            continue
-        if pos + t.length > n:
-            stats.skipped_bytes += n - pos
-            break
-        if tid == 128:
-            ftid, flen, name, fmt, labels = struct.unpack_from("<BB4s16s64s", data, pos + 3)
-            nm = name.rstrip(b"\x00").decode("ascii", "replace")
-            fm = fmt.rstrip(b"\x00").decode("ascii", "replace")
-            lb = tuple(labels.rstrip(b"\x00").decode("ascii", "replace").split(","))
-            if flen >= 3 and ftid != 128:
-                types[ftid] = DFType(ftid, nm, flen, fm, lb)
-        stats.records += 1
-        offsets.setdefault(tid, []).append(pos)
-        pos += t.length
-    for tid, offs in offsets.items():
-        types[tid].count = len(offs)
-    return types, offsets
+        types[ftid] = DFType(ftid, name.rstrip(b"\x00").decode("ascii", "replace"), flen,
+                             fmt.rstrip(b"\x00").decode("ascii", "replace"),
+                             tuple(labels.rstrip(b"\x00").decode("ascii", "replace").split(",")))
+    return types
+
+
+def _scan_df(buf: np.ndarray, stats: DFStats) -> tuple[dict[int, DFType], np.ndarray]:
+    from trackan.io._bulk import df_scan
+
+    counts, fmts, nf, skipped = df_scan(buf, 65536)
+    stats.records = int(counts.sum())
+    stats.skipped_bytes = int(skipped)
+    types = _fmt_table(buf, fmts[:nf])
+    for tid, t in types.items():
+        t.count = int(counts[tid])
+    return types, counts
 
 
 def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
     """(message type → count, duration [s] from the TimeUS fields) of a DataFlash log."""
-    data = _read(path)
-    types, offsets = _walk_df(data, DFStats())
+    buf = _map(path)
+    types, _ = _scan_df(buf, DFStats())
+    tables = _decode_df(buf, types, {t.name for t in types.values()
+                                      if t.count and t.labels[:1] == ("TimeUS",)
+                                      and t.fmt[:1] == "Q"}, DFStats())
     lo, hi = np.inf, -np.inf
-    buf = np.frombuffer(data, dtype=np.uint8)
-    for t in types.values():
-        if not t.count or not t.labels or t.labels[0] != "TimeUS" or t.fmt[:1] != "Q":
-            continue
-        offs = np.asarray(offsets[t.type_id], dtype=np.int64)
-        us = buf[offs[:, None] + 3 + np.arange(8)[None, :]].copy().view("<u8").reshape(-1)
+    for cols in tables.values():
+        us = cols["TimeUS"]
         us = us[us < 2**53]
         if us.size:
             lo, hi = min(lo, float(us.min())), max(hi, float(us.max()))
@@ -220,31 +226,50 @@ def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
     return counts, ((hi - lo) * 1e-6 if hi > lo else 0.0)
 
 
-def read_dataflash(path: Path, wanted: set[str], stats: DFStats
-                   ) -> dict[str, dict[str, np.ndarray]]:
-    """Wanted type → field label → values (scaled), decoded in bulk."""
-    data = _read(path)
-    types, offsets = _walk_df(data, stats)
+def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stats: DFStats
+               ) -> dict[str, dict[str, np.ndarray]]:
+    from trackan.io._bulk import df_collect, gather_rows
+
     by_name = {t.name: t for t in types.values()}
-    out: dict[str, dict[str, np.ndarray]] = {}
-    buf = np.frombuffer(data, dtype=np.uint8)
+    mask = np.zeros(256, dtype=np.bool_)
+    dtypes: dict[int, np.dtype[Any]] = {}
     for name in wanted:
         t = by_name.get(name)
-        if t is None:
+        if t is None or not t.count:
             continue
         try:
-            dt = t.dtype()
+            dtypes[t.type_id] = t.dtype()
         except ValueError as err:
             stats.bad_fmt.append(f"{name}: {err}")
             continue
-        offs = np.asarray(offsets.get(t.type_id, []), dtype=np.int64)
-        rows = buf[(offs[:, None] + 3 + np.arange(t.length - 3)[None, :])] if offs.size else (
-            np.zeros((0, t.length - 3), dtype=np.uint8))
-        rec = np.ascontiguousarray(rows).view(dt).reshape(-1)
+        mask[t.type_id] = True
+    total = sum(types[tid].count for tid in dtypes)
+    lengths = np.zeros(256, dtype=np.int64)
+    lengths[128] = 89
+    offs, tids = df_collect(buf, lengths, mask, total)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for tid, dt in dtypes.items():
+        t = types[tid]
+        sel = offs[tids == tid]
+        rows = gather_rows(buf, sel, np.full(sel.size, t.length - 3, dtype=np.int64),
+                           t.length - 3)
+        rec = rows.view(dt).reshape(-1)
         cols: dict[str, np.ndarray] = {}
         for ch, lab in zip(t.fmt, t.labels, strict=False):
             col = rec[lab]
             scale = _DF_CHARS[ch][1]
-            cols[lab] = col.astype(np.float64) * scale if col.dtype.kind in "iuf" else col
-        out[name] = cols
+            if col.dtype.kind in "iuf":
+                col = col.astype(np.float64)
+                cols[lab] = col * scale if scale != 1.0 else col
+            else:
+                cols[lab] = col
+        out[t.name] = cols
     return out
+
+
+def read_dataflash(path: Path, wanted: set[str], stats: DFStats
+                   ) -> dict[str, dict[str, np.ndarray]]:
+    """Wanted type → field label → values (scaled), decoded in bulk."""
+    buf = _map(path)
+    types, _ = _scan_df(buf, stats)
+    return _decode_df(buf, types, wanted, stats)

@@ -1,0 +1,203 @@
+# mypy: disable-error-code="assignment"
+"""Compiled framing passes over MAVLink tlogs and DataFlash logs (numba), for bulk decoding.
+
+Both formats are framed in one compiled pass over the bytes; only the records of the wanted
+types are then gathered into zero-padded rows and viewed through numpy structured dtypes
+(`trackan.io.mavlink`). Memory is the file (memory-mapped) plus the kept rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["df_collect", "df_scan", "gather_rows", "tlog_collect", "tlog_scan"]
+
+N_IDS = 65536  # MAVLink message ids counted (WHEEL_DISTANCE is 9000); larger ids go to the last
+
+
+@njit(cache=True)
+def _x25(buf, start, stop, extra):  # type: ignore[no-untyped-def]  # pragma: no cover
+    crc = 0xFFFF
+    for i in range(start, stop):
+        tmp = (np.int64(buf[i]) ^ (crc & 0xFF)) & 0xFF
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    tmp = (extra ^ (crc & 0xFF)) & 0xFF
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    return crc
+
+
+@njit(cache=True)
+def tlog_scan(buf):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """Count frames per message id; return (counts, skipped_bytes, first_ts, last_ts)."""
+    n = buf.shape[0]
+    counts = np.zeros(N_IDS, dtype=np.int64)
+    pos = 0
+    skipped = 0
+    first = -1
+    last = -1
+    while pos + 16 <= n:
+        magic = np.int64(buf[pos + 8])
+        if magic == 0xFD:
+            plen = np.int64(buf[pos + 9])
+            flen = 12 + plen + (13 if (np.int64(buf[pos + 10]) & 1) else 0)
+            msgid = (np.int64(buf[pos + 15]) | (np.int64(buf[pos + 16]) << 8)
+                     | (np.int64(buf[pos + 17]) << 16))
+        elif magic == 0xFE:
+            flen = 8 + np.int64(buf[pos + 9])
+            msgid = np.int64(buf[pos + 13])
+        else:
+            skipped += 1
+            pos += 1
+            continue
+        if pos + 8 + flen > n:
+            skipped += n - pos
+            break
+        ts = 0
+        for i in range(8):
+            ts = (ts << 8) | np.int64(buf[pos + i])
+        if first < 0:
+            first = ts
+        last = ts
+        idx = msgid if msgid < N_IDS else N_IDS - 1
+        counts[idx] += 1
+        pos += 8 + flen
+    return counts, skipped, first, last
+
+
+@njit(cache=True)
+def tlog_collect(buf, crc_extra, total):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Offsets of the wanted frames (``crc_extra[id] >= 0``), CRC-checked.
+
+    Returns (ts, payload_start, payload_len, msgid, ok) arrays of length ``total``; ``ok`` is
+    False where the CRC does not match.
+    """
+    n = buf.shape[0]
+    ts_out = np.zeros(total, dtype=np.int64)
+    start = np.zeros(total, dtype=np.int64)
+    plens = np.zeros(total, dtype=np.int64)
+    ids = np.zeros(total, dtype=np.int64)
+    ok = np.zeros(total, dtype=np.bool_)
+    k = 0
+    pos = 0
+    while pos + 16 <= n and k < total:
+        magic = np.int64(buf[pos + 8])
+        if magic == 0xFD:
+            plen = np.int64(buf[pos + 9])
+            flen = 12 + plen + (13 if (np.int64(buf[pos + 10]) & 1) else 0)
+            msgid = (np.int64(buf[pos + 15]) | (np.int64(buf[pos + 16]) << 8)
+                     | (np.int64(buf[pos + 17]) << 16))
+            hdr = 10
+        elif magic == 0xFE:
+            plen = np.int64(buf[pos + 9])
+            flen = 8 + plen
+            msgid = np.int64(buf[pos + 13])
+            hdr = 6
+        else:
+            pos += 1
+            continue
+        if pos + 8 + flen > n:
+            break
+        if msgid < N_IDS and crc_extra[msgid] >= 0:
+            f = pos + 8
+            crc = _x25(buf, f + 1, f + hdr + plen, crc_extra[msgid])
+            got = np.int64(buf[f + hdr + plen]) | (np.int64(buf[f + hdr + plen + 1]) << 8)
+            t = 0
+            for i in range(8):
+                t = (t << 8) | np.int64(buf[pos + i])
+            ts_out[k] = t
+            start[k] = f + hdr
+            plens[k] = plen
+            ids[k] = msgid
+            ok[k] = crc == got
+            k += 1
+        pos += 8 + flen
+    return ts_out[:k], start[:k], plens[:k], ids[:k], ok[:k]
+
+
+@njit(cache=True)
+def gather_rows(buf, start, lens, width):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Rows of ``width`` bytes: each record's bytes, zero-padded (MAVLink 2 trims zeros)."""
+    m = start.shape[0]
+    out = np.zeros((m, width), dtype=np.uint8)
+    for i in range(m):
+        ln = min(lens[i], width)
+        s = start[i]
+        out[i, :ln] = buf[s:s + ln]
+    return out
+
+
+@njit(cache=True)
+def df_scan(buf, max_fmt):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """Walk a DataFlash log by its FMT lengths.
+
+    Returns (counts per type, FMT record offsets, number of FMT offsets, skipped bytes).
+    """
+    n = buf.shape[0]
+    lengths = np.zeros(256, dtype=np.int64)
+    lengths[128] = 89
+    counts = np.zeros(256, dtype=np.int64)
+    fmts = np.zeros(max_fmt, dtype=np.int64)
+    nf = 0
+    skipped = 0
+    pos = 0
+    while pos + 3 <= n:
+        if np.int64(buf[pos]) != 0xA3 or np.int64(buf[pos + 1]) != 0x95:
+            skipped += 1
+            pos += 1
+            continue
+        t = np.int64(buf[pos + 2])
+        ln = lengths[t]
+        if ln == 0:
+            skipped += 1
+            pos += 1
+            continue
+        if pos + ln > n:
+            skipped += n - pos
+            break
+        if t == 128:
+            ft = np.int64(buf[pos + 3])
+            fl = np.int64(buf[pos + 4])
+            if ft != 128 and fl >= 3:
+                lengths[ft] = fl
+            if nf < max_fmt:
+                fmts[nf] = pos
+                nf += 1
+        counts[t] += 1
+        pos += ln
+    return counts, fmts, nf, skipped
+
+
+@njit(cache=True)
+def df_collect(buf, lengths, wanted, total):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Offsets (payload start) and type of every record of a wanted type (``wanted[t]``)."""
+    n = buf.shape[0]
+    lens = lengths.copy()
+    offs = np.zeros(total, dtype=np.int64)
+    types = np.zeros(total, dtype=np.int64)
+    k = 0
+    pos = 0
+    while pos + 3 <= n and k < total:
+        if np.int64(buf[pos]) != 0xA3 or np.int64(buf[pos + 1]) != 0x95:
+            pos += 1
+            continue
+        t = np.int64(buf[pos + 2])
+        ln = lens[t]
+        if ln == 0:
+            pos += 1
+            continue
+        if pos + ln > n:
+            break
+        if t == 128:
+            ft = np.int64(buf[pos + 3])
+            fl = np.int64(buf[pos + 4])
+            if ft != 128 and fl >= 3:
+                lens[ft] = fl
+        if wanted[t]:
+            offs[k] = pos + 3
+            types[k] = t
+            k += 1
+        pos += ln
+    return offs[:k], types[:k]

@@ -56,11 +56,11 @@ def test_zero_byte_and_zero_message_files_say_so() -> None:
 @pytest.mark.parametrize("bag", ["rosbag2_talker_mcap", "rosbag2_talker_sqlite3"])
 def test_talker_bags_do_not_come_back_empty(bag: str, tmp_path: Path) -> None:
     """rosbags yields 0 of the 20 messages; trackan reads the storage directly and says so."""
-    from trackan.io.ros import RosStats, iter_ros
+    from trackan.io.ros import RESET, RosStats, iter_ros
 
     stats = RosStats()
     msgs = list(iter_ros(LOGS / "ros2" / bag, "ros2", {"/topic", "/rosout"}, stats))
-    assert len(msgs) == 20
+    assert msgs[0] is RESET and len(msgs) == 21
     assert any("fewer messages than metadata.yaml lists" in w for w in stats.warnings)
     m = tmp_path / "m.toml"
     m.write_text('[signals]\n"left.u" = { source = "/rosout:level" }\n')

@@ -130,8 +130,8 @@ def _leaves(smap: SignalMap) -> dict[str, SourcePath]:
 
 
 def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
-    from trackan.io._extract import FieldMissingError, extract
-    from trackan.io.ros import RosStats, iter_ros
+    from trackan.io._extract import FieldMissingError, make_getter
+    from trackan.io.ros import RESET, RosStats, iter_ros
 
     topics = smap.sources()
     stats = RosStats()
@@ -140,12 +140,21 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
     for key, sp in leaves.items():
         by_topic.setdefault(sp.source, []).append(key)
     acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
-    by_topic_leaves = {tp: [(k, leaves[k]) for k in keys] for tp, keys in by_topic.items()}
+    by_topic_leaves = {tp: [(k, make_getter(leaves[k])) for k in keys]
+                       for tp, keys in by_topic.items()}
     first: dict[str, float] = {}
     last: dict[str, float] = {}
     missing_field: dict[str, str] = {}
     base_ns: int | None = None
     for rm in iter_ros(path, fmt, topics, stats):
+        if rm is RESET:  # the bag is being re-read another way: start over
+            for lst in acc.values():
+                lst[0].clear()
+                lst[1].clear()
+            first.clear()
+            last.clear()
+            base_ns = None
+            continue
         ns = rm.log_ns
         hdr = getattr(rm.msg, "header", None)
         if smap.time == "header" and hdr is not None and hasattr(hdr, "stamp"):
@@ -157,9 +166,9 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
         t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
         first.setdefault(rm.topic, t)
         last[rm.topic] = t
-        for key, leaf in by_topic_leaves.get(rm.topic, ()):
+        for key, getter in by_topic_leaves.get(rm.topic, ()):
             try:
-                val = extract(rm.msg, leaf)
+                val = getter(rm.msg)
             except FieldMissingError as err:
                 missing_field.setdefault(key, str(err))
                 continue

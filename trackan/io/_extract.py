@@ -49,3 +49,46 @@ def extract(msg: Any, sp: SourcePath) -> float | None:
         except (IndexError, TypeError) as err:
             raise FieldMissingError(f"[{sp.name}]") from err
     return float(obj)
+
+
+def make_getter(sp: SourcePath) -> Any:
+    """A fast accessor for ``sp`` on attribute-style messages (rosbags dataclasses): the field
+    path through `operator.attrgetter`, a JointState-style name lookup cached while the names
+    stay the same. Dict messages (JSON channels) go through `extract`."""
+    import operator
+
+    path = operator.attrgetter(".".join(sp.fields))
+    index, name = sp.index, sp.name
+    cache: list[Any] = [None, -1]
+
+    def get(msg: Any) -> float | None:
+        if isinstance(msg, dict):
+            return extract(msg, sp)
+        try:
+            obj = path(msg)
+        except AttributeError as err:
+            raise FieldMissingError(".".join(sp.fields)) from err
+        if index is not None:
+            try:
+                return float(obj[index])
+            except (IndexError, TypeError) as err:
+                raise FieldMissingError(f"[{index}]") from err
+        if name is not None:
+            names = getattr(msg, "name", None)
+            if names is None:
+                raise FieldMissingError("name")
+            if isinstance(names, bytes | str):
+                return extract(msg, sp)
+            if names is not cache[0] and names != cache[0]:
+                cache[0] = names
+                cache[1] = names.index(name) if name in names else -1
+            i = cache[1]
+            if i < 0:
+                return None
+            try:
+                return float(obj[i])
+            except (IndexError, TypeError) as err:
+                raise FieldMissingError(f"[{name}]") from err
+        return float(obj)
+
+    return get

@@ -19,7 +19,7 @@ from typing import Any
 
 from trackan.errors import LogReadError
 
-__all__ = ["RosMessage", "TopicInfo", "iter_ros", "ros_topics"]
+__all__ = ["RESET", "RosMessage", "TopicInfo", "iter_ros", "ros_topics"]
 
 
 @dataclass
@@ -40,6 +40,10 @@ class RosMessage:
     topic: str
     log_ns: int
     msg: Any
+
+
+#: Yielded by `iter_ros` before it re-reads a bag another way: drop what was kept so far.
+RESET = RosMessage("", -1, None)
 
 
 @dataclass
@@ -262,12 +266,13 @@ def ros_topics(path: Path, fmt: str) -> list[TopicInfo]:
 
 
 def iter_ros(path: Path, fmt: str, topics: set[str], stats: RosStats) -> Iterator[RosMessage]:
-    """Decoded messages of a ROS-family log; falls back to the MCAP reader for a ROS2 bag whose
-    reader yields fewer messages than its metadata lists."""
+    """Decoded messages of a ROS-family log, streamed. For a ROS2 bag whose reader yielded
+    fewer messages than its metadata lists, yields `RESET` and then reads the storage files
+    directly (MCAP reader, or the sqlite3 tables)."""
     if fmt == "mcap":
         yield from iter_mcap(path, topics, stats)
         return
-    msgs = list(iter_bag(path, topics, stats))
+    yield from iter_bag(path, topics, stats)
     short = {t: n for t, n in stats.expected.items() if stats.seen.get(t, 0) < n}
     direct = fmt == "ros2" and (sorted(path.glob("*.mcap")) or sorted(path.glob("*.db3")))
     if short and direct:
@@ -278,11 +283,10 @@ def iter_ros(path: Path, fmt: str, topics: set[str], stats: RosStats) -> Iterato
             "read the storage files directly instead")
         stats.seen.clear()
         stats.failed.clear()
+        yield RESET
         if sorted(path.glob("*.mcap")):
             for f in sorted(path.glob("*.mcap")):
                 yield from iter_mcap(f, topics, stats)
         else:
             yield from iter_sqlite_direct(path, topics, stats)
         stats.expected = expected
-        return
-    yield from msgs

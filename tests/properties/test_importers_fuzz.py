@@ -50,6 +50,16 @@ def _target(p: Path) -> Path:
     return p
 
 
+def _copy(src: Path, d: Path) -> tuple[Path, Path]:
+    """A copy of a log (file or bag folder) in d, and the byte file inside it to damage."""
+    dst = d / src.name
+    if src.is_dir():
+        shutil.copytree(src, dst)
+    else:
+        shutil.copy(src, dst)
+    return dst, _target(dst)
+
+
 def _import(p: Path) -> None:
     with deadline(30):
         try:
@@ -64,14 +74,7 @@ def _import(p: Path) -> None:
 @given(fmt=st.sampled_from(sorted(FORMATS)), frac=st.floats(0.0, 1.0))
 def test_truncation(originals: dict[str, Path], tmp_path_factory: pytest.TempPathFactory,
                     fmt: str, frac: float) -> None:
-    d = tmp_path_factory.mktemp("cut")
-    src = originals[fmt]
-    dst = d / src.name
-    if src.is_dir():
-        shutil.copytree(src, dst)
-    else:
-        shutil.copy(src, dst)
-    f = _target(dst)
+    dst, f = _copy(originals[fmt], tmp_path_factory.mktemp("cut"))
     raw = f.read_bytes()
     f.write_bytes(raw[: int(len(raw) * frac)])
     _import(dst)
@@ -83,14 +86,7 @@ def test_truncation(originals: dict[str, Path], tmp_path_factory: pytest.TempPat
                       min_size=1, max_size=20))
 def test_byte_corruption(originals: dict[str, Path], tmp_path_factory: pytest.TempPathFactory,
                          fmt: str, flips: list[tuple[float, int]]) -> None:
-    d = tmp_path_factory.mktemp("flip")
-    src = originals[fmt]
-    dst = d / src.name
-    if src.is_dir():
-        shutil.copytree(src, dst)
-    else:
-        shutil.copy(src, dst)
-    f = _target(dst)
+    dst, f = _copy(originals[fmt], tmp_path_factory.mktemp("flip"))
     raw = bytearray(f.read_bytes())
     for pos, x in flips:
         raw[int(pos * len(raw))] ^= x

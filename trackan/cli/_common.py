@@ -6,13 +6,13 @@ import functools
 import json
 import math
 import sys
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 
+from trackan._toml import read_toml
 from trackan.control._gains import gains_from_mapping
 from trackan.errors import ConfigError, TrackanError
 from trackan.model.drive import DriveParams
@@ -56,23 +56,11 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
                     rate_hz=rate_hz)
 
 
-def _read_toml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise ConfigError(f"{path}: {what} file not found")
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read {what} file ({err})") from err
-
-
 def read_gains_file(path: Path) -> dict[str, Any]:
     """Gains TOML: tables ``[aitsm]``, ``[smc]``, ``[pid]`` with gain-field keys (+ variant)."""
     from trackan.replay.engine import CONTROLLERS
 
-    doc = _read_toml(path, "gains")
+    doc = read_toml(path, "gains")
     unknown = [k for k in doc if k not in CONTROLLERS]
     if unknown:
         raise ConfigError(
@@ -89,7 +77,7 @@ def read_gains_file(path: Path) -> dict[str, Any]:
 def read_params_file(path: Path) -> dict[str, DriveParams]:
     """Params TOML: ``[left]`` and ``[right]`` tables with ``m`` and ``n`` (other keys, such as
     the intervals ``trackan identify`` writes, are kept out of the plant)."""
-    doc = _read_toml(path, "params")
+    doc = read_toml(path, "params")
     out: dict[str, DriveParams] = {}
     for side in SIDES:
         tab = doc.get(side)

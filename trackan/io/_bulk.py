@@ -29,6 +29,31 @@ def _x25(buf, start, stop, extra):  # type: ignore[no-untyped-def]  # pragma: no
     return crc
 
 
+@njit(cache=True, inline="always")
+def _frame(buf, pos):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """(frame length, msgid, header length, payload length) of the record at ``pos``, or
+    flen = -1 when its byte 8 is not a MAVLink magic."""
+    magic = np.int64(buf[pos + 8])
+    if magic == 0xFD:
+        plen = np.int64(buf[pos + 9])
+        flen = 12 + plen + (13 if (np.int64(buf[pos + 10]) & 1) else 0)
+        msgid = (np.int64(buf[pos + 15]) | (np.int64(buf[pos + 16]) << 8)
+                 | (np.int64(buf[pos + 17]) << 16))
+        return flen, msgid, np.int64(10), plen
+    if magic == 0xFE:
+        plen = np.int64(buf[pos + 9])
+        return 8 + plen, np.int64(buf[pos + 13]), np.int64(6), plen
+    return np.int64(-1), np.int64(0), np.int64(0), np.int64(0)
+
+
+@njit(cache=True, inline="always")
+def _ts(buf, pos):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    t = np.int64(0)
+    for i in range(8):
+        t = (t << 8) | np.int64(buf[pos + i])
+    return t
+
+
 @njit(cache=True)
 def tlog_scan(buf):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """Count frames per message id; return (counts, skipped_bytes, first_ts, last_ts)."""
@@ -39,25 +64,15 @@ def tlog_scan(buf):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
     first = -1
     last = -1
     while pos + 16 <= n:
-        magic = np.int64(buf[pos + 8])
-        if magic == 0xFD:
-            plen = np.int64(buf[pos + 9])
-            flen = 12 + plen + (13 if (np.int64(buf[pos + 10]) & 1) else 0)
-            msgid = (np.int64(buf[pos + 15]) | (np.int64(buf[pos + 16]) << 8)
-                     | (np.int64(buf[pos + 17]) << 16))
-        elif magic == 0xFE:
-            flen = 8 + np.int64(buf[pos + 9])
-            msgid = np.int64(buf[pos + 13])
-        else:
+        flen, msgid, _, _ = _frame(buf, pos)
+        if flen < 0:
             skipped += 1
             pos += 1
             continue
         if pos + 8 + flen > n:
             skipped += n - pos
             break
-        ts = 0
-        for i in range(8):
-            ts = (ts << 8) | np.int64(buf[pos + i])
+        ts = _ts(buf, pos)
         if first < 0:
             first = ts
         last = ts
@@ -83,19 +98,8 @@ def tlog_collect(buf, crc_extra, total):  # type: ignore[no-untyped-def]  # prag
     k = 0
     pos = 0
     while pos + 16 <= n and k < total:
-        magic = np.int64(buf[pos + 8])
-        if magic == 0xFD:
-            plen = np.int64(buf[pos + 9])
-            flen = 12 + plen + (13 if (np.int64(buf[pos + 10]) & 1) else 0)
-            msgid = (np.int64(buf[pos + 15]) | (np.int64(buf[pos + 16]) << 8)
-                     | (np.int64(buf[pos + 17]) << 16))
-            hdr = 10
-        elif magic == 0xFE:
-            plen = np.int64(buf[pos + 9])
-            flen = 8 + plen
-            msgid = np.int64(buf[pos + 13])
-            hdr = 6
-        else:
+        flen, msgid, hdr, plen = _frame(buf, pos)
+        if flen < 0:
             pos += 1
             continue
         if pos + 8 + flen > n:
@@ -104,10 +108,7 @@ def tlog_collect(buf, crc_extra, total):  # type: ignore[no-untyped-def]  # prag
             f = pos + 8
             crc = _x25(buf, f + 1, f + hdr + plen, crc_extra[msgid])
             got = np.int64(buf[f + hdr + plen]) | (np.int64(buf[f + hdr + plen + 1]) << 8)
-            t = 0
-            for i in range(8):
-                t = (t << 8) | np.int64(buf[pos + i])
-            ts_out[k] = t
+            ts_out[k] = _ts(buf, pos)
             start[k] = f + hdr
             plens[k] = plen
             ids[k] = msgid

@@ -27,12 +27,12 @@ parsed, numbers must be numbers, names must be among those listed here.
 from __future__ import annotations
 
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from trackan._toml import read_toml
 from trackan.errors import ConfigError
 from trackan.run import SIGNAL_UNITS, VehicleGeometry
 
@@ -230,28 +230,16 @@ def _vehicle(tab: Any, where: str) -> VehicleGeometry:
         raise ConfigError(f"{where}: {err}") from err
 
 
-def _read_toml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise ConfigError(f"{path}: {what} file not found")
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read {what} file ({err})") from err
-
-
 def load_map(path: str | Path, vehicle: VehicleGeometry | None = None) -> SignalMap:
     """Read a signal-map TOML file."""
     p = Path(path)
-    return _from_doc(_read_toml(p, "signal map"), str(p), p.stem, vehicle)
+    return _from_doc(read_toml(p, "signal map"), str(p), p.stem, vehicle)
 
 
 def load_vehicle(path: str | Path) -> VehicleGeometry:
     """Read a vehicle TOML file (a ``[vehicle]`` table, or its keys at the top level)."""
     p = Path(path)
-    doc = _read_toml(p, "vehicle")
+    doc = read_toml(p, "vehicle")
     return _vehicle(doc.get("vehicle", doc), str(p))
 
 

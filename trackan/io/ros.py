@@ -119,11 +119,44 @@ def mcap_topics(path: Path) -> list[TopicInfo]:
         fh.close()
 
 
+def _no_schema(data: bytes) -> Any:
+    raise ValueError("no usable schema")
+
+
+def _decoder(ch: Any, sc: Any, stores: dict[str, Any], bad_schema: set[int],
+             stats: RosStats) -> Any:
+    """bytes → decoded message for one MCAP channel (its schema registered once)."""
+    enc = ch.message_encoding
+    if enc == "json":
+        return json.loads
+    if enc not in ("cdr", "ros1"):
+        stats.warnings.append(f"{ch.topic}: message encoding {enc!r} is not supported; skipped")
+        return _no_schema
+    if sc is None or sc.id in bad_schema:
+        return _no_schema
+    kind = "ros1" if enc == "ros1" else "ros2"
+    ts = stores.get(kind) or stores.setdefault(kind, _typestore(kind))
+    if sc.name not in ts.types:
+        try:
+            _register(ts, sc.name, sc.data.decode())
+        except Exception as err:  # rosbags raises several parser errors
+            bad_schema.add(sc.id)
+            stats.warnings.append(f"{ch.topic}: schema {sc.name} cannot be parsed "
+                                  f"({type(err).__name__}); skipped")
+            return _no_schema
+    name = sc.name
+    if kind == "ros1":
+        return lambda data: ts.deserialize_ros1(data, name)
+    return lambda data: ts.deserialize_cdr(data, name)
+
+
 def iter_mcap(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessage]:
     """Decoded messages of the wanted topics of one MCAP file."""
     fh, reader = _open_mcap(path)
     stores: dict[str, Any] = {}
     bad_schema: set[int] = set()
+    decoders: dict[int, Any] = {}  # channel id → bytes → message, resolved once per channel
+    seen = stats.seen
     try:
         try:
             summ = reader.get_summary()
@@ -147,30 +180,15 @@ def iter_mcap(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMess
                                       f"({type(err).__name__}: {err}); kept what was read "
                                       "before it")
                 break
-            stats.seen[ch.topic] = stats.seen.get(ch.topic, 0) + 1
+            topic = ch.topic
+            seen[topic] = seen.get(topic, 0) + 1
+            dec = decoders.get(ch.id)
+            if dec is None:
+                dec = decoders[ch.id] = _decoder(ch, sc, stores, bad_schema, stats)
             try:
-                enc = ch.message_encoding
-                if enc == "json":
-                    msg: Any = json.loads(m.data)
-                elif enc in ("cdr", "ros1"):
-                    if sc is None or sc.id in bad_schema:
-                        raise ValueError("no usable schema")
-                    kind = "ros1" if enc == "ros1" else "ros2"
-                    ts = stores.get(kind) or stores.setdefault(kind, _typestore(kind))
-                    if sc.name not in ts.types:
-                        try:
-                            _register(ts, sc.name, sc.data.decode())
-                        except Exception as err:  # rosbags raises several parser errors
-                            bad_schema.add(sc.id)
-                            stats.warnings.append(f"{ch.topic}: schema {sc.name} cannot be "
-                                                  f"parsed ({type(err).__name__}); skipped")
-                            raise ValueError("schema") from err
-                    msg = (ts.deserialize_ros1(m.data, sc.name) if kind == "ros1"
-                           else ts.deserialize_cdr(m.data, sc.name))
-                else:
-                    raise ValueError(f"message encoding {enc!r} is not supported")
+                msg = dec(m.data)
             except Exception:  # a malformed message: count it, keep going
-                stats.failed[ch.topic] = stats.failed.get(ch.topic, 0) + 1
+                stats.failed[topic] = stats.failed.get(topic, 0) + 1
                 continue
             yield RosMessage(ch.topic, m.log_time, msg)
     finally:

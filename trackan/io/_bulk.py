@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["df_collect", "df_scan", "gather_rows", "tlog_collect", "tlog_scan"]
+__all__ = ["df_gather", "df_scan", "gather_rows", "tlog_collect", "tlog_scan"]
 
 N_IDS = 65536  # MAVLink message ids counted (WHEEL_DISTANCE is 9000); larger ids go to the last
 
@@ -172,16 +172,22 @@ def df_scan(buf, max_fmt):  # type: ignore[no-untyped-def]  # pragma: no cover -
 
 
 @njit(cache=True)
-def df_collect(buf, lengths, wanted, total):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Offsets (payload start) and type of every record of a wanted type (``wanted[t]``)."""
+def df_gather(buf, widths, bases, counts):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One pass: copy the payload of every record of a wanted type (``widths[t] > 0``) into a
+    flat buffer, type t's k-th record at ``bases[t] + k·widths[t]``. ``counts`` (from
+    `df_scan`) sizes the buffer; returns (flat, records written per type)."""
     n = buf.shape[0]
-    lens = lengths.copy()
-    offs = np.zeros(total, dtype=np.int64)
-    types = np.zeros(total, dtype=np.int64)
-    k = 0
+    total = 0
+    for t in range(256):
+        if widths[t] > 0:
+            total += counts[t] * widths[t]
+    flat = np.zeros(total, dtype=np.uint8)
+    got = np.zeros(256, dtype=np.int64)
+    lens = np.zeros(256, dtype=np.int64)
+    lens[128] = 89
     pos = 0
-    while pos + 3 <= n and k < total:
-        if np.int64(buf[pos]) != 0xA3 or np.int64(buf[pos + 1]) != 0x95:
+    while pos + 3 <= n:
+        if buf[pos] != 0xA3 or buf[pos + 1] != 0x95:
             pos += 1
             continue
         t = np.int64(buf[pos + 2])
@@ -196,9 +202,10 @@ def df_collect(buf, lengths, wanted, total):  # type: ignore[no-untyped-def]  # 
             fl = np.int64(buf[pos + 4])
             if ft != 128 and fl >= 3:
                 lens[ft] = fl
-        if wanted[t]:
-            offs[k] = pos + 3
-            types[k] = t
-            k += 1
+        w = widths[t]
+        if w > 0 and got[t] < counts[t]:
+            dst = bases[t] + got[t] * w
+            flat[dst:dst + w] = buf[pos + 3:pos + 3 + w]
+            got[t] += 1
         pos += ln
-    return offs[:k], types[:k]
+    return flat, got

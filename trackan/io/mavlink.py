@@ -228,12 +228,15 @@ def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
 
 def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stats: DFStats
                ) -> dict[str, dict[str, np.ndarray]]:
-    from trackan.io._bulk import df_collect, gather_rows
+    from trackan.io._bulk import df_gather
 
     by_name = {t.name: t for t in types.values()}
-    mask = np.zeros(256, dtype=np.bool_)
+    widths = np.zeros(256, dtype=np.int64)
+    bases = np.zeros(256, dtype=np.int64)
+    counts = np.zeros(256, dtype=np.int64)
     dtypes: dict[int, np.dtype[Any]] = {}
-    for name in wanted:
+    base = 0
+    for name in sorted(wanted):
         t = by_name.get(name)
         if t is None or not t.count:
             continue
@@ -242,18 +245,17 @@ def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stat
         except ValueError as err:
             stats.bad_fmt.append(f"{name}: {err}")
             continue
-        mask[t.type_id] = True
-    total = sum(types[tid].count for tid in dtypes)
-    lengths = np.zeros(256, dtype=np.int64)
-    lengths[128] = 89
-    offs, tids = df_collect(buf, lengths, mask, total)
+        widths[t.type_id] = t.length - 3
+        bases[t.type_id] = base
+        counts[t.type_id] = t.count
+        base += t.count * (t.length - 3)
+    flat, got = df_gather(buf, widths, bases, counts)
     out: dict[str, dict[str, np.ndarray]] = {}
     for tid, dt in dtypes.items():
         t = types[tid]
-        sel = offs[tids == tid]
-        rows = gather_rows(buf, sel, np.full(sel.size, t.length - 3, dtype=np.int64),
-                           t.length - 3)
-        rec = rows.view(dt).reshape(-1)
+        w = int(widths[tid])
+        b = int(bases[tid])
+        rec = flat[b:b + int(got[tid]) * w].view(dt)
         cols: dict[str, np.ndarray] = {}
         for ch, lab in zip(t.fmt, t.labels, strict=False):
             col = rec[lab]

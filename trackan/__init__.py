@@ -1,4 +1,4 @@
-"""trackan: analyse tracked-robot field logs, identify the drive plant and replay drive controllers.
+"""trackan: read tracked-robot field logs, replay drive controllers offline, simulate field runs.
 
 The public API, by name (see README.md for the glossary of signals and units).
 """

@@ -1,7 +1,7 @@
 """One track's drive: ``m·dω/dt + n·ω + d = u`` (paper eqs 8–15, CONTROLLERS.md §1).
 
 ω [rad/s] drive-wheel speed, u [V] armature voltage, d [V] lumped load. The replay engine and
-the identification both use the exact zero-order-hold discretisation of this linear ODE.
+the identification (to come) use the exact zero-order-hold discretisation of this linear ODE.
 """
 
 from __future__ import annotations

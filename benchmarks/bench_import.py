@@ -16,27 +16,15 @@ Messages/s count the messages of the file that the import decodes. Files are not
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
+from _timing import timed
 
 import trackan as ta
 from trackan.io.write import write_run
-
-
-def _timed(fn: Callable[[], Any], repeat: int) -> float:
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
 
 
 def _run(samples: int) -> ta.FieldRun:
@@ -128,8 +116,8 @@ def main() -> None:
         mb = _size(p) / 1e6
         count = bare(p)  # also warms caches and the numba kernels' first call
         ta.open_run(p)
-        t_bare = _timed(lambda p=p, bare=bare: bare(p), args.repeat)
-        t_ours = _timed(lambda p=p: ta.open_run(p), args.repeat)
+        t_bare = timed(lambda p=p, bare=bare: bare(p), args.repeat)
+        t_ours = timed(lambda p=p: ta.open_run(p), args.repeat)
         print(f"{fmt:<6} {mb:7.1f} {count / t_bare:12.3e} {count / t_ours:14.3e} "
               f"{mb / t_ours:8.1f} {t_ours / t_bare:18.3f}")
 

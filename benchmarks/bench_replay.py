@@ -18,26 +18,15 @@ excluded. Needs the ``dev`` extras (python-control).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from _timing import timed
 
 import trackan as ta
 from trackan.replay._pow import pow_mode, pow_ref
 from trackan.simulate import reference_profile
-
-
-def _timed(fn: Callable[[], Any], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _plain_aitsm(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,
@@ -161,26 +150,26 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
     # plain Python (the oracle) on a shorter span, scaled
     n_py = min(n, 60_000)
     args = (list(ref[:n_py]), list(dref[:n_py]), list(load[:n_py]), a, b, dt, 24.0)
-    out["plain Python loop (1 set)"] = n_py / _timed(lambda: ref_loop(g, *args), repeat)
+    out["plain Python loop (1 set)"] = n_py / timed(lambda: ref_loop(g, *args), repeat)
     # python-control on a short span
     import control as ct
 
-    n_ct = 2_000
+    n_ct = min(2_000, n)
     sys, x0 = _control_system(name, g, plant, dt, ref, dref)
     U = np.vstack([load[:n_ct], np.arange(n_ct, dtype=float)])
     T = t[:n_ct]
-    out["python-control input_output_response (1 set)"] = n_ct / _timed(
+    out["python-control input_output_response (1 set)"] = n_ct / timed(
         lambda: ct.input_output_response(sys, T, U, x0), max(1, repeat - 1))
     # trackan, one set with traces
     kw = dict(disturbance={"left": load}, noise={"left": zeros}, sides="left")
     ta.replay(run.window(0, 1), controllers=[name], gains={name: g},
               disturbance={"left": load[:101]}, sides="left")  # compile / load cache
-    out["trackan replay (1 set, traces)"] = n / _timed(
+    out["trackan replay (1 set, traces)"] = n / timed(
         lambda: ta.replay(run, controllers=[name], gains={name: g}, **kw), repeat)
     # trackan batch
     ta.replay_batch(run.window(0, 1), name, table.head(64), side="left",
                     disturbance={"left": load[:101]})
-    el = _timed(lambda: ta.replay_batch(run, name, table, side="left",
+    el = timed(lambda: ta.replay_batch(run, name, table, side="left",
                                         disturbance={"left": load}), repeat)
     out[f"trackan replay_batch ({sets} sets)"] = sets * n / el
     out["_batch_seconds"] = el

@@ -130,25 +130,9 @@ def gather_rows(buf, start, lens, width):  # type: ignore[no-untyped-def]  # pra
     return out
 
 
-@njit(cache=True, inline="always")
-def _df_record(buf, pos, lens):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """(type, length) of the DataFlash record at ``pos``; length 0 when no record starts there,
-    −1 when it runs past the end. An FMT record (type 128) updates ``lens``."""
-    n = buf.shape[0]
-    if buf[pos] != 0xA3 or buf[pos + 1] != 0x95:
-        return np.int64(-1), np.int64(0)
-    t = np.int64(buf[pos + 2])
-    ln = lens[t]
-    if ln == 0:
-        return t, np.int64(0)
-    if pos + ln > n:
-        return t, np.int64(-1)
-    if t == 128:
-        ft = np.int64(buf[pos + 3])
-        fl = np.int64(buf[pos + 4])
-        if ft != 128 and fl >= 3:
-            lens[ft] = fl
-    return t, ln
+# The DataFlash record walk is written out in `df_scan` and `df_gather` alike on purpose: a
+# shared inline helper returning (type, length) measured 2-6x slower on the scan and 25 %
+# slower on the gather (10^6 records), so the duplication stays.
 
 
 @njit(cache=True)
@@ -166,17 +150,27 @@ def df_scan(buf, max_fmt):  # type: ignore[no-untyped-def]  # pragma: no cover -
     skipped = 0
     pos = 0
     while pos + 3 <= n:
-        t, ln = _df_record(buf, pos, lengths)
+        if np.int64(buf[pos]) != 0xA3 or np.int64(buf[pos + 1]) != 0x95:
+            skipped += 1
+            pos += 1
+            continue
+        t = np.int64(buf[pos + 2])
+        ln = lengths[t]
         if ln == 0:
             skipped += 1
             pos += 1
             continue
-        if ln < 0:
+        if pos + ln > n:
             skipped += n - pos
             break
-        if t == 128 and nf < max_fmt:
-            fmts[nf] = pos
-            nf += 1
+        if t == 128:
+            ft = np.int64(buf[pos + 3])
+            fl = np.int64(buf[pos + 4])
+            if ft != 128 and fl >= 3:
+                lengths[ft] = fl
+            if nf < max_fmt:
+                fmts[nf] = pos
+                nf += 1
         counts[t] += 1
         pos += ln
     return counts, fmts, nf, skipped
@@ -198,12 +192,21 @@ def df_gather(buf, widths, bases, counts):  # type: ignore[no-untyped-def]  # pr
     lens[128] = 89
     pos = 0
     while pos + 3 <= n:
-        t, ln = _df_record(buf, pos, lens)
+        if buf[pos] != 0xA3 or buf[pos + 1] != 0x95:
+            pos += 1
+            continue
+        t = np.int64(buf[pos + 2])
+        ln = lens[t]
         if ln == 0:
             pos += 1
             continue
-        if ln < 0:
+        if pos + ln > n:
             break
+        if t == 128:
+            ft = np.int64(buf[pos + 3])
+            fl = np.int64(buf[pos + 4])
+            if ft != 128 and fl >= 3:
+                lens[ft] = fl
         w = widths[t]
         if w > 0 and got[t] < counts[t]:
             dst = bases[t] + got[t] * w

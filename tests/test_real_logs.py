@@ -72,7 +72,8 @@ def test_talker_bags_do_not_come_back_empty(bag: str, tmp_path: Path) -> None:
 def test_husky_odometry_with_ros_diff_drive() -> None:
     run = open_run(LOGS / "ros1" / "robot_localization_test1.bag", preset="ros-diff-drive")
     d = run.data
-    assert 1.0 < d["v"].max() < 1.03 and d["yaw_rate"].abs().max() < 0.6
+    vmax = d["v"].max()
+    assert vmax > 1.0 and vmax < 1.03 and d["yaw_rate"].abs().max() < 0.6
     rep = run.meta.import_report
     assert "left.omega_ref" in rep.missing and "left.u" in rep.missing
     assert any("derived from the body twist" in x for x in rep.derived)

@@ -18,9 +18,7 @@ from hypothesis import strategies as st
 import trackan as ta
 from trackan.metrics import compute_metrics
 from trackan.replay import DEFAULT_OMEGA_BOUND
-from trackan.replay._reference import aitsm_ref, pid_ref, smc_ref
-
-REF = {"aitsm": aitsm_ref, "smc": smc_ref, "pid": pid_ref}
+from trackan.replay._reference import replay_ref
 
 
 def _mu(cheap: tuple[float, ...], lo: float, hi: float) -> st.SearchStrategy[float]:
@@ -72,7 +70,7 @@ def _run(sc: dict[str, Any]) -> ta.FieldRun:
 def _oracle(name: str, g: Any, sc: dict[str, Any]) -> tuple[dict[str, list[float]], int]:
     a, b = sc["plant"].zoh(sc["dt"])
     dref = np.gradient(sc["ref"], sc["dt"])
-    return REF[name](g, list(sc["ref"]), list(dref), list(sc["load"]), list(sc["noise"]), a, b,
+    return replay_ref(g, list(sc["ref"]), list(dref), list(sc["load"]), list(sc["noise"]), a, b,
                      sc["dt"], sc["u_max"], float(sc["ref"][0]), DEFAULT_OMEGA_BOUND)
 
 

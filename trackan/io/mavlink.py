@@ -197,7 +197,7 @@ def _fmt_table(buf: np.ndarray, fmts: np.ndarray) -> dict[int, DFType]:
     return types
 
 
-def _scan_df(buf: np.ndarray, stats: DFStats) -> tuple[dict[int, DFType], np.ndarray]:
+def _scan_df(buf: np.ndarray, stats: DFStats) -> dict[int, DFType]:
     from trackan.io._bulk import df_scan
 
     counts, fmts, nf, skipped = df_scan(buf, 65536)
@@ -206,13 +206,13 @@ def _scan_df(buf: np.ndarray, stats: DFStats) -> tuple[dict[int, DFType], np.nda
     types = _fmt_table(buf, fmts[:nf])
     for tid, t in types.items():
         t.count = int(counts[tid])
-    return types, counts
+    return types
 
 
 def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
     """(message type → count, duration [s] from the TimeUS fields) of a DataFlash log."""
     buf = _map(path)
-    types, _ = _scan_df(buf, DFStats())
+    types = _scan_df(buf, DFStats())
     tables = _decode_df(buf, types, {t.name for t in types.values()
                                       if t.count and t.labels[:1] == ("TimeUS",)
                                       and t.fmt[:1] == "Q"}, DFStats())
@@ -273,5 +273,5 @@ def read_dataflash(path: Path, wanted: set[str], stats: DFStats
                    ) -> dict[str, dict[str, np.ndarray]]:
     """Wanted type → field label → values (scaled), decoded in bulk."""
     buf = _map(path)
-    types, _ = _scan_df(buf, stats)
+    types = _scan_df(buf, stats)
     return _decode_df(buf, types, wanted, stats)

@@ -25,7 +25,7 @@ from trackan.control.discrete import AITSMController, make_controller
 from trackan.control.pid import PIDGains
 from trackan.control.smc import SMCGains
 
-__all__ = ["aitsm_ref", "pid_ref", "replay_ref", "smc_ref"]
+__all__ = ["replay_ref"]
 
 Trace = dict[str, list[float]]
 
@@ -72,7 +72,3 @@ def replay_ref(
             return tr, k + 1
     return tr, -1
 
-
-aitsm_ref = replay_ref
-smc_ref = replay_ref
-pid_ref = replay_ref

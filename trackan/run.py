@@ -375,7 +375,7 @@ class FieldRun:
         raw = (table.schema.metadata or {}).get(_META_KEY)
         try:
             df = table.to_pandas()
-        except (pa.ArrowException, ValueError, TypeError) as err:
+        except (pa.ArrowException, ValueError, TypeError, KeyError, IndexError) as err:
             raise LogReadError(p, f"Parquet table cannot be converted: {err}") from err
         if df.index.name != "t" and "t" not in df.columns:
             raise LogReadError(p, "no time column 't' in the Parquet table")

@@ -19,6 +19,8 @@ import numpy as np
 from trackan.errors import ConfigError, FieldRunError, LogReadError
 from trackan.io.align import GAP_PERIODS, Series, align
 from trackan.io.mapping import (
+    PARAM_PRESETS,
+    PRESET_NAMES,
     PRESETS,
     SignalMap,
     SignalSpec,
@@ -29,7 +31,8 @@ from trackan.io.mapping import (
 )
 from trackan.run import DRIVE_SIGNALS, SIDES, FieldRun, ImportReport, RunMeta, SourceReport
 
-__all__ = ["FAMILY", "FORMATS", "PRESETS", "log_info", "open_run", "sniff_format"]
+__all__ = ["FAMILY", "FORMATS", "PRESETS", "PRESET_NAMES", "log_info", "open_run",
+           "sniff_format"]
 
 #: format → family of signal maps.
 FAMILY: Mapping[str, str] = {"mcap": "ros", "bag": "ros", "ros2": "ros", "tlog": "mavlink",
@@ -136,6 +139,10 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
     topics = smap.sources()
     stats = RosStats()
     leaves = _leaves(smap)
+    for sp in leaves.values():
+        if sp.where is not None:
+            raise ConfigError(f"{sp}: row filters [FIELD=VALUE] apply to MAVLink and DataFlash "
+                              "sources; ROS sources pick array elements by index or name")
     by_topic: dict[str, list[str]] = {}
     for key, sp in leaves.items():
         by_topic.setdefault(sp.source, []).append(key)
@@ -197,6 +204,23 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
                       base=(base_ns or 0) * 1e-9)
 
 
+_OPS: dict[str, Callable[[Any, float], Any]] = {
+    "==": np.equal, "!=": np.not_equal, ">=": np.greater_equal, "<=": np.less_equal,
+    ">": np.greater, "<": np.less}
+
+
+def _where(cols: Any, where: tuple[str, str, float]) -> np.ndarray | None:
+    """Rows of a structured array (or a field → column mapping) that pass a row filter."""
+    f, op, val = where
+    names = cols.dtype.names if isinstance(cols, np.ndarray) else tuple(cols)
+    if not names or f not in names or np.asarray(cols[f]).ndim != 1:
+        return None
+    c = np.asarray(cols[f])
+    if c.dtype.kind not in "iuf":
+        return None
+    return np.asarray(_OPS[op](c.astype(np.float64), val))
+
+
 def _column(rec: np.ndarray, sp: SourcePath) -> np.ndarray | None:
     """Values of ``sp`` from structured MAVLink records (None: no such field); a ``[name]``
     filter on a scalar ``name`` field gives NaN where the name does not match."""
@@ -204,6 +228,11 @@ def _column(rec: np.ndarray, sp: SourcePath) -> np.ndarray | None:
     if len(sp.fields) != 1 or rec.dtype.names is None or f not in rec.dtype.names:
         return None
     col = rec[f]
+    if sp.where is not None:
+        keep = _where(rec, sp.where)
+        if keep is None or col.ndim != 1:
+            return None
+        return np.where(keep, col.astype(np.float64), np.nan)
     if sp.index is not None:
         if col.ndim != 2 or not -col.shape[1] <= sp.index < col.shape[1]:
             return None
@@ -237,7 +266,7 @@ def _collect_tlog(path: Path, smap: SignalMap) -> _Collected:
             warnings.append(f"{key.split('@')[0]}: {sp.source} has no field {sp}")
             acc[key] = ([], [])
             continue
-        if sp.name is not None:
+        if sp.name is not None or sp.where is not None:
             keep = np.isfinite(col)
             acc[key] = ((ts[keep] - base_us) * 1e-6, col[keep])
         else:
@@ -289,6 +318,15 @@ def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
         vals = np.asarray(tab[field_name], dtype=np.float64)
         if sp.index is not None:
             warnings.append(f"{key.split('@')[0]}: DataFlash fields are scalars; index ignored")
+        if sp.where is not None:
+            keep = _where(tab, sp.where)
+            if keep is None:
+                warnings.append(f"{key.split('@')[0]}: {sp.source} has no numeric field "
+                                f"{sp.where[0]!r} to filter on ({sp})")
+                acc[key] = ([], [])
+                continue
+            acc[key] = (times[sp.source][keep], vals[keep])
+            continue
         acc[key] = (times[sp.source], vals)
     for name in sorted(wanted):
         tab = tables.get(name)
@@ -309,8 +347,44 @@ _COLLECT: dict[str, Callable[[Path, str, SignalMap], _Collected]] = {
 }
 
 
-def _resolve_map(fmt: str, signal_map: str | Path | SignalMap | None, preset: str | None,
-                 vehicle: str | Path | None) -> SignalMap:
+_EARTH_R = 6378137.0  # WGS-84 equatorial radius [m]
+_PWM_VALID = (500.0, 2500.0)  # µs; 0 means "output off", beyond is not a servo pulse
+
+
+def _local_xy(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """East, north [m] of (lat, lon) [deg] from the first point (equirectangular: metres-
+    accurate over a field of a few km)."""
+    lat0, lon0 = np.radians(lat[0]), np.radians(lon[0])
+    east = _EARTH_R * np.cos(lat0) * (np.radians(lon) - lon0)
+    north = _EARTH_R * (np.radians(lat) - lat0)
+    return east, north
+
+
+def _pwm_volts(sig: str, spec: SignalSpec, tt: np.ndarray, pwm: np.ndarray, tw: Any, vw: Any,
+               derived: list[str], warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Servo PWM → throttle in [-1, 1] (piecewise about trim) → × battery voltage."""
+    lo, mid, hi = spec.pwm or (1100.0, 1500.0, 1900.0)
+    ok = (pwm >= _PWM_VALID[0]) & (pwm <= _PWM_VALID[1])
+    if not ok.all():
+        warnings.append(f"{sig}: {int((~ok).sum())} of {ok.size} PWM sample(s) of "
+                        f"{spec.source} outside {_PWM_VALID[0]:g}–{_PWM_VALID[1]:g} µs (output "
+                        "off) were dropped")
+        tt, pwm = tt[ok], pwm[ok]
+    p = np.clip(pwm, lo, hi)
+    up = (p - mid) / (hi - mid) if hi > mid else np.zeros_like(p)
+    down = (p - mid) / (mid - lo) if mid > lo else np.zeros_like(p)
+    thr = np.where(p >= mid, up, down)
+    if spec.reversed:
+        thr = -thr
+    volts = np.interp(tt, np.asarray(tw, dtype=np.float64),
+                      np.asarray(vw, dtype=np.float64)) * spec.with_scale
+    derived.append(f"{sig} = throttle from {spec.source} (PWM {lo:g}/{mid:g}/{hi:g}"
+                   f"{', reversed' if spec.reversed else ''}) × battery {spec.with_}")
+    return tt, thr * volts
+
+
+def _resolve_map(path: Path, fmt: str, signal_map: str | Path | SignalMap | None,
+                 preset: str | None, vehicle: str | Path | None) -> SignalMap:
     geo = load_vehicle(vehicle) if vehicle is not None else None
     if signal_map is not None and preset is not None:
         raise ConfigError("give a signal map or a preset, not both")
@@ -319,7 +393,13 @@ def _resolve_map(fmt: str, signal_map: str | Path | SignalMap | None, preset: st
         return dataclasses.replace(smap, vehicle=geo) if geo else smap
     if signal_map is not None:
         return load_map(signal_map, geo)
-    return preset_map(preset or "trackan", FAMILY[fmt], geo)
+    name = preset or "trackan"
+    params = None
+    if name in PARAM_PRESETS and FAMILY[fmt] in PARAM_PRESETS[name]:
+        from trackan.io.ardupilot import read_params
+
+        params = read_params(path, FAMILY[fmt])
+    return preset_map(name, FAMILY[fmt], geo, params)
 
 
 def open_run(
@@ -344,10 +424,10 @@ def open_run(
         return FieldRun.read_parquet(p)
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
-    smap = _resolve_map(fmt, signal_map, preset, vehicle)
     try:
+        smap = _resolve_map(p, fmt, signal_map, preset, vehicle)
         col = _COLLECT[FAMILY[fmt]](p, fmt, smap)
-    except LogReadError:
+    except (LogReadError, ConfigError):
         raise
     except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError) as err:
         raise LogReadError(p, f"cannot be read as {fmt} ({type(err).__name__}: {err})") from err
@@ -370,19 +450,29 @@ def open_run(
             continue
         used[sig] = spec
         tt = np.asarray(t, dtype=np.float64)  # an array stays the same object: shared times
-        vv = np.asarray(v, dtype=np.float64) * spec.scale + spec.offset
+        with np.errstate(invalid="ignore", over="ignore"):  # damaged values: align counts them
+            vv = np.asarray(v, dtype=np.float64) * spec.scale + spec.offset
         if spec.per:
             vv = vv / getattr(geo, spec.per)
         if spec.derive == "rate":
             vv = np.gradient(vv, tt)
             derived.append(f"{sig} = d/dt of {spec.describe()}")
         elif spec.derive in ("skid_left", "skid_right"):
-            r = np.interp(tt, np.asarray(tw, dtype=np.float64), np.asarray(vw, dtype=np.float64))
+            r = np.interp(tt, np.asarray(tw, dtype=np.float64),
+                          np.asarray(vw, dtype=np.float64)) * spec.with_scale
             sgn = -1.0 if spec.derive == "skid_left" else 1.0
             vv = (vv + sgn * r * geo.track_gauge / 2) / geo.sprocket_radius
             derived.append(f"{sig} = ({spec.source} {'−' if sgn < 0 else '+'} "
                            f"{spec.with_}·B/2)/r_s with B = {geo.track_gauge:g} m, "
                            f"r_s = {geo.sprocket_radius:g} m (derived from the body twist)")
+        elif spec.derive == "pwm" and spec.pwm is not None:
+            tt, vv = _pwm_volts(sig, spec, tt, vv, tw, vw, derived, col.warnings)
+        elif spec.derive in ("local_x", "local_y"):
+            lon = np.interp(tt, np.asarray(tw, dtype=np.float64),
+                            np.asarray(vw, dtype=np.float64)) * spec.with_scale
+            vv = _local_xy(vv, lon)[0 if spec.derive == "local_x" else 1]
+            derived.append(f"{sig} = {'east' if spec.derive == 'local_x' else 'north'} of the "
+                           f"first fix from {spec.source} and {spec.with_} (equirectangular)")
         if level > 0:
             derived.append(f"{sig}: primary source had no data; used alternative "
                            f"{spec.describe()}")
@@ -401,13 +491,13 @@ def open_run(
         raise LogReadError(p, str(err)) from err
     drive_missing = [f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS
                      if f"{s}.{g}" not in al.frame.columns]
-    warnings = col.warnings + al.warnings
+    warnings = list(smap.warnings) + col.warnings + al.warnings
     if missing:
         warnings.append(f"no data for {', '.join(missing)}")
     t_abs = col.base + al.t0
     start = datetime.fromtimestamp(t_abs, tz=UTC) if col.absolute and t_abs > 1e8 else None
     report = ImportReport(sources=tuple(col.sources), gaps=tuple(al.gaps),
-                          derived=tuple(derived),
+                          derived=tuple(smap.notes) + tuple(derived),
                           missing=tuple(dict.fromkeys(missing + drive_missing)),
                           warnings=tuple(warnings))
     applied = tuple((k, f"{smap.name}: {v.describe()}") for k, v in used.items())
@@ -421,8 +511,6 @@ def open_run(
 
 def log_info(path: str | Path) -> dict[str, Any]:
     """Format, duration, sources (name, type, count, rate) and what each preset would find."""
-    from trackan.io.mapping import preset_map as _pm
-
     p = Path(path)
     fmt = sniff_format(p)
     sources: list[dict[str, Any]] = []
@@ -452,13 +540,15 @@ def log_info(path: str | Path) -> dict[str, Any]:
     names = {s["name"] for s in sources}
     presets: dict[str, Any] = {}
     if fmt != "parquet":
-        for pr in PRESETS:
+        for pr in PRESET_NAMES:
             try:
-                m = _pm(pr, FAMILY[fmt])
+                m = _resolve_map(p, fmt, None, pr, None)
             except ConfigError:
                 continue
             found = sorted(s for s in m.signals if any(
                 k.split("@")[0] == s and sp.source in names for k, sp in _leaves(m).items()
                 if "#" not in k))
             presets[pr] = {"found": found, "missing": sorted(set(m.signals) - set(found))}
+            if m.warnings:
+                presets[pr]["warnings"] = list(m.warnings)
     return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets}

@@ -26,6 +26,7 @@ parsed, numbers must be numbers, names must be among those listed here.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,7 +38,9 @@ from trackan.errors import ConfigError
 from trackan.run import SIGNAL_UNITS, VehicleGeometry
 
 __all__ = [
+    "PARAM_PRESETS",
     "PRESETS",
+    "PRESET_NAMES",
     "SignalMap",
     "SignalSpec",
     "SourcePath",
@@ -48,8 +51,12 @@ __all__ = [
 
 _SRC = re.compile(r"^(?P<src>[^:]+):(?P<path>[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)"
                   r"(?:\[(?P<idx>[^\[\]]+)\])?$")
+_WHERE = re.compile(r"^(?P<f>[A-Za-z_][A-Za-z0-9_]*)\s*(?P<op>==|=|!=|>=|<=|>|<)\s*"
+                    r"(?P<v>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)$")
 _KINDS = ("continuous", "command")
-_DERIVE = (None, "rate", "skid_left", "skid_right")
+_DERIVE = (None, "rate", "skid_left", "skid_right", "pwm", "local_x", "local_y")
+_NEEDS_WITH = {"skid_left": "a yaw-rate source", "skid_right": "a yaw-rate source",
+               "local_x": "a longitude source", "local_y": "a longitude source"}
 _PER = (None, "sprocket_radius", "track_gauge", "track_length", "track_width")
 _COMMANDS = {"left.omega_ref", "right.omega_ref", "left.u", "right.u"}
 
@@ -62,10 +69,13 @@ class SourcePath:
     fields: tuple[str, ...]
     index: int | None = None
     name: str | None = None
+    where: tuple[str, str, float] | None = None  # (field, operator, value): keep matching rows
 
     def __str__(self) -> str:
         tail = f"[{self.index}]" if self.index is not None else (
             f"[{self.name}]" if self.name is not None else "")
+        if self.where is not None:
+            tail = f"[{self.where[0]}{self.where[1]}{self.where[2]:g}]"
         return f"{self.source}:{'.'.join(self.fields)}{tail}"
 
 
@@ -82,13 +92,21 @@ def parse_source(text: str) -> SourcePath:
     idx = m.group("idx")
     index: int | None = None
     name: str | None = None
+    where: tuple[str, str, float] | None = None
     if idx is not None:
         idx = idx.strip()
+        w = _WHERE.match(idx)
         if re.fullmatch(r"-?\d+", idx):
             index = int(idx)
+        elif w:
+            op = "==" if w.group("op") == "=" else w.group("op")
+            where = (w.group("f"), op, float(w.group("v")))
+        elif re.search(r"[=<>!]", idx):
+            raise ConfigError(f"source {text!r}: a row filter is [FIELD=NUMBER] (or !=, >=, <=, "
+                              f">, <), got [{idx}]")
         else:
             name = idx
-    return SourcePath(m.group("src"), tuple(m.group("path").split(".")), index, name)
+    return SourcePath(m.group("src"), tuple(m.group("path").split(".")), index, name, where)
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +115,11 @@ class SignalSpec:
 
     ``derive = "skid_left"|"skid_right"``: the source is a body speed v [m/s] and ``with_`` a
     yaw rate r [rad/s]; the signal is the track's sprocket speed ``(v ∓ r·B/2)/r_s`` [rad/s].
+    ``derive = "pwm"``: the source is a servo PWM [µs], normalised with ``pwm = (min, trim,
+    max)`` to a throttle in [-1, 1] (negated when ``reversed``) and, with ``with_`` (a battery
+    voltage), multiplied by it [V]. ``derive = "local_x"|"local_y"``: the source is latitude
+    and ``with_`` longitude [deg]; the signal is east/north [m] from the first fix
+    (equirectangular, WGS-84 equatorial radius). ``with_scale`` scales the ``with_`` values.
     ``alt``: the spec to use when this one finds no data.
     """
 
@@ -109,11 +132,18 @@ class SignalSpec:
     kind: str = "continuous"
     with_: SourcePath | None = None
     alt: SignalSpec | None = None
+    with_scale: float = 1.0
+    pwm: tuple[float, float, float] | None = None
+    reversed: bool = False
 
     def describe(self) -> str:
         parts = [str(self.source)]
         if self.with_ is not None:
-            parts.append(f"with {self.with_}")
+            parts.append(f"with {self.with_}" + (f"×{self.with_scale:g}"
+                                                 if self.with_scale != 1.0 else ""))
+        if self.pwm is not None:
+            lo, mid, hi = self.pwm
+            parts.append(f"PWM {lo:g}/{mid:g}/{hi:g}{' reversed' if self.reversed else ''}")
         if self.scale != 1.0 or self.offset != 0.0:
             parts.append(f"×{self.scale:g}+{self.offset:g}")
         if self.per:
@@ -133,6 +163,8 @@ class SignalMap:
     vehicle: VehicleGeometry = field(default_factory=VehicleGeometry)
     time: str = "header"
     name: str = "custom"
+    notes: tuple[str, ...] = ()  # what building the map found (e.g. channels from parameters)
+    warnings: tuple[str, ...] = ()  # and what it could not find
 
     def sources(self) -> set[str]:
         """The topics or message types the map needs (alternatives included)."""
@@ -186,7 +218,8 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
     spec = {"source": raw} if isinstance(raw, str) else raw
     if not isinstance(spec, Mapping) or "source" not in spec:
         raise ConfigError(f"{where}: signals.{sig!r} needs a source")
-    bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind", "with", "or"})
+    bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind", "with", "or",
+                              "with_scale", "pwm", "reversed"})
     if bad:
         raise ConfigError(f"{where}: signals.{sig!r}: unknown key(s) {', '.join(bad)}")
     per = spec.get("per")
@@ -201,9 +234,25 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
     if kind not in _KINDS:
         raise ConfigError(f"{where}: signals.{sig!r}: kind must be one of {_KINDS}")
     with_ = spec.get("with")
-    if derive in ("skid_left", "skid_right") and with_ is None:
+    if derive in _NEEDS_WITH and with_ is None:
         raise ConfigError(f"{where}: signals.{sig!r}: derive = {derive!r} needs with = "
-                          "'<yaw-rate source>'")
+                          f"<{_NEEDS_WITH[derive]}>")
+    pwm = spec.get("pwm")
+    if (derive == "pwm") != (pwm is not None):
+        raise ConfigError(f"{where}: signals.{sig!r}: derive = 'pwm' and pwm = [min, trim, max] "
+                          "go together")
+    pwm_t: tuple[float, float, float] | None = None
+    if pwm is not None:
+        if not isinstance(pwm, list) or len(pwm) != 3:
+            raise ConfigError(f"{where}: signals.{sig!r}: pwm must be [min, trim, max]")
+        lo, mid, hi = (_num(where, f"signals.{sig}.pwm", x) for x in pwm)
+        if not lo < hi or not lo <= mid <= hi:
+            raise ConfigError(f"{where}: signals.{sig!r}: pwm needs min < max and min <= trim "
+                              f"<= max, got {pwm}")
+        pwm_t = (lo, mid, hi)
+    rev = spec.get("reversed", False)
+    if not isinstance(rev, bool):
+        raise ConfigError(f"{where}: signals.{sig!r}: reversed must be true or false")
     alt = spec.get("or")
     if alt is not None and depth > 3:
         raise ConfigError(f"{where}: signals.{sig!r}: alternatives nest too deep")
@@ -213,7 +262,8 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
         _num(where, f"signals.{sig}.offset", spec.get("offset", 0.0)),
         per, derive, kind,
         parse_source(with_) if with_ is not None else None,
-        _spec(where, sig, alt, depth + 1) if alt is not None else None)
+        _spec(where, sig, alt, depth + 1) if alt is not None else None,
+        _num(where, f"signals.{sig}.with_scale", spec.get("with_scale", 1.0)), pwm_t, rev)
 
 
 def _vehicle(tab: Any, where: str) -> VehicleGeometry:
@@ -326,14 +376,25 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "trackan": {"ros": _TRACKAN_ROS, "mavlink": _TRACKAN_MAV, "dataflash": _TRACKAN_DF},
     "ros-diff-drive": {"ros": _ROS_DIFF_DRIVE},
 }
+#: Presets whose map depends on the log's own parameters (`trackan.io.ardupilot`) → families.
+PARAM_PRESETS: dict[str, tuple[str, ...]] = {"ardupilot-rover": ("mavlink", "dataflash")}
+PRESET_NAMES = (*PRESETS, *PARAM_PRESETS)
 
 
-def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None) -> SignalMap:
-    """The signal map of a built-in preset for a format family."""
-    if preset not in PRESETS:
-        raise ConfigError(f"unknown preset {preset!r}; built in: {', '.join(PRESETS)}")
-    fams = PRESETS[preset]
+def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None,
+               params: Mapping[str, float] | None = None) -> SignalMap:
+    """The signal map of a built-in preset for a format family; ``params``: the log's
+    parameters, for the presets that read them (`PARAM_PRESETS`)."""
+    if preset not in PRESET_NAMES:
+        raise ConfigError(f"unknown preset {preset!r}; built in: {', '.join(PRESET_NAMES)}")
+    fams = PARAM_PRESETS.get(preset) or tuple(PRESETS[preset])
     if family not in fams:
         raise ConfigError(f"preset {preset!r} has no map for {family} logs "
                           f"(it covers {', '.join(fams)})")
-    return _from_doc(fams[family], f"preset {preset}", preset, vehicle)
+    if preset in PARAM_PRESETS:
+        from trackan.io.ardupilot import rover_doc
+
+        doc, notes, warns = rover_doc(params or {}, family)
+        smap = _from_doc(doc, f"preset {preset}", preset, vehicle)
+        return dataclasses.replace(smap, notes=tuple(notes), warnings=tuple(warns))
+    return _from_doc(PRESETS[preset][family], f"preset {preset}", preset, vehicle)

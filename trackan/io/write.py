@@ -10,6 +10,13 @@ preset (`trackan.io.mapping.PRESETS`), so that samples and round-trip tests use 
 | ``bin`` | ArduPilot DataFlash, one FMT-described ``TRK`` record a sample | float32 |
 | ``parquet`` | FieldRun Parquet | none |
 
+With ``preset="ardupilot-rover"`` (tlog and bin) the run is written the way an ArduPilot
+skid-steer rover logs it (`RoverOutputs`): servo parameters, cumulative wheel distances, PWM
+on the ThrottleLeft/Right channels, battery voltage, wheel-rate references, GPS. Quantisation
+back: PWM 1 µs → u within V_bat/1000 (half a step of V_bat/500); ω is the 1-2-1 average of the
+original (central difference of a trapezoid-integrated distance), distances float32 in
+DataFlash; GPS 1e-7° (≈ 1 cm).
+
 ROS layout: ``/joint_states`` (sensor_msgs/JointState: ``left_sprocket_joint``,
 ``right_sprocket_joint``; velocity = ω [rad/s], position = ∫ω dt [rad], effort = motor current
 [A]) and ``/wheel_cmd``, ``/motor_voltage`` (std_msgs/Float64MultiArray [left, right]) at the
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import shutil
 import struct
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -31,7 +39,7 @@ import numpy as np
 from trackan.io.mapping import TRACKAN_ARRAY, TRACKAN_DF_LABELS
 from trackan.run import FieldRun
 
-__all__ = ["DEFAULT_START", "WRITE_FORMATS", "write_run"]
+__all__ = ["DEFAULT_START", "ROVER_HOME", "WRITE_FORMATS", "RoverOutputs", "write_run"]
 
 DEFAULT_START = datetime(2026, 5, 1, 12, 0, 0, tzinfo=UTC)
 WRITE_FORMATS = ("mcap", "ros2", "ros2-mcap", "bag", "tlog", "bin", "parquet")
@@ -209,16 +217,180 @@ def _write_bin(run: FieldRun, path: Path) -> Path:
     return path
 
 
+# -- ArduPilot Rover conventions (the ``ardupilot-rover`` preset, `trackan.io.ardupilot`) -----
+
+#: Where `write_run(..., preset="ardupilot-rover")` puts the rover's home (lat, lon) [deg].
+ROVER_HOME = (47.3769, 8.5417)
+
+
+@dataclass(frozen=True)
+class RoverOutputs:
+    """Servo outputs of a written ArduPilot rover log: channels of ThrottleLeft (73) and
+    ThrottleRight (74), their PWM range, reversal, and the battery voltage [V] (None: the
+    smallest whole voltage ≥ 12 V that keeps every |u| within full throttle)."""
+
+    left: int = 1
+    right: int = 3
+    pwm: tuple[int, int, int] = (1000, 1500, 2000)
+    reversed_right: bool = False
+    battery_v: float | None = None
+
+    def params(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for ch, fn, rev in ((self.left, 73, False), (self.right, 74, self.reversed_right)):
+            out[f"SERVO{ch}_FUNCTION"] = float(fn)
+            out[f"SERVO{ch}_MIN"], out[f"SERVO{ch}_TRIM"], out[f"SERVO{ch}_MAX"] = map(
+                float, self.pwm)
+            out[f"SERVO{ch}_REVERSED"] = float(rev)
+        return out
+
+
+def _rover_signals(run: FieldRun, out: RoverOutputs) -> dict[str, np.ndarray]:
+    """Per-sample values in ArduPilot's terms: wheel distances, PWM, battery, refs, GPS."""
+    geo = run.meta.vehicle
+    rs, gauge = geo.sprocket_radius, geo.track_gauge
+    w = {s: np.nan_to_num(_col(run, f"{s}.omega")) for s in ("left", "right")}
+    # cumulative distance by the trapezoid rule: its central difference is the 1-2-1 average
+    # of ω·r_s (the round-trip tolerance of the rate derivation)
+    dist = {s: np.concatenate([[0.0], np.cumsum((w[s][1:] + w[s][:-1]) / 2 * run.dt)]) * rs
+            for s in w}
+    u = {s: np.nan_to_num(_col(run, f"{s}.u")) for s in w}
+    vbat = out.battery_v or max(12.0, float(np.ceil(max(np.abs(u["left"]).max(initial=0),
+                                                        np.abs(u["right"]).max(initial=0)))))
+    lo, mid, hi = out.pwm
+    pwm = {}
+    for s, rev in (("left", False), ("right", out.reversed_right)):
+        thr = np.clip(u[s] / vbat, -1, 1) * (-1 if rev else 1)
+        pwm[s] = np.rint(np.where(thr >= 0, mid + thr * (hi - mid), mid + thr * (mid - lo)))
+    ref = {s: np.nan_to_num(_col(run, f"{s}.omega_ref")) for s in w}
+    x, y = np.nan_to_num(_col(run, "x")), np.nan_to_num(_col(run, "y"))
+    lat0, lon0 = np.radians(ROVER_HOME[0]), np.radians(ROVER_HOME[1])
+    r_e = 6378137.0
+    lat = np.degrees(lat0 + y / r_e)
+    lon = np.degrees(lon0 + x / (r_e * np.cos(lat0)))
+    return {"dist_l": dist["left"], "dist_r": dist["right"], "pwm_l": pwm["left"],
+            "pwm_r": pwm["right"], "vbat": np.full(len(run.t), vbat),
+            "ref_l": ref["left"], "ref_r": ref["right"],
+            "w_l": w["left"], "w_r": w["right"],
+            "des_speed": rs * (ref["left"] + ref["right"]) / 2,
+            "des_turn": np.degrees(rs * (ref["right"] - ref["left"]) / gauge),
+            "lat": lat, "lon": lon, "v": np.nan_to_num(_col(run, "v")),
+            "yaw_rate": np.nan_to_num(_col(run, "yaw_rate")),
+            "i_l": _col(run, "left.current"), "i_r": _col(run, "right.current")}
+
+
+def _write_tlog_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: int) -> Path:
+    """MAVLink 2: PARAM_VALUE (servo functions and ranges) first; then per sample
+    WHEEL_DISTANCE, SERVO_OUTPUT_RAW, SYS_STATUS, PID_TUNING (axes 7, 8); every
+    ``slow_every``-th sample GPS_RAW_INT, VFR_HUD, ATTITUDE."""
+    from pymavlink.dialects.v20 import ardupilotmega as m
+
+    mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+    t0 = _start_ns(run) // 1000
+    sig = _rover_signals(run, out)
+    params = out.params()
+    with path.open("wb") as fh:
+        def put(us: int, msg: Any) -> None:
+            fh.write(struct.pack(">Q", us) + msg.pack(mav))
+
+        for i, (name, val) in enumerate(params.items()):
+            put(t0, m.MAVLink_param_value_message(name.encode(), val, 9, len(params), i))
+        for k, tk in enumerate(run.t):
+            us = t0 + round(tk * 1e6)
+            boot = round(tk * 1e6)
+            put(us, m.MAVLink_wheel_distance_message(
+                boot, 2, [float(sig["dist_l"][k]), float(sig["dist_r"][k])] + [0.0] * 14))
+            servos = [0] * 16
+            servos[out.left - 1] = int(sig["pwm_l"][k])
+            servos[out.right - 1] = int(sig["pwm_r"][k])
+            put(us, m.MAVLink_servo_output_raw_message(boot & 0xFFFFFFFF, 0, *servos))
+            put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000), -1,
+                                                 -1, 0, 0, 0, 0, 0, 0))
+            put(us, m.MAVLink_pid_tuning_message(7, float(sig["ref_l"][k]),
+                                                 float(sig["w_l"][k]), 0, 0, 0, 0))
+            put(us, m.MAVLink_pid_tuning_message(8, float(sig["ref_r"][k]),
+                                                 float(sig["w_r"][k]), 0, 0, 0, 0))
+            if k % slow_every == 0:
+                put(us, m.MAVLink_gps_raw_int_message(
+                    boot, 3, round(sig["lat"][k] * 1e7), round(sig["lon"][k] * 1e7), 0,
+                    100, 100, 0, 0, 10))
+                put(us, m.MAVLink_vfr_hud_message(0.0, float(sig["v"][k]), 0, 0, 0.0, 0.0))
+                put(us, m.MAVLink_attitude_message(boot // 1000 & 0xFFFFFFFF, 0, 0, 0, 0, 0,
+                                                   float(sig["yaw_rate"][k])))
+    return path
+
+
+_ROVER_DF = {  # type id, name, format, labels
+    "PARM": (64, "QNf", "TimeUS,Name,Value"),
+    "WENC": (201, "QfBfB", "TimeUS,Dist0,Qual0,Dist1,Qual1"),
+    "RCOU": (202, "Q" + "H" * 14, "TimeUS," + ",".join(f"C{i}" for i in range(1, 15))),
+    "BAT": (203, "QBff", "TimeUS,Inst,Volt,Curr"),
+    "THR": (204, "Qhffff", "TimeUS,ThrIn,ThrOut,DesSpeed,Speed,AccX"),
+    "STER": (205, "Qhfffff", "TimeUS,SteerIn,SteerOut,DesLatAcc,LatAcc,DesTurnRate,TurnRate"),
+    "GPS": (206, "QBBLLf", "TimeUS,I,Status,Lat,Lng,Spd"),
+    "ESC": (207, "QBf", "TimeUS,Instance,Curr"),
+}
+
+
+def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: int) -> Path:
+    """DataFlash: PARM first; per sample WENC, RCOU, BAT, THR, STER, ESC (when currents are
+    logged); every ``slow_every``-th sample GPS."""
+    sig = _rover_signals(run, out)
+    packers = {n: (tid, struct.Struct("<" + f.replace("N", "16s").replace("L", "i")))
+               for n, (tid, f, _) in _ROVER_DF.items()}
+    has_i = bool(np.isfinite(sig["i_l"]).any() or np.isfinite(sig["i_r"]).any())
+
+    def rec(name: str, *vals: Any) -> bytes:
+        tid, st = packers[name]
+        return b"\xa3\x95" + bytes([tid]) + st.pack(*vals)
+
+    with path.open("wb") as fh:
+        fh.write(_df_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns", 89))
+        for name, (tid, f, labels) in _ROVER_DF.items():
+            fh.write(_df_fmt(tid, name, f, labels, 3 + packers[name][1].size))
+        for name, val in out.params().items():
+            fh.write(rec("PARM", 0, name.encode(), val))
+        for k, tk in enumerate(run.t):
+            us = round(tk * 1e6)
+            fh.write(rec("WENC", us, sig["dist_l"][k], 100, sig["dist_r"][k], 100))
+            ch = [0] * 14
+            ch[out.left - 1] = int(sig["pwm_l"][k])
+            ch[out.right - 1] = int(sig["pwm_r"][k])
+            fh.write(rec("RCOU", us, *ch))
+            fh.write(rec("BAT", us, 0, sig["vbat"][k], 0.0))
+            fh.write(rec("THR", us, 0, 0.0, sig["des_speed"][k], sig["v"][k], 0.0))
+            fh.write(rec("STER", us, 0, 0.0, 0.0, 0.0, sig["des_turn"][k],
+                         np.degrees(sig["yaw_rate"][k])))
+            if has_i:
+                fh.write(rec("ESC", us, out.left - 1, np.nan_to_num(sig["i_l"][k])))
+                fh.write(rec("ESC", us, out.right - 1, np.nan_to_num(sig["i_r"][k])))
+            if k % slow_every == 0:
+                fh.write(rec("GPS", us, 0, 3, round(sig["lat"][k] * 1e7),
+                             round(sig["lon"][k] * 1e7), sig["v"][k]))
+    return path
+
+
 def write_run(run: FieldRun, path: str | Path, fmt: str, *, odom_every: int = 10,
-              compress: bool = False) -> Path:
+              compress: bool = False, preset: str = "trackan",
+              rover: RoverOutputs | None = None) -> Path:
     """Write ``run`` to ``path`` in ``fmt`` (one of `WRITE_FORMATS`). Returns the path.
 
     ``compress``: LZ4 chunks for ROS1 bags, file zstd for ROS2 sqlite3 bags (MCAP files are
-    always zstd-chunked).
+    always zstd-chunked). ``preset``: whose conventions — ``"trackan"`` (every format) or
+    ``"ardupilot-rover"`` (``tlog`` and ``bin``: servo outputs per ``rover``, wheel distances,
+    battery, references, GPS; slow messages every ``odom_every``-th sample).
     """
     p = Path(path)
     if fmt not in WRITE_FORMATS:
         raise ValueError(f"unknown format {fmt!r}; choose from {', '.join(WRITE_FORMATS)}")
+    if preset == "ardupilot-rover":
+        if fmt == "tlog":
+            return _write_tlog_rover(run, p, rover or RoverOutputs(), odom_every)
+        if fmt == "bin":
+            return _write_bin_rover(run, p, rover or RoverOutputs(), odom_every)
+        raise ValueError("the ardupilot-rover conventions exist for tlog and bin only")
+    if preset != "trackan":
+        raise ValueError(f"unknown writer preset {preset!r}; trackan or ardupilot-rover")
     if fmt == "parquet":
         return run.to_parquet(p)
     if fmt == "mcap":

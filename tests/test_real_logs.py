@@ -76,7 +76,7 @@ def test_husky_odometry_with_ros_diff_drive() -> None:
     assert vmax > 1.0 and vmax < 1.03 and d["yaw_rate"].abs().max() < 0.6
     rep = run.meta.import_report
     assert "left.omega_ref" in rep.missing and "left.u" in rep.missing
-    assert any("derived from the body twist" in x for x in rep.derived)
+    assert any("derived from a body speed and yaw rate" in x for x in rep.derived)
     # the derived track speeds are the body twist through the stated kinematics
     np.testing.assert_allclose(d["left.omega"] * 0.12 + d["yaw_rate"] * 0.55 / 2, d["v"],
                                atol=1e-9)

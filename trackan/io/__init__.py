@@ -462,9 +462,11 @@ def open_run(
                           np.asarray(vw, dtype=np.float64)) * spec.with_scale
             sgn = -1.0 if spec.derive == "skid_left" else 1.0
             vv = (vv + sgn * r * geo.track_gauge / 2) / geo.sprocket_radius
+            ws = f"×{spec.with_scale:g}" if spec.with_scale != 1.0 else ""
             derived.append(f"{sig} = ({spec.source} {'−' if sgn < 0 else '+'} "
-                           f"{spec.with_}·B/2)/r_s with B = {geo.track_gauge:g} m, "
-                           f"r_s = {geo.sprocket_radius:g} m (derived from the body twist)")
+                           f"{spec.with_}{ws}·B/2)/r_s with B = {geo.track_gauge:g} m, "
+                           f"r_s = {geo.sprocket_radius:g} m (derived from a body speed and "
+                           "yaw rate)")
         elif spec.derive == "pwm" and spec.pwm is not None:
             tt, vv = _pwm_volts(sig, spec, tt, vv, tw, vw, derived, col.warnings)
         elif spec.derive in ("local_x", "local_y"):

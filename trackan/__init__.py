@@ -20,6 +20,7 @@ from trackan.errors import (
     ReplayError,
     TrackanError,
 )
+from trackan.identify import DriveFit, SoilFit, identify_drive, identify_soil
 from trackan.io import open_run, sniff_format
 from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
 from trackan.model.drive import DriveParams
@@ -31,6 +32,7 @@ __all__ = [
     "TABLE1_ASSUMPTIONS",
     "AITSMGains",
     "ConfigError",
+    "DriveFit",
     "DriveParams",
     "FieldRun",
     "FieldRunError",
@@ -42,6 +44,7 @@ __all__ = [
     "ReplayResult",
     "RunMeta",
     "SMCGains",
+    "SoilFit",
     "SourceReport",
     "StabilityReport",
     "TrackanError",
@@ -49,6 +52,8 @@ __all__ = [
     "VerdictThresholds",
     "__version__",
     "compute_metrics",
+    "identify_drive",
+    "identify_soil",
     "improvement",
     "open_run",
     "predict_stability",

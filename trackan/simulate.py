@@ -129,6 +129,7 @@ def drive_bench_run(
     seed: int = 0,
     u_max: float = 24.0,
     sides: Sequence[str] = SIDES,
+    reference: Mapping[str, np.ndarray] | None = None,
 ) -> FieldRun:
     """A closed-loop drive-bench run (see the module docstring).
 
@@ -140,12 +141,15 @@ def drive_bench_run(
         load: side → load [V] per sample (default `bench_load`).
         noise: speed-sensor noise σ [rad/s], Gaussian, seeded.
         seed: noise seed.
+        reference: side → wheel-speed reference [rad/s] per sample (default
+            `reference_profile`).
     """
     from trackan.replay.engine import replay
 
     n = round(duration / dt)
     t = np.arange(n) * dt
-    refs = {s: reference_profile(t, s) for s in sides}
+    refs = ({s: np.asarray(reference[s], dtype=np.float64) for s in sides}
+            if reference is not None else {s: reference_profile(t, s) for s in sides})
     frame = pd.DataFrame({f"{s}.omega_ref": refs[s] for s in sides}, index=pd.Index(t, name="t"))
     base = FieldRun.from_frame(frame, dt=dt, source="simulate")
     plant = plant if plant is not None else BENCH_PLANT

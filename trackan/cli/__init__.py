@@ -7,7 +7,7 @@ import sys
 import typer
 
 from trackan._version import __version__
-from trackan.cli import _io, _replay
+from trackan.cli import _identify, _io, _replay
 
 __all__ = ["app", "main"]
 
@@ -36,6 +36,7 @@ def _root(
 
 
 app.command("replay")(_replay.replay_cmd)
+app.command("identify")(_identify.identify_cmd)
 app.command("info")(_io.info_cmd)
 app.command("import")(_io.import_cmd)
 app.command("simulate")(_io.simulate_cmd)

@@ -58,7 +58,8 @@ def replay_cmd(
     if as_json:
         stab = _records(res.stability)
         print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
-                    "run": str(run_path), "rate_hz": res.rate_hz})
+                    "run": str(run_path), "rate_hz": res.rate_hz,
+                    "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()}})
         return
     _print_table(run_path, res, records)
 
@@ -100,6 +101,8 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> Non
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
               "reversal_rate [1/s]", markup=False)
+    con.print("plant: " + "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}"
+                                    for s, p in res.plant.items()), markup=False)
     for (c, s), row in res.stability.iterrows():
         flag = "" if row["agrees"] is None or row["agrees"] else "  (replay disagrees)"
         con.print(f"predicted {c} {s}: {row['predicted']} — {row['reason']}{flag}",

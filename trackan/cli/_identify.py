@@ -1,0 +1,92 @@
+"""``trackan identify``: the drive plant per side (and the soil with ``--soil``)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from trackan.cli._common import cli_errors, load_run, parse_window, print_json
+from trackan.errors import ConfigError
+
+__all__ = ["identify_cmd"]
+
+
+def _pm(v: float | None, ci: tuple[float, float] | list[float] | None) -> str:
+    if v is None or ci is None:
+        return "not determined"
+    half = (ci[1] - ci[0]) / 2
+    return f"{v:.4g} ± {half:.2g}  [{ci[0]:.4g}, {ci[1]:.4g}]"
+
+
+@cli_errors
+def identify_cmd(
+    run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
+    side: str = typer.Option("both", "--side", help="left, right or both."),
+    window: str | None = typer.Option(None, "--window", help="T0:T1 [s] of the run to use."),
+    load_model: str = typer.Option("coulomb", "--load-model",
+                                   help="constant, coulomb, paper, coulomb+paper, traction, "
+                                        "drift."),
+    method: str = typer.Option("ls+oe", "--method", help="ls or ls+oe."),
+    moving_only: bool = typer.Option(False, "--moving-only",
+                                     help="Use only samples where both tracks move."),
+    pooled: bool = typer.Option(False, "--pooled", help="Also fit one m, n for both sides."),
+    loss: str = typer.Option("linear", "--loss", help="Output-error loss (soft_l1, huber…)."),
+    bootstrap: int = typer.Option(0, "--bootstrap", help="Block-bootstrap refits for the CIs."),
+    soil: bool = typer.Option(False, "--soil", help="Also fit K and F_max from the drive."),
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
+    out: Path | None = typer.Option(None, "-o", "--output",  # noqa: B008
+                                    help="Write params TOML for `trackan replay --params`."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+) -> None:
+    """Identify m, n and the load of each track's drive, with 95 % intervals and a verdict."""
+    from trackan.identify import identify_drive
+
+    if side not in ("left", "right", "both"):
+        raise ConfigError(f"--side must be left, right or both, got {side!r}")
+    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    fit = identify_drive(run, side=side, load_model=load_model, method=method,
+                         window=parse_window(window), moving_only=moving_only, pooled=pooled,
+                         loss=loss, bootstrap=bootstrap)
+    doc: dict[str, Any] = fit.to_dict()
+    soil_fit = None
+    if soil:
+        from trackan.identify.soil import identify_soil_from_run
+
+        soil_fit = identify_soil_from_run(run, fit)
+        doc["soil"] = soil_fit.to_dict()
+    if out is not None:
+        text = fit.to_toml()
+        if soil_fit is not None:
+            text += soil_fit.to_toml()
+        out.write_text(text, encoding="utf-8")
+    if as_json:
+        print_json(doc)
+        return
+    for s, f in doc.items():
+        if s == "soil":
+            continue
+        typer.echo(f"{s}: verdict {f['verdict']}  (R² {f['r2']:.4f}, NRMSE {f['nrmse']:.3g}, "
+                   f"{f['n_samples']} samples, excitation score {f['condition']:.3g})")
+        typer.echo(f"  m = {_pm(f['m'], f['m_ci'])}")
+        typer.echo(f"  n = {_pm(f['n'], f['n_ci'])}")
+        for k in fit[s].load:
+            if k.startswith("d@") or k.split(".")[-1].startswith("d@"):
+                continue
+            typer.echo(f"  {k} = {_pm(f[k], f[f'{k}_ci'])}")
+        knots = [v for k, v in fit[s].estimate.items() if "d@" in k]
+        if knots:
+            typer.echo(f"  d(t): {len(knots)} knots, {min(knots):.3g} … {max(knots):.3g} V")
+        for note in f["notes"]:
+            typer.echo(f"  note: {note}")
+    if soil_fit is not None:
+        for line in soil_fit.describe():
+            typer.echo(line)
+    if out is not None:
+        typer.echo(f"wrote {out}")
+    if any(not math.isfinite(f["r2"]) for k, f in doc.items() if k != "soil"):
+        typer.echo("note: a side's speed does not vary at all; R² is undefined", err=True)

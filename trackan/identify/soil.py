@@ -123,19 +123,29 @@ def _arr(x: Any, what: str) -> np.ndarray:
     return a
 
 
+def _stack(tables: Sequence[tuple[float, Any, Any]], what: str, xname: str, yname: str, *,
+           positive_x: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Rig tables ``(level, x, y)`` → (level per point, x, y, the y of each table); checked:
+    equal lengths, level > 0, x > 0 (or >= 0), plate pressures > 0."""
+    levels, xs, ys = [], [], []
+    for level, x, y in tables:
+        x_a, y_a = _arr(x, f"{what} {level!r}: {xname}"), _arr(y, f"{what} {level!r}: {yname}")
+        bad_x = (x_a <= 0).any() if positive_x else (x_a < 0).any()
+        if x_a.size != y_a.size or bad_x or level <= 0 or (positive_x and (y_a <= 0).any()):
+            raise SoilFitError(f"{what} {level!r}: {xname} and {yname} must be of equal length, "
+                               f"the level > 0 and {xname} {'>' if positive_x else '>='} 0"
+                               + (f", {yname} > 0" if positive_x else ""))
+        levels.append(np.full(x_a.size, float(level)))
+        xs.append(x_a)
+        ys.append(y_a)
+    return np.concatenate(levels), np.concatenate(xs), np.concatenate(ys), ys
+
+
 def _plate(tables: Sequence[tuple[float, Any, Any]]) -> tuple[dict[str, float], dict[str, Any],
                                                                    list[str], list[str], list[str],
                                                                    np.ndarray, list[str]]:
-    bs, zs, ps = [], [], []
-    for b, z, p in tables:
-        z_a, p_a = _arr(z, "plate sinkage"), _arr(p, "plate pressure")
-        if z_a.size != p_a.size or (z_a <= 0).any() or (p_a <= 0).any() or b <= 0:
-            raise SoilFitError(f"plate table of width {b!r}: sinkage and pressure must be "
-                               "positive and of equal length")
-        bs.append(np.full(z_a.size, float(b)))
-        zs.append(z_a)
-        ps.append(p_a)
-    b_all, z_all, p_all = map(np.concatenate, (bs, zs, ps))
+    b_all, z_all, p_all, _ = _stack(tables, "plate table of width", "sinkage", "pressure",
+                                    positive_x=True)
     widths = np.unique(b_all)
     notes: list[str] = []
     if z_all.size < 4:
@@ -172,16 +182,8 @@ def _plate(tables: Sequence[tuple[float, Any, Any]]) -> tuple[dict[str, float], 
 
 
 def _shear(tables: Sequence[tuple[float, Any, Any]]):  # type: ignore[no-untyped-def]
-    ss, js, ts = [], [], []
-    for sigma, j, tau in tables:
-        j_a, t_a = _arr(j, "shear displacement"), _arr(tau, "shear stress")
-        if j_a.size != t_a.size or (j_a < 0).any() or sigma <= 0:
-            raise SoilFitError(f"shear table at σ = {sigma!r}: displacement must be >= 0 and "
-                               "σ > 0, of equal lengths")
-        ss.append(np.full(j_a.size, float(sigma)))
-        js.append(j_a)
-        ts.append(t_a)
-    s_all, j_all, t_all = map(np.concatenate, (ss, js, ts))
+    s_all, j_all, t_all, ts = _stack(tables, "shear table at σ =", "displacement", "stress",
+                                     positive_x=False)
     sig = np.unique(s_all)
     notes: list[str] = []
     tmax0 = float(t_all.max())
@@ -274,8 +276,6 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
     `trackan.model.vehicle.VehicleParams.load_gain`). ``drive_fit`` is accepted for the CLI and
     used only for its n when ``drive`` is not given.
     """
-    from scipy.optimize import least_squares
-
     from trackan.replay.disturbance import reconstruct_load
 
     geo = run.meta.vehicle
@@ -321,26 +321,17 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
 
     scale = max(float(np.abs(f_all).max()), 1e-9)
     x0 = np.array([float(np.percentile(f_all, 95)) * 1.2 + 1.0, 0.02])
-    sol = least_squares(lambda x: (model(x, i_all) - f_all) / scale, x0,
-                        bounds=([0.0, 1e-5], [np.inf, 10.0]), x_scale="jac")
-    res = sol.fun
-    s2 = float(res @ res) / max(res.size - 2, 1)
-    try:
-        cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2
-    except np.linalg.LinAlgError:
-        cov = np.linalg.pinv(sol.jac.T @ sol.jac) * s2
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = np.where(np.isfinite(cov / np.outer(se, se)), cov / np.outer(se, se), 0.0)
     names = ["F_max", "K"]
-    det, und = _judge(names, sol.x, se)
-    if float(i_all.max()) < 3 * sol.x[1] / L:
+    x, se, corr = _nls(lambda x: (model(x, i_all) - f_all) / scale, x0, names,
+                       np.array([0.0, 1e-5]))
+    det, und = _judge(names, x, se)
+    if float(i_all.max()) < 3 * x[1] / L:
         notes.append(f"slip stays below {i_all.max():.3g}: the thrust never nears F_max, so "
                      "F_max is an extrapolation")
     und += ["c", "phi", "compaction"]
     notes.append("one vehicle weight: F_max = A·c + W·tanφ is determined as a whole, not c and "
                  "φ; compaction resistance needs a hard-ground baseline")
-    vals = dict(zip(names, sol.x.tolist(), strict=True))
+    vals = dict(zip(names, x.tolist(), strict=True))
     ci = {k: (vals[k] - Z95 * e, vals[k] + Z95 * e) for k, e in zip(names, se, strict=True)}
     return SoilFit(vals, ci, tuple(names), corr, tuple(det), tuple(dict.fromkeys(und)),
                    tuple(notes), {k: _UNITS[k] for k in vals})

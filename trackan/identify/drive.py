@@ -472,9 +472,8 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
     elif "m" in unknown or "n" in unknown:
         verdict = "not-excited"
         notes.append("the log does not excite the drive enough to determine "
-                     f"{' and '.join(x for x in ('m', 'n') if x in unknown)} (95 % interval "
-                     f"wider than ±{REL_CI_MAX:.0%}); excitation score (condition number) "
-                     f"{cond:.3g}")
+                     f"{' and '.join(x for x in ('m', 'n') if x in unknown)}; excitation score "
+                     f"(condition number) {cond:.3g}")
     else:
         verdict = "ok"
     known = {nm: (None if nm in unknown else est[nm]) for nm in names}

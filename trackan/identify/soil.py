@@ -112,7 +112,8 @@ def _judge(names: Sequence[str], x: np.ndarray, se: np.ndarray) -> tuple[list[st
     det: list[str] = []
     und: list[str] = []
     for nm, v, e in zip(names, x, se, strict=True):
-        (det if np.isfinite(e) and Z95 * e <= REL_CI_MAX * abs(v) else und).append(nm)
+        # a zero se is a singular Jacobian (a parameter on a flat or bounded direction)
+        (det if np.isfinite(e) and 0 < Z95 * e <= REL_CI_MAX * abs(v) else und).append(nm)
     return det, und
 
 
@@ -325,6 +326,11 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
     x, se, corr = _nls(lambda x: (model(x, i_all) - f_all) / scale, x0, names,
                        np.array([0.0, 1e-5]))
     det, und = _judge(names, x, se)
+    if abs(corr[0, 1]) > 0.99 or x[1] > 2 * L:
+        notes.append(f"the slips seen keep i·L/K small (K = {x[1]:.3g} m against L = {L:g} m, "
+                     f"correlation {corr[0, 1]:+.3f}): only the initial slope F_max·L/(2K) "
+                     f"= {x[0] * L / (2 * x[1]):.4g} N per unit slip is determined")
+        det, und = [], ["F_max", "K"]
     if float(i_all.max()) < 3 * x[1] / L:
         notes.append(f"slip stays below {i_all.max():.3g}: the thrust never nears F_max, so "
                      "F_max is an extrapolation")

@@ -113,8 +113,22 @@ def test_ackermann_rover_logs_say_what_is_missing() -> None:
     text = " ".join(rep.warnings)
     assert "SERVOn_FUNCTION = 73 (ThrottleLeft)" in text
     assert "SERVO1_FUNCTION = 26 (GroundSteering)" in text
-    # the SITL vehicle drives a few tens of metres from home, GPS-derived x, y say so
-    assert 1.0 < float(np.hypot(run.data["x"], run.data["y"]).max()) < 5000.0
+    # GPS-derived x, y against an independent reading: pymavlink's GPS records and the
+    # haversine distance from the first 3D fix (trackan uses an equirectangular projection)
+    from pymavlink import DFReader
+
+    df = DFReader.DFReader_binary(str(binf))
+    lat, lon = [], []
+    while (m := df.recv_match(type="GPS")) is not None:
+        if m.Status >= 3:
+            lat.append(m.Lat)
+            lon.append(m.Lng)
+    la, lo = np.radians(lat), np.radians(lon)
+    hav = (np.sin((la - la[0]) / 2) ** 2
+           + np.cos(la[0]) * np.cos(la) * np.sin((lo - lo[0]) / 2) ** 2)
+    far = float((2 * 6378137.0 * np.arcsin(np.sqrt(hav))).max())
+    assert far > 10.0  # the SITL rover does drive away from home
+    assert float(np.hypot(run.data["x"], run.data["y"]).max()) == pytest.approx(far, abs=0.05)
     info = log_info(LOGS / "solar_vehicle_sitl_rover_mav.tlog")["presets"]["ardupilot-rover"]
     assert "left.omega" in info["missing"] and info["warnings"]
 

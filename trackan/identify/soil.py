@@ -142,9 +142,11 @@ def _stack(tables: Sequence[tuple[float, Any, Any]], what: str, xname: str, ynam
     return np.concatenate(levels), np.concatenate(xs), np.concatenate(ys), ys
 
 
-def _plate(tables: Sequence[tuple[float, Any, Any]]) -> tuple[dict[str, float], dict[str, Any],
-                                                                   list[str], list[str], list[str],
-                                                                   np.ndarray, list[str]]:
+#: what a table fit returns: values, se, determined, undetermined, names, corr, notes
+_Fit = tuple[dict[str, float], np.ndarray, list[str], list[str], list[str], np.ndarray, list[str]]
+
+
+def _plate(tables: Sequence[tuple[float, Any, Any]]) -> _Fit:
     b_all, z_all, p_all, _ = _stack(tables, "plate table of width", "sinkage", "pressure",
                                     positive_x=True)
     widths = np.unique(b_all)
@@ -165,8 +167,7 @@ def _plate(tables: Sequence[tuple[float, Any, Any]]) -> tuple[dict[str, float], 
         und += ["kc", "kphi"]
         notes.append(f"one plate width ({widths[0]:g} m): only k_eq = kc/b + kφ at that width "
                      "and n are determined; kc and kφ need two or more widths")
-        return (dict(zip(names, x.tolist(), strict=True)),
-                {"names": names, "se": se}, det, und, names, corr, notes)
+        return dict(zip(names, x.tolist(), strict=True)), se, det, und, names, corr, notes
     # per-width k_eq first (shared n), then kc, kφ by regression of k_eq on 1/b: start values
     n0, _ = np.polyfit(lz, lp, 1)
     keq = np.array([math.exp(np.mean(lp[b_all == w] - n0 * lz[b_all == w])) for w in widths])
@@ -179,10 +180,10 @@ def _plate(tables: Sequence[tuple[float, Any, Any]]) -> tuple[dict[str, float], 
 
     x, se, corr = _nls(f3, np.array([n0, kc0, max(kphi0, 1.0)]), names)
     det, und = _judge(names, x, se)
-    return dict(zip(names, x.tolist(), strict=True)), {"se": se}, det, und, names, corr, notes
+    return dict(zip(names, x.tolist(), strict=True)), se, det, und, names, corr, notes
 
 
-def _shear(tables: Sequence[tuple[float, Any, Any]]):  # type: ignore[no-untyped-def]
+def _shear(tables: Sequence[tuple[float, Any, Any]]) -> _Fit:
     s_all, j_all, t_all, ts = _stack(tables, "shear table at σ =", "displacement", "stress",
                                      positive_x=False)
     sig = np.unique(s_all)
@@ -239,18 +240,8 @@ def identify_soil(plate: Sequence[tuple[float, Any, Any]] | None = None,
     det: list[str] = []
     und: list[str] = []
     notes: list[str] = []
-    if plate:
-        v, info, d, u, nm, corr, nt = _plate(plate)
-        se = info["se"]
-        values.update(v)
-        ci.update({k: (v[k] - Z95 * e, v[k] + Z95 * e) for k, e in zip(nm, se, strict=True)})
-        names += nm
-        blocks.append(corr)
-        det += d
-        und += u
-        notes += nt
-    if shear:
-        v, se, d, u, nm, corr, nt = _shear(shear)
+    fits = ([_plate(plate)] if plate else []) + ([_shear(shear)] if shear else [])
+    for v, se, d, u, nm, corr, nt in fits:
         values.update(v)
         ci.update({k: (v[k] - Z95 * e, v[k] + Z95 * e) for k, e in zip(nm, se, strict=True)})
         names += nm

@@ -1,0 +1,70 @@
+"""``trackan batch``: reprocess many logs on Dask."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from trackan.cli._common import cli_errors, print_json
+
+__all__ = ["batch_cmd"]
+
+
+@cli_errors
+def batch_cmd(
+    inputs: list[str] = typer.Argument(..., metavar="INPUT...", help="Files, folders or globs."),  # noqa: B008
+    out: Path = typer.Option(..., "-o", "--output", help="Output folder."),  # noqa: B008
+    scheduler: str | None = typer.Option(None, "--scheduler", help="tcp://HOST:PORT of a Dask scheduler."),  # noqa: E501
+    workers: int = typer.Option(2, "--workers", help="Worker processes of the local cluster."),
+    steps: str = typer.Option("import,identify,replay", "--steps", help="Comma list of import, identify, replay, sweep."),  # noqa: E501
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML."),  # noqa: B008
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Replayed controllers."),
+    load_model: str = typer.Option("coulomb", "--load-model", help="Load model of identify."),
+    space_path: Path | None = typer.Option(None, "--space", help="Space TOML for the sweep step."),  # noqa: B008
+    samples: int = typer.Option(256, "--samples", help="Gain sets per file for the sweep step."),
+    force: bool = typer.Option(False, "--force", help="Redo files already done."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+) -> None:
+    """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.
+
+    Exits 1 when any file failed (every other file is still processed)."""
+    from trackan.batch import run_batch
+    from trackan.tune import Space
+
+    sweep_space = None
+    sweep_controller = "aitsm"
+    if space_path is not None:
+        sp = Space.from_toml(space_path)
+        sweep_controller = sp.controller
+        sweep_space = {a.name: ({"min": a.lo, "max": a.hi, "scale": a.scale}
+                                if a.values is None else list(a.values)) for a in sp.axes}
+        sweep_space.update(sp.fixed)
+
+    def done(path: str, ok: bool, msg: str) -> None:
+        if not as_json and ok:
+            typer.echo(f"done: {path}")
+
+    res = run_batch(inputs, out, steps=[s.strip() for s in steps.split(",") if s.strip()],
+                    scheduler=scheduler, workers=workers, preset=preset, signal_map=map_path,
+                    vehicle=vehicle,
+                    controllers=[c.strip() for c in controllers.split(",") if c.strip()],
+                    load_model=load_model, sweep_space=sweep_space,
+                    sweep_controller=sweep_controller, sweep_n=samples, force=force,
+                    on_done=done)
+    summary = {"processed": res.processed, "skipped": res.skipped,
+               "failed": [{"file": f, "error": e} for f, e in res.failures],
+               "results": str(res.out / "results.parquet"),
+               "failures": str(res.out / "failures.csv"), "rows": len(res.results)}
+    if as_json:
+        print_json(summary)
+    else:
+        for f, e in res.failures:
+            typer.echo(f"failed: {f}: {e}", err=True)
+        typer.echo(f"{len(res.processed)} processed, {len(res.skipped)} skipped (unchanged), "
+                   f"{len(res.failures)} failed; wrote {summary['results']} "
+                   f"({summary['rows']} rows) and {summary['failures']}")
+    if res.failures:
+        raise typer.Exit(1)

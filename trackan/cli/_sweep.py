@@ -1,0 +1,113 @@
+"""``trackan sweep``: search a controller's gains on a log."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from trackan.cli._common import (
+    cli_errors,
+    load_run,
+    parse_plant,
+    parse_window,
+    print_json,
+    read_params_file,
+)
+from trackan.errors import ConfigError
+
+__all__ = ["sweep_cmd"]
+
+
+@cli_errors
+def sweep_cmd(
+    run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
+    controller: str = typer.Option("aitsm", "--controller", help="aitsm, smc or pid."),
+    space_path: Path | None = typer.Option(None, "--space", help="Space TOML ([aitsm] k1 = {min, max, scale})."),  # noqa: B008, E501
+    grid: list[str] = typer.Option([], "--grid", help="NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT or NAME=V1,V2 (repeatable)."),  # noqa: B008, E501
+    method: str = typer.Option("grid", "--method", help="grid, random, lhs or optuna."),
+    samples: int | None = typer.Option(None, "--samples", help="Sets to draw (random, lhs, optuna)."),  # noqa: E501
+    seed: int = typer.Option(0, "--seed", help="Sampling seed."),
+    objective: str = typer.Option("rmse", "--objective", help="Metric to minimise (worst side)."),
+    chatter: str = typer.Option("tv_rate", "--chatter", help="Chattering index of the Pareto front."),  # noqa: E501
+    constraint: list[str] = typer.Option([], "--constraint", help='e.g. "tv_rate<=20" (repeatable).'),  # noqa: B008, E501
+    side: str = typer.Option("both", "--side", help="left, right or both."),
+    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
+    u_max: float = typer.Option(24.0, "--u-max", help="Voltage limit [V]."),
+    window: str | None = typer.Option(None, "--window", help="T0:T1 [s]."),
+    top: int = typer.Option(10, "--top", help="Rows of the ranking to print."),
+    out: Path | None = typer.Option(None, "-o", "--output", help="Write the full table (Parquet)."),  # noqa: B008
+    emit_gains: Path | None = typer.Option(None, "--emit-gains", help="Write the best set as a gains TOML."),  # noqa: B008, E501
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+) -> None:
+    """Replay many gain sets and rank them; print the best and the Pareto front."""
+    from trackan.tune import Space, parse_grid, sweep
+
+    if (space_path is None) == (not grid):
+        raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
+    if plant is not None and params is not None:
+        raise ConfigError("give --plant or --params, not both")
+    pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
+    if space_path is not None:
+        space = Space.from_toml(space_path, controller)
+    else:
+        space = Space(controller, tuple(parse_grid(g) for g in grid))
+    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
+                constraints=constraint, method=method, n=samples, seed=seed, plant=pl,
+                u_max=u_max, window=parse_window(window))
+    if out is not None:
+        res.to_parquet(out)
+    if emit_gains is not None:
+        emit_gains.write_text(res.gains_toml(), encoding="utf-8")
+    if as_json:
+        print_json(res.summary(str(out) if out is not None else None))
+        return
+    _print(res, top, out, emit_gains)
+
+
+def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console(highlight=False)
+    if not con.is_terminal:
+        con = Console(highlight=False, width=160)
+    swept = [c for c in res.gain_names if res.table[c].nunique() > 1]
+    t = res.table
+    ranked = t[t["feasible"]].sort_values(["objective", "chatter"]).head(top)
+    tab = Table(title=f"{res.controller} sweep: {res.n} gain sets, objective {res.objective} "
+                      f"(worst side), chattering index {res.chatter}")
+    for h in ("row", *swept, res.objective, res.chatter, "stable", "verdicts", "pareto"):
+        tab.add_column(h, justify="right")
+    for i, r in ranked.iterrows():
+        stable = all(bool(r[f"{s}.stable"]) for s in res.sides)
+        verdicts = "/".join(str(r[f"{s}.verdict"]) for s in res.sides)
+        tab.add_row(str(i), *(f"{r[c]:.4g}" for c in swept), f"{r['objective']:.4g}",
+                    f"{r['chatter']:.4g}", "yes" if stable else "no", verdicts,
+                    "*" if r["pareto"] else "")
+    con.print(tab)
+    if res.best is None:
+        con.print("no gain set satisfies the constraints (or all diverged)", markup=False)
+    else:
+        g = res.gains_of(res.best).to_dict()
+        con.print("best: row " + str(res.best) + ": " + ", ".join(
+            f"{k} = {g[k]:.4g}" for k in swept), markup=False)
+    if "defaults" in set(t["origin"]):
+        d = t[t["origin"] == "defaults"].iloc[0]
+        con.print(f"defaults (Table 1 for AITSM/SMC): {res.objective} {d['objective']:.4g}, "
+                  f"{res.chatter} {d['chatter']:.4g}, predicted "
+                  f"{'stable' if all(bool(d[f'{s}.stable']) for s in res.sides) else 'unstable'}"
+                  f", verdicts {'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}",
+                  markup=False)
+    con.print(f"Pareto front: {int(t['pareto'].sum())} set(s); "
+              f"{res.steps_per_s:.3g} controller steps/s", markup=False)
+    if out is not None:
+        con.print(f"wrote {out}", markup=False)
+    if emit is not None:
+        con.print(f"wrote {emit}", markup=False)

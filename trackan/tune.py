@@ -1,0 +1,533 @@
+"""Gain sweeps: search a controller's gain space through the batched replay kernels.
+
+A `Space` is axes (linear or log, a range or a list of values) plus fixed values, for one
+controller, from Python, from ``--grid`` specs or from a TOML file::
+
+    [aitsm]
+    k1 = { min = 0.1, max = 10, scale = "log" }      # an axis (count = … for grids)
+    k2 = [0.5, 1.0, 2.0]                             # an axis of listed values
+    eta2 = 10.0                                      # fixed
+    variant = "corrected"                            # fixed
+
+`sweep` draws gain sets (``grid``, ``random``, ``lhs`` — scipy's Latin hypercube — or
+``optuna``, optional, with batched ask/tell), replays them all with `trackan.replay_batch`
+(chunked, with a rich progress bar when it takes a while), and returns a `SweepResult`: one row
+per gain set with the metrics of each side (``left.rmse``, …), the predicted stability per side
+(CONTROLLERS.md §7), the objective and chattering index as the worst side, feasibility under
+the constraints (``"tv_rate<=20"``: parsed, never evaluated; every side must pass, and a
+diverged set is never feasible), the best feasible set and the Pareto front of the objective vs
+the chattering index. The controller's default gains (for AITSM and SMC, the paper's Table 1)
+are included as row 0 unless ``include_defaults=False``, so a sweep's table says how they fare.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from trackan._toml import read_toml
+from trackan.errors import ConfigError
+from trackan.model.drive import DriveParams
+from trackan.run import SIDES, FieldRun
+
+__all__ = ["METHODS", "Axis", "Space", "SweepResult", "parse_constraint", "parse_grid", "sweep"]
+
+METHODS = ("grid", "random", "lhs", "optuna")
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_CONSTRAINT = re.compile(rf"^\s*([a-z_]+)\s*(<=|>=|<|>|==)\s*({_NUM})\s*$")
+_OPS: dict[str, Callable[[Any, float], Any]] = {
+    "<=": np.less_equal, ">=": np.greater_equal, "<": np.less, ">": np.greater,
+    "==": np.equal}
+NUMERIC_METRICS = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate",
+                   "saturated_share", "projection_share")
+DEFAULT_GRID_COUNT = 5
+
+
+def _controller_cls(controller: str) -> Any:
+    from trackan.replay.engine import CONTROLLERS
+
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
+    return CONTROLLERS[controller]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept gain: ``lo``..``hi`` on a ``"linear"`` or ``"log"`` scale (``count`` points on
+    a grid), or the listed ``values``."""
+
+    name: str
+    lo: float = math.nan
+    hi: float = math.nan
+    scale: str = "linear"
+    count: int | None = None
+    values: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.values is not None:
+            if not self.values or not all(math.isfinite(v) for v in self.values):
+                raise ConfigError(f"axis {self.name}: values must be finite numbers")
+            return
+        if self.scale not in ("linear", "log"):
+            raise ConfigError(f"axis {self.name}: scale must be 'linear' or 'log', got "
+                              f"{self.scale!r}")
+        if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.lo < self.hi):
+            raise ConfigError(f"axis {self.name}: needs finite min < max, got {self.lo!r}, "
+                              f"{self.hi!r}")
+        if self.scale == "log" and self.lo <= 0:
+            raise ConfigError(f"axis {self.name}: a log axis needs min > 0, got {self.lo!r}")
+        if self.count is not None and self.count < 1:
+            raise ConfigError(f"axis {self.name}: count must be >= 1")
+
+    def grid(self, count: int) -> np.ndarray:
+        if self.values is not None:
+            return np.array(self.values, dtype=np.float64)
+        c = self.count or count
+        if self.scale == "log":
+            return np.geomspace(self.lo, self.hi, c)
+        return np.linspace(self.lo, self.hi, c)
+
+    def from_unit(self, u: np.ndarray) -> np.ndarray:
+        """Map points of [0, 1) onto the axis (listed values: picked by index)."""
+        if self.values is not None:
+            idx = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
+            return np.asarray(np.array(self.values, dtype=np.float64)[idx])
+        if self.scale == "log":
+            return np.asarray(np.exp(np.log(self.lo) + u * (np.log(self.hi) - np.log(self.lo))))
+        return np.asarray(self.lo + u * (self.hi - self.lo))
+
+
+def parse_grid(spec: str) -> Axis:
+    """``NAME=LO:HI:COUNT``, ``NAME=LO:HI:log:COUNT`` or ``NAME=V1,V2,V3``."""
+    m = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.+?)\s*", spec)
+    if not m:
+        raise ConfigError(f"--grid {spec!r}: expected NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT "
+                          "or NAME=V1,V2,...")
+    name, rhs = m.group(1), m.group(2)
+    try:
+        if ":" in rhs:
+            parts = rhs.split(":")
+            if len(parts) == 3:
+                return Axis(name, float(parts[0]), float(parts[1]), "linear", int(parts[2]))
+            if len(parts) == 4 and parts[2] in ("log", "linear"):
+                return Axis(name, float(parts[0]), float(parts[1]), parts[2], int(parts[3]))
+            raise ValueError
+        return Axis(name, values=tuple(float(x) for x in rhs.split(",")))
+    except ValueError:
+        raise ConfigError(f"--grid {spec!r}: expected NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT "
+                          "or NAME=V1,V2,... with numbers") from None
+
+
+@dataclass(frozen=True)
+class Space:
+    """Axes and fixed values of one controller's gains."""
+
+    controller: str
+    axes: tuple[Axis, ...]
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        cls = _controller_cls(self.controller)
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        for ax in self.axes:
+            if ax.name not in names or ax.name not in cls.NUMERIC:
+                raise ConfigError(f"{self.controller}: {ax.name!r} is not a numeric gain; "
+                                  f"known: {', '.join(cls.NUMERIC)}")
+        dup = {a.name for a in self.axes if sum(b.name == a.name for b in self.axes) > 1}
+        if dup:
+            raise ConfigError(f"{self.controller}: axis {', '.join(sorted(dup))} given twice")
+        bad = sorted(set(self.fixed) - set(names))
+        if bad:
+            raise ConfigError(f"{self.controller}: unknown gain(s) {', '.join(bad)}")
+        clash = sorted(set(self.fixed) & {a.name for a in self.axes})
+        if clash:
+            raise ConfigError(f"{self.controller}: {', '.join(clash)} both fixed and swept")
+        if not self.axes:
+            raise ConfigError(f"{self.controller}: the space has no axis to sweep")
+
+    @classmethod
+    def from_toml(cls, path: str | Path, controller: str | None = None) -> Space:
+        p = Path(path)
+        doc = read_toml(p, "space")
+        if controller is None:
+            if len(doc) != 1:
+                raise ConfigError(f"{p}: give one controller table, or name the controller")
+            controller = next(iter(doc))
+        tab = doc.get(controller)
+        if not isinstance(tab, Mapping):
+            raise ConfigError(f"{p}: no [{controller}] table")
+        return cls.from_mapping(controller, tab, where=str(p))
+
+    @classmethod
+    def from_mapping(cls, controller: str, tab: Mapping[str, Any], where: str = "space"
+                     ) -> Space:
+        axes: list[Axis] = []
+        fixed: dict[str, Any] = {}
+        for k, v in tab.items():
+            if isinstance(v, Mapping):
+                bad = sorted(set(v) - {"min", "max", "scale", "count"})
+                if bad or "min" not in v or "max" not in v:
+                    raise ConfigError(f"{where}: {controller}.{k} needs min and max (and "
+                                      f"optionally scale, count); got {sorted(v)}")
+                lo, hi, cnt = v["min"], v["max"], v.get("count")
+                if any(isinstance(x, bool) or not isinstance(x, int | float) for x in (lo, hi)):
+                    raise ConfigError(f"{where}: {controller}.{k}: min and max must be numbers")
+                if cnt is not None and (isinstance(cnt, bool) or not isinstance(cnt, int)):
+                    raise ConfigError(f"{where}: {controller}.{k}: count must be an integer")
+                axes.append(Axis(k, float(lo), float(hi), str(v.get("scale", "linear")), cnt))
+            elif isinstance(v, list):
+                if any(isinstance(x, bool) or not isinstance(x, int | float) for x in v):
+                    raise ConfigError(f"{where}: {controller}.{k}: listed values must be numbers")
+                axes.append(Axis(k, values=tuple(float(x) for x in v)))
+            else:
+                fixed[k] = v
+        return cls(controller, tuple(axes), fixed)
+
+    def sample(self, method: str, n: int | None, seed: int) -> pd.DataFrame:
+        """Gain columns of the drawn sets (``grid``: the full product; ``n`` sets the count of
+        axes without one, ≈ n^(1/d))."""
+        d = len(self.axes)
+        if method == "grid":
+            per = DEFAULT_GRID_COUNT if n is None else max(2, round(n ** (1 / d)))
+            grids = [a.grid(per) for a in self.axes]
+            mesh = np.meshgrid(*grids, indexing="ij")
+            cols = {a.name: m.ravel() for a, m in zip(self.axes, mesh, strict=True)}
+        elif method in ("random", "lhs"):
+            if n is None or n < 1:
+                raise ConfigError(f"method {method!r} needs a sample count (n / --samples)")
+            if method == "random":
+                unit = np.random.default_rng(seed).random((n, d))
+            else:
+                from scipy.stats import qmc
+
+                unit = qmc.LatinHypercube(d=d, seed=seed).random(n)
+            cols = {a.name: a.from_unit(unit[:, i]) for i, a in enumerate(self.axes)}
+        else:
+            raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+        df = pd.DataFrame(cols)
+        for k, v in self.fixed.items():
+            df[k] = v
+        return df
+
+
+def parse_constraint(text: str) -> tuple[str, str, float]:
+    """``"tv_rate<=20"`` → (metric, operator, bound); parsed, never evaluated."""
+    m = _CONSTRAINT.match(text)
+    if not m or m.group(1) not in NUMERIC_METRICS:
+        raise ConfigError(f"constraint {text!r}: expected METRIC OP NUMBER with METRIC one of "
+                          f"{', '.join(NUMERIC_METRICS)} and OP one of <=, >=, <, >, ==")
+    return m.group(1), m.group(2), float(m.group(3))
+
+
+@dataclass
+class SweepResult:
+    """The sweep table (one row per gain set) and what was chosen from it."""
+
+    table: pd.DataFrame
+    controller: str
+    objective: str
+    chatter: str
+    constraints: tuple[tuple[str, str, float], ...]
+    sides: tuple[str, ...]
+    gain_names: tuple[str, ...]
+    best: int | None
+    steps_per_s: float = math.nan
+
+    @property
+    def n(self) -> int:
+        return len(self.table)
+
+    def gains_of(self, row: int) -> Any:
+        from trackan.control._gains import gains_from_mapping
+
+        rec = self.table.loc[row, list(self.gain_names)].to_dict()
+        clean = {str(k): (v.item() if isinstance(v, np.generic) else v) for k, v in rec.items()}
+        return gains_from_mapping(_controller_cls(self.controller), clean, where="sweep row")
+
+    def metrics_of(self, row: int) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        for s in self.sides:
+            out[s] = {}
+            for k in (*NUMERIC_METRICS, "verdict", "diverged_at", "stable"):
+                v = self.table.loc[row, f"{s}.{k}"]
+                out[s][k] = v.item() if isinstance(v, np.generic) else v
+        return out
+
+    def pareto(self) -> pd.DataFrame:
+        return self.table[self.table["pareto"]].sort_values("objective")
+
+    def to_parquet(self, path: str | Path) -> Path:
+        p = Path(path)
+        tmp = p.with_name(p.name + ".tmp")
+        self.table.to_parquet(tmp, index=True)
+        tmp.replace(p)
+        return p
+
+    def gains_toml(self, row: int | None = None) -> str:
+        """A gains file (for ``trackan replay --gains``) of the best set or of ``row``."""
+        r = self.best if row is None else row
+        if r is None:
+            raise ConfigError("no gain set satisfies the constraints; nothing to emit")
+        g = self.gains_of(r)
+        lines = [f"# trackan sweep: row {r}, objective {self.objective}", f"[{self.controller}]"]
+        for k, v in g.to_dict().items():
+            if isinstance(v, bool):
+                lines.append(f"{k} = {'true' if v else 'false'}")
+            elif isinstance(v, str):
+                lines.append(f'{k} = "{v}"')
+            else:
+                lines.append(f"{k} = {float(v)!r}")
+        return "\n".join(lines) + "\n"
+
+    def summary(self, table_path: str | None = None) -> dict[str, Any]:
+        """The ``trackan sweep --json`` document."""
+        best = None
+        if self.best is not None:
+            best = {"row": int(self.best), "gains": self.gains_of(self.best).to_dict(),
+                    "metrics": self.metrics_of(self.best)}
+        pareto = [{"row": int(i), "gains": {k: _py(self.table.loc[i, k])
+                                            for k in self.gain_names},
+                   "objective": float(self.table.loc[i, "objective"]),
+                   "chatter": float(self.table.loc[i, "chatter"])}
+                  for i in self.pareto().index]
+        return {"n": self.n, "controller": self.controller, "objective": self.objective,
+                "chatter": self.chatter,
+                "constraints": [f"{m}{o}{b:g}" for m, o, b in self.constraints],
+                "best": best, "pareto": pareto, "table": table_path,
+                "steps_per_s": self.steps_per_s}
+
+
+def _py(v: Any) -> Any:
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _pareto_mask(obj: np.ndarray, chat: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Non-dominated rows (minimising both) among ``ok``."""
+    idx = np.flatnonzero(ok)
+    order = idx[np.lexsort((chat[idx], obj[idx]))]
+    mask = np.zeros(obj.size, dtype=bool)
+    best_chat = math.inf
+    for i in order:
+        if chat[i] < best_chat:
+            mask[i] = True
+            best_chat = chat[i]
+    return mask
+
+
+def _plant_for(plant: DriveParams | Mapping[str, DriveParams] | None, side: str
+               ) -> DriveParams:
+    if plant is None:
+        return DriveParams.nominal()
+    if isinstance(plant, DriveParams):
+        return plant
+    return plant[side]
+
+
+def sweep(
+    run: FieldRun,
+    controller: str,
+    space: Space,
+    *,
+    side: str = "both",
+    objective: str = "rmse",
+    chatter: str = "tv_rate",
+    constraints: Sequence[str | tuple[str, str, float]] | None = None,
+    method: str = "grid",
+    n: int | None = None,
+    seed: int = 0,
+    include_defaults: bool = True,
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    u_max: float = 24.0,
+    window: tuple[float, float] | None = None,
+    chunk: int = 2048,
+    progress: bool | None = None,
+    optuna_batch: int = 256,
+) -> SweepResult:
+    """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring)."""
+    import time
+
+    from trackan.control.stability import predict_stability
+    from trackan.replay.engine import replay_batch
+
+    if space.controller != controller:
+        raise ConfigError(f"the space is for {space.controller}, the sweep for {controller}")
+    if objective not in NUMERIC_METRICS or chatter not in NUMERIC_METRICS:
+        raise ConfigError(f"objective and chatter must be among {', '.join(NUMERIC_METRICS)}")
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    cons = tuple(parse_constraint(c) if isinstance(c, str) else c for c in constraints or ())
+    sides = tuple(SIDES) if side == "both" else (side,)
+    if any(s not in SIDES for s in sides):
+        raise ConfigError(f"side must be left, right or both, got {side!r}")
+    cls = _controller_cls(controller)
+    gain_names = tuple(f.name for f in dataclasses.fields(cls))
+    n_steps = len(run.data) if window is None else int(
+        ((run.t >= window[0]) & (run.t <= window[1])).sum())
+
+    def evaluate(table: pd.DataFrame, bar: Any = None) -> pd.DataFrame:
+        parts = []
+        for start in range(0, len(table), chunk):
+            part = table.iloc[start:start + chunk].reset_index(drop=True)
+            df = replay_batch(run, controller, part, side=side, plant=plant, u_max=u_max,
+                              window=window)
+            df["set"] += start
+            parts.append(df)
+            if bar is not None:
+                bar(len(part))
+        return pd.concat(parts, ignore_index=True)
+
+    t0 = time.perf_counter()
+    with _progress(progress, "sweep") as bar:
+        if method == "optuna":
+            long = _optuna_rounds(space, n, seed, objective, sides, cons, evaluate, bar,
+                                  optuna_batch)
+        else:
+            table = space.sample(method, n, seed)
+            if include_defaults:
+                table = pd.concat([pd.DataFrame([cls().to_dict()])[list(table.columns)], table],
+                                  ignore_index=True)
+            bar.total(len(table))
+            long = evaluate(table, bar.advance)
+    elapsed = time.perf_counter() - t0
+    n_sets = int(long["set"].max()) + 1
+    wide = long[long["side"] == sides[0]].set_index("set")[list(gain_names)].copy()
+    if method != "optuna" and include_defaults:
+        wide.insert(0, "origin", ["defaults"] + ["sweep"] * (n_sets - 1))
+    else:
+        wide.insert(0, "origin", "sweep")
+    metric_cols = (*NUMERIC_METRICS, "verdict", "diverged_at")
+    feasible = np.ones(n_sets, dtype=bool)
+    obj = np.full(n_sets, -np.inf)
+    chat = np.full(n_sets, -np.inf)
+    gl = None
+    for s in sides:
+        part = long[long["side"] == s].set_index("set").sort_index()
+        for k in metric_cols:
+            wide[f"{s}.{k}"] = part[k].to_numpy()
+        if gl is None:
+            gl = _gain_objects(cls, wide[list(gain_names)])
+        dp = _plant_for(plant, s)
+        dt = run.dt
+        pred = [predict_stability(g, dp, dt) for g in gl]
+        wide[f"{s}.stable"] = [p.stable for p in pred]
+        diverged = part["diverged_at"].notna().to_numpy()
+        feasible &= ~diverged
+        for m_name, op, bound in cons:
+            feasible &= np.asarray(_OPS[op](part[m_name].to_numpy(np.float64), bound))
+        o = part[objective].to_numpy(np.float64)
+        c = part[chatter].to_numpy(np.float64)
+        obj = np.maximum(obj, np.where(diverged, np.inf, o))
+        chat = np.maximum(chat, np.where(diverged, np.inf, c))
+    wide["objective"] = obj
+    wide["chatter"] = chat
+    wide["feasible"] = feasible
+    wide["pareto"] = _pareto_mask(obj, chat, feasible & np.isfinite(obj) & np.isfinite(chat))
+    best = None
+    if feasible.any():
+        cand = np.flatnonzero(feasible)
+        best = int(cand[np.lexsort((chat[cand], obj[cand]))[0]])
+    return SweepResult(wide, controller, objective, chatter, cons, sides, gain_names, best,
+                       n_sets * len(sides) * n_steps / elapsed if elapsed > 0 else math.nan)
+
+
+def _gain_objects(cls: Any, table: pd.DataFrame) -> list[Any]:
+    """One validated gain dataclass per table row."""
+    from trackan.control._gains import gains_from_mapping
+
+    out = []
+    for i, rec in enumerate(table.to_dict(orient="records")):
+        clean = {str(k): _py(v) for k, v in rec.items()}
+        out.append(gains_from_mapping(cls, clean, where=f"sweep row {i}"))
+    return out
+
+
+def _optuna_rounds(space: Space, n: int | None, seed: int, objective: str,
+                   sides: Sequence[str], cons: Sequence[tuple[str, str, float]],
+                   evaluate: Callable[..., pd.DataFrame], bar: Any, batch: int) -> pd.DataFrame:
+    """Optuna's TPE sampler in batches: ask ``batch`` trials, replay them in one kernel call,
+    tell the worst-side objective (inf when diverged or infeasible)."""
+    try:
+        import optuna
+    except ImportError:
+        raise ConfigError("method 'optuna' needs the optional dependency optuna "
+                          "(pip install 'trackan[optuna]')") from None
+    if n is None or n < 1:
+        raise ConfigError("method 'optuna' needs a trial count (n / --samples)")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(direction="minimize",
+                                sampler=optuna.samplers.TPESampler(seed=seed))
+    bar.total(n)
+    parts: list[pd.DataFrame] = []
+    done = 0
+    while done < n:
+        k = min(batch, n - done)
+        trials = [study.ask() for _ in range(k)]
+        rows = []
+        for tr in trials:
+            row = dict(space.fixed)
+            for ax in space.axes:
+                if ax.values is not None:
+                    row[ax.name] = tr.suggest_categorical(ax.name, list(ax.values))
+                else:
+                    row[ax.name] = tr.suggest_float(ax.name, ax.lo, ax.hi,
+                                                    log=ax.scale == "log")
+            rows.append(row)
+        df = evaluate(pd.DataFrame(rows), bar.advance)
+        for i, tr in enumerate(trials):
+            val = -math.inf
+            for s in sides:
+                r = df[(df["set"] == i) & (df["side"] == s)].iloc[0]
+                ok = pd.isna(r["diverged_at"]) and all(
+                    bool(_OPS[op](float(r[m]), b)) for m, op, b in cons)
+                val = max(val, float(r[objective]) if ok else math.inf)
+            study.tell(tr, val if math.isfinite(val) else 1e300)
+        df["set"] += done
+        parts.append(df)
+        done += k
+    return pd.concat(parts, ignore_index=True)
+
+
+class _Bar:
+    def __init__(self, prog: Any, label: str) -> None:
+        self._prog = prog
+        self._task = prog.add_task(label, total=None) if prog is not None else None
+
+    def total(self, n: int) -> None:
+        if self._prog is not None:
+            self._prog.update(self._task, total=n)
+
+    def advance(self, k: int) -> None:
+        if self._prog is not None:
+            self._prog.advance(self._task, k)
+
+
+class _progress:  # noqa: N801 - used as a context manager like contextlib helpers
+    """A rich progress bar on stderr (shown when ``enabled``, or by default when stderr is a
+    terminal); transient, so nothing is left behind in logs."""
+
+    def __init__(self, enabled: bool | None, label: str) -> None:
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.label = label
+        self._prog: Any = None
+
+    def __enter__(self) -> _Bar:
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import Progress
+
+            self._prog = Progress(console=Console(stderr=True), transient=True)
+            self._prog.start()
+        return _Bar(self._prog, self.label)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._prog is not None:
+            self._prog.stop()

@@ -136,3 +136,17 @@ def test_sweep_cli_json_and_emitted_gains(tmp_path: Path) -> None:
     bad = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--grid", "k1=1:2:3",
                                    "--constraint", "exec('x')"])
     assert bad.exit_code == 2 and "constraint" in bad.output
+
+
+@pytest.mark.slow
+def test_sweep_chunks_on_a_dask_cluster_equal_the_local_sweep(run: ta.FieldRun) -> None:
+    from distributed import Client, LocalCluster
+
+    local = sweep(run, "aitsm", SPACE, method="lhs", n=90, seed=5, chunk=32, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
+        dist = sweep(run, "aitsm", SPACE, method="lhs", n=90, seed=5, chunk=32,
+                     progress=False, client=client)
+    cols = [c for c in local.table.columns if c.endswith((".rmse", ".tv_rate", ".verdict"))]
+    pd_eq = local.table[cols].equals(dist.table[cols])
+    assert pd_eq and local.best == dist.best

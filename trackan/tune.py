@@ -351,8 +351,12 @@ def sweep(
     chunk: int = 2048,
     progress: bool | None = None,
     optuna_batch: int = 256,
+    client: Any = None,
 ) -> SweepResult:
-    """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring)."""
+    """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring).
+
+    ``chunk`` gain sets go to the kernel at a time; with a `distributed.Client` as ``client``
+    the chunks run as Dask tasks on its cluster (for sweeps larger than one machine)."""
     import time
 
     from trackan.control.stability import predict_stability
@@ -373,17 +377,32 @@ def sweep(
     n_steps = len(run.data) if window is None else int(
         ((run.t >= window[0]) & (run.t <= window[1])).sum())
 
+    kw: dict[str, Any] = {"side": side, "plant": plant, "u_max": u_max, "window": window}
+
     def evaluate(table: pd.DataFrame, bar: Any = None) -> pd.DataFrame:
-        parts = []
-        for start in range(0, len(table), chunk):
-            part = table.iloc[start:start + chunk].reset_index(drop=True)
-            df = replay_batch(run, controller, part, side=side, plant=plant, u_max=u_max,
-                              window=window)
-            df["set"] += start
-            parts.append(df)
-            if bar is not None:
-                bar(len(part))
-        return pd.concat(parts, ignore_index=True)
+        starts = list(range(0, len(table), chunk))
+        chunks = [table.iloc[a:a + chunk].reset_index(drop=True) for a in starts]
+        if client is not None:  # chunks as Dask tasks; the run is shipped once
+            from distributed import as_completed
+
+            run_f = client.scatter(run, broadcast=True)
+            futs = {client.submit(replay_batch, run_f, controller, c, pure=False, **kw): a
+                    for a, c in zip(starts, chunks, strict=True)}
+            done: dict[int, pd.DataFrame] = {}
+            for fut in as_completed(list(futs)):  # type: ignore[no-untyped-call]
+                done[futs[fut]] = fut.result()
+                if bar is not None:
+                    bar(len(chunks[starts.index(futs[fut])]))
+            results = [done[a] for a in starts]
+        else:
+            results = []
+            for c in chunks:
+                results.append(replay_batch(run, controller, c, **kw))
+                if bar is not None:
+                    bar(len(c))
+        for a, df in zip(starts, results, strict=True):
+            df["set"] += a
+        return pd.concat(results, ignore_index=True)
 
     t0 = time.perf_counter()
     with _progress(progress, "sweep") as bar:

@@ -91,5 +91,6 @@ def test_batch_on_an_existing_scheduler_with_sweep(dataset: Path, tmp_path: Path
 
 def test_bad_steps_are_refused(tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["batch", str(SAMPLES), "-o", str(tmp_path), "--steps",
-                                 "import,report"])
-    assert r.exit_code == 2 and "not built yet" in r.output
+                                 "import,plot"])
+    assert r.exit_code == 2 and "unknown step(s) plot" in r.output
+    assert not (tmp_path / "results.parquet").exists()

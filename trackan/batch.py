@@ -5,17 +5,18 @@ bad file.
 
 * ``inputs``: files, folders (searched recursively for every format trackan reads; a ROS2 bag
   folder is one input) or glob patterns.
-* Each log goes through the chosen ``steps`` (``import``, ``identify``, ``replay``, ``sweep``)
-  as one task on a `distributed.Client`: a `distributed.LocalCluster` of worker *processes*
-  made on the spot, or the cluster at ``scheduler`` (``tcp://HOST:PORT``), which runs the same
-  code.
+* Each log goes through the chosen ``steps`` (``import``, ``identify``, ``replay``, ``sweep``,
+  ``report``) as one task on a `distributed.Client`: a `distributed.LocalCluster` of worker
+  *processes* made on the spot, or the cluster at ``scheduler`` (``tcp://HOST:PORT``), which
+  runs the same code.
 * Outputs under ``out``:
   - ``results.parquet``: one row per file × side × controller with the identified m, n and the
     replay metrics (and the swept best, controller ``<name>:swept``);
   - ``failures.csv``: ``file,error`` for every file that failed, with the error;
-  - ``files/<name>-<hash>/``: per file, ``run.parquet``, ``params.toml``, ``sweep.parquet``
-    and ``done.json``. Folder names are sanitised and salted with a hash of the input path, so
-    no input name can escape ``out``.
+  - ``files/<name>-<hash>/``: per file, ``run.parquet``, ``params.toml``, ``sweep.parquet``,
+    ``report.html`` and ``done.json``; with the report step, ``index.html`` links the reports
+    above the campaign table. Folder names are sanitised and salted with a hash of the input
+    path, so no input name can escape ``out``.
   Both tables are written atomically (temporary file, then rename) after every completed file,
   so an interrupted batch keeps everything finished so far.
 * Resumable: a file whose content hash and options match its ``done.json`` is skipped on the
@@ -41,7 +42,7 @@ from trackan.errors import ConfigError
 
 __all__ = ["STEPS", "BatchResult", "discover", "run_batch"]
 
-STEPS = ("import", "identify", "replay", "sweep")
+STEPS = ("import", "identify", "replay", "sweep", "report")
 #: Suffixes that mark a file in a searched folder as meant to be a log even when its content is
 #: not recognised (empty, truncated): it is kept, and fails in its task with the reason.
 LOG_SUFFIXES = {".bag", ".mcap", ".tlog", ".bin", ".parquet", ".db3", ".mav", ".log"}
@@ -170,13 +171,14 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
                             "import_warnings": len(rep.warnings) if rep is not None else 0}
     fits: dict[str, Any] = {}
     plant: dict[str, Any] = {}
+    fit = res = None
     if "identify" in steps:
         from trackan.identify import identify_drive
 
         fit = identify_drive(run, load_model=opts.get("load_model", "coulomb"))
         (d / "params.toml").write_text(fit.to_toml(), encoding="utf-8")
         fits = fit.sides
-        plant = fit.params()
+        plant = fit.params() if len(fit.params()) == 2 else {}
     rows: list[dict[str, Any]] = []
 
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -205,6 +207,12 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
         if sw.best is not None:
             for side, sm in sw.metrics_of(sw.best).items():
                 rows.append(row(side, f"{opts['sweep_controller']}:swept", sm))
+    if "report" in steps:
+        from trackan.report import build_report
+
+        build_report(run, d / "report.html", controllers=tuple(opts.get("controllers", ())),
+                     plant=plant or None, identify="identify" in steps, fit=fit, result=res,
+                     sweep=d / "sweep.parquet" if "sweep" in steps else None)
     if not rows:  # import/identify only: one row per side with what is known
         for s in ("left", "right"):
             rows.append(row(s, "", {}))
@@ -243,8 +251,7 @@ def run_batch(
     bad = [s for s in steps if s not in STEPS]
     if bad or not steps:
         raise ConfigError(f"unknown step(s) {', '.join(bad) or '(none given)'}; choose from "
-                          f"{', '.join(STEPS)}" + ("; HTML reports are not built yet"
-                                                   if "report" in bad else ""))
+                          f"{', '.join(STEPS)}")
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     out_p = Path(out)
@@ -304,6 +311,13 @@ def run_batch(
         _run_tasks(todo, opts, scheduler, workers, results, failures, processed, flush,
                    on_done)
     flush()
+    if "report" in steps:
+        from trackan.report import build_index
+
+        reports = {f: str((_slot(out_p, Path(f)) / "report.html").relative_to(out_p.resolve()))
+                   for f in results if (_slot(out_p, Path(f)) / "report.html").is_file()}
+        build_index(out_p, reports, pd.DataFrame([r for rs in results.values() for r in rs]),
+                    sorted(failures.items()))
     return BatchResult(pd.DataFrame([r for rs in results.values() for r in rs]),
                        sorted(failures.items()), skipped, processed, out_p)
 

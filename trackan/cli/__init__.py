@@ -7,7 +7,7 @@ import sys
 import typer
 
 from trackan._version import __version__
-from trackan.cli import _batch, _identify, _io, _replay, _sweep
+from trackan.cli import _batch, _identify, _io, _replay, _report, _sweep
 
 __all__ = ["app", "main"]
 
@@ -39,6 +39,7 @@ app.command("replay")(_replay.replay_cmd)
 app.command("identify")(_identify.identify_cmd)
 app.command("sweep")(_sweep.sweep_cmd)
 app.command("batch")(_batch.batch_cmd)
+app.command("report")(_report.report_cmd)
 app.command("info")(_io.info_cmd)
 app.command("import")(_io.import_cmd)
 app.command("simulate")(_io.simulate_cmd)

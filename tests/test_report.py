@@ -1,0 +1,135 @@
+"""HTML reports: content, escaping, size, and a real headless Chromium that renders them."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import trackan as ta
+from trackan.cli import app
+from trackan.report import build_report, minmax_downsample
+from trackan.simulate import drive_bench_run, sample_follower
+
+SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
+EVIL = "/evil<script>alert(1)</script>"
+
+
+def test_minmax_downsample_keeps_extremes_in_order() -> None:
+    t = np.arange(100_000) * 0.01
+    y = np.sin(t)
+    y[54_321] = 50.0  # a spike must survive
+    tx, ty = minmax_downsample(t, y, 1000)
+    assert tx.size <= 1000 and np.all(np.diff(tx) > 0)
+    assert ty.max() == 50.0 and ty.min() == pytest.approx(-1.0, abs=1e-3)
+    short_t, _ = minmax_downsample(t[:10], y[:10], 1000)
+    assert short_t.size == 10
+
+
+@pytest.fixture(scope="module")
+def evil_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A report of a real MCAP log whose signal map names a topic with a script tag."""
+    d = tmp_path_factory.mktemp("rep")
+    run = ta.FieldRun.read_parquet(SAMPLES / "field_L_dry_sand_aitsm.parquet")
+    from trackan.io.write import write_run
+
+    log = write_run(run, d / "run.mcap", "mcap")
+    m = d / "map.toml"
+    lines = [f'"{s}.{g}" = "{src}"' for s, g, src in (
+        ("left", "omega", "/joint_states:velocity[left_sprocket_joint]"),
+        ("right", "omega", "/joint_states:velocity[right_sprocket_joint]"),
+        ("left", "u", "/motor_voltage:data[0]"), ("right", "u", "/motor_voltage:data[1]"),
+        ("left", "omega_ref", "/wheel_cmd:data[0]"), ("right", "omega_ref", "/wheel_cmd:data[1]"))]
+    lines.append(f'"sinkage" = "{EVIL}:data"')
+    lines += ['"x" = "/odom:pose.pose.position.x"', '"y" = "/odom:pose.pose.position.y"']
+    m.write_text("[signals]\n" + "\n".join(lines) + "\n")
+    out = d / "report.html"
+    build_report(log, out, signal_map=m, reference_path=sample_follower("L").path)
+    return out
+
+
+def test_log_text_is_escaped(evil_report: Path) -> None:
+    text = evil_report.read_text(encoding="utf-8")
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
+    assert "<script>alert(1)" not in text
+    for part in ("Import report", "Comparison (paper Table 2)", "Identification",
+                 "Spectrum of u", "left track", "Path (paper Figs 4, 9)"):
+        assert part in text
+
+
+def test_ten_minute_run_report_stays_under_5_mb(tmp_path: Path) -> None:
+    run = drive_bench_run(600.0)
+    out = tmp_path / "long.html"
+    build_report(run, out)
+    assert out.stat().st_size < 5e6
+
+
+def _chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("no chromium on this machine (.ci/run installs Debian's chromium; here it "
+                    "could not be installed)")
+    pytest.importorskip("playwright.sync_api", reason="playwright is in the test extras")
+    return exe
+
+
+def test_report_renders_in_headless_chromium_offline(evil_report: Path, tmp_path: Path) -> None:
+    exe = _chromium()
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    errors: list[str] = []
+    requests: list[str] = []
+    dialogs: list[str] = []  # an alert() from the log's script tag would land here
+    url = evil_report.resolve().as_uri()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=exe, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1200, "height": 900})
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("request", lambda r: requests.append(r.url))
+        page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+        page.goto(url)
+        page.wait_for_selector("body[data-ready='1']", timeout=90_000)
+        n_svg = page.eval_on_selector_all(".fig .main-svg", "els => els.length")
+        status = page.text_content("#status") or ""
+        # linked zoom: zooming the left side's figure moves the right side's too
+        page.evaluate("() => Plotly.relayout('fig1', {'xaxis.range': [5, 10]})")
+        page.wait_for_function(
+            "() => { const r = document.getElementById('fig2').layout.xaxis.range;"
+            " return r && Math.abs(r[0] - 5) < 1e-9 && Math.abs(r[1] - 10) < 1e-9; }",
+            timeout=10_000)
+        page.evaluate("() => Plotly.relayout('fig1', {'xaxis.autorange': true})")
+        shot = tmp_path / "shot.png"
+        page.locator("#fig1").screenshot(path=str(shot))
+        browser.close()
+    assert errors == [], errors
+    assert requests == [url], requests  # nothing but the file itself
+    assert n_svg >= 5 and status.startswith("plots: ")
+    assert dialogs == []
+    img = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
+    assert img.std() > 10 and (img < 128).mean() > 0.005  # drawn lines, not a blank page
+
+
+def test_report_cli_and_batch_index(tmp_path: Path) -> None:
+    out = tmp_path / "r.html"
+    r = CliRunner().invoke(app, ["report", str(SAMPLES / "field_U_dry_sand_aitsm.tlog"),
+                                 "-o", str(out), "--controllers", "aitsm,smc"])
+    assert r.exit_code == 0, r.output
+    assert out.stat().st_size > 1e6 and "MB" in r.output
+    d = tmp_path / "in"
+    d.mkdir()
+    shutil.copy(SAMPLES / "field_L_sandy_loam_aitsm.parquet", d)
+    (d / "broken.tlog").write_bytes(b"\x00" * 100)
+    b = CliRunner().invoke(app, ["batch", str(d), "-o", str(tmp_path / "out"), "--steps",
+                                 "import,identify,replay,report", "--workers", "1"])
+    assert b.exit_code == 1, b.output
+    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "report.html" in index and "broken.tlog" in index
+    slot = next(p for p in (tmp_path / "out" / "files").iterdir() if "sandy" in p.name)
+    assert (slot / "report.html").stat().st_size > 1e6
+    bad = CliRunner().invoke(app, ["report", str(tmp_path), "-o", str(tmp_path / "x.html")])
+    assert bad.exit_code == 2 and "run.parquet" in bad.output

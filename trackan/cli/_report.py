@@ -1,0 +1,73 @@
+"""``trackan report``: a self-contained HTML report of a log, a run or a batch output."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from trackan.cli._common import (
+    cli_errors,
+    parse_plant,
+    read_gains_file,
+    read_params_file,
+)
+from trackan.errors import ConfigError
+
+__all__ = ["report_cmd"]
+
+
+@cli_errors
+def report_cmd(
+    source: Path = typer.Argument(..., metavar="LOG_OR_OUTPUT_DIR", help="A log, a FieldRun, a batch file folder or a batch OUT folder."),  # noqa: B008, E501
+    out: Path | None = typer.Option(None, "-o", "--output", help="HTML file (default: report.html; index.html for a batch)."),  # noqa: B008, E501
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Replayed controllers."),
+    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML."),  # noqa: B008
+    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
+    sweep: Path | None = typer.Option(None, "--sweep", help="A sweep table (Parquet) to show."),  # noqa: B008
+    no_identify: bool = typer.Option(False, "--no-identify", help="Skip the identification."),
+    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+) -> None:
+    """Write one HTML file with the run, the import report, the paths, the tracking of each
+    side, the Table 2 comparison, spectra, identification and sweep results."""
+    from trackan.report import build_index, build_report, check_report_source
+
+    if plant is not None and params is not None:
+        raise ConfigError("give --plant or --params, not both")
+    pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
+    g = read_gains_file(gains) if gains is not None else None
+    ctls = tuple(c.strip() for c in controllers.split(",") if c.strip())
+    t0 = time.perf_counter()
+    if source.is_dir() and (source / "results.parquet").is_file() and (source / "files").is_dir():
+        import csv
+
+        import pandas as pd
+
+        reports: dict[str, str] = {}
+        for slot in sorted((source / "files").iterdir()):
+            if not (slot / "run.parquet").is_file():
+                continue
+            build_report(slot, slot / "report.html", controllers=ctls, gains=g, plant=pl,
+                         identify=not no_identify)
+            reports[str(slot.name)] = str((slot / "report.html").relative_to(source))
+        fails = []
+        if (source / "failures.csv").is_file():
+            with (source / "failures.csv").open(encoding="utf-8") as fh:
+                fails = [(r["file"], r["error"]) for r in csv.DictReader(fh)]
+        idx = build_index(source, reports, pd.read_parquet(source / "results.parquet"), fails)
+        if out is not None and out.resolve() != idx.resolve():
+            out.write_bytes(idx.read_bytes())
+        typer.echo(f"wrote {len(reports)} report(s) and {out or idx} "
+                   f"in {time.perf_counter() - t0:.1f} s")
+        return
+    check_report_source(source)
+    target = out or Path("report.html")
+    build_report(source, target, controllers=ctls, gains=g, plant=pl, sweep=sweep,
+                 identify=not no_identify, preset=preset, signal_map=map_path, vehicle=vehicle)
+    typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
+               f"in {time.perf_counter() - t0:.1f} s")

@@ -170,9 +170,15 @@ def test_reconstructed_load_needs_measured_signals(mixed_run: ta.FieldRun) -> No
 
 
 def test_nan_in_run_is_named(sample_path: Path) -> None:
+    """A gap cannot be replayed across: the longest gap-free stretch is, and the note says
+    which signals had the gap and what was skipped. A run with nothing finite is an error."""
     run = ta.FieldRun.read_parquet(sample_path)
     run.data.iloc[250, run.data.columns.get_loc("left.u")] = np.nan
-    with pytest.raises(ta.ReplayError, match=r"'left\.u' is not finite .* t = 2\.5 s"):
+    res = ta.replay(run)
+    note = next(n for n in res.notes if "gap-free" in n)
+    assert "1 sample(s) without" in note and "left.u" in note and "2.510" in note
+    run.data["left.u"] = np.nan
+    with pytest.raises(ta.ReplayError, match=r"'left\.u' is not finite"):
         ta.replay(run)
 
 

@@ -328,46 +328,63 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                ) -> None:
     import logging
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster, as_completed, wait
 
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+            dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)  # type: ignore[no-untyped-call]
     else:
         client = Client(scheduler, timeout="30s")  # type: ignore[no-untyped-call]
+    def finish(fut: Any, p: Path, slot: Path, key: str, final: bool) -> bool:
+        """Record one finished task; False when its worker died and it is worth a retry."""
+        out = fut.result() if fut.status == "finished" else None
+        if isinstance(out, list):
+            results[str(p)] = out
+            failures.pop(str(p), None)
+            _atomic_write(slot / "done.json", lambda t: t.write_text(
+                json.dumps({"key": key, "rows": out}, default=_json_default),
+                encoding="utf-8"))
+            processed.append(str(p))
+            msg = "ok"
+        else:
+            if isinstance(out, dict):
+                msg = out["error"]
+            else:
+                err = fut.exception()
+                if type(err).__name__ == "KilledWorker" and not final:
+                    fut.release()
+                    return False
+                msg = f"{type(err).__name__}: {err}".strip()
+                if type(err).__name__ == "KilledWorker":
+                    msg += " (its worker process died on this file, also when run alone)"
+            failures[str(p)] = msg
+            results.pop(str(p), None)
+        flush()
+        if on_done is not None:
+            on_done(str(p), str(p) not in failures, msg)
+        fut.release()
+        return True
+
     try:
         futs = {}
         for p, slot, key in todo:
             fut = client.submit(process_file, str(p), str(slot), dict(opts), pure=False,
                                 key=f"trackan-{slot.name}-{key[:12]}")
             futs[fut] = (p, slot, key)
+        retry = []
         for fut in as_completed(list(futs)):  # type: ignore[no-untyped-call]
-            p, slot, key = futs[fut]
-            out = fut.result() if fut.status == "finished" else None
-            if isinstance(out, list):
-                rows = out
-                results[str(p)] = rows
-                failures.pop(str(p), None)
-                _atomic_write(slot / "done.json", lambda t, k=key, r=rows: t.write_text(
-                    json.dumps({"key": k, "rows": r}, default=_json_default),
-                    encoding="utf-8"))
-                processed.append(str(p))
-                msg = "ok"
-            else:
-                if isinstance(out, dict):
-                    msg = out["error"]
-                else:
-                    err = fut.exception()
-                    msg = f"{type(err).__name__}: {err}".strip()
-                failures[str(p)] = msg
-                results.pop(str(p), None)
-            flush()
-            if on_done is not None:
-                on_done(str(p), str(p) not in failures, msg)
-            fut.release()
+            if not finish(fut, *futs[fut], final=False):
+                retry.append(futs[fut])
+        # a worker that dies takes the files queued on it down too: retry those one at a time,
+        # so only a file that kills its worker on its own is reported as such
+        for p, slot, key in retry:
+            fut = client.submit(process_file, str(p), str(slot), dict(opts), pure=False,
+                                key=f"trackan-{slot.name}-{key[:12]}-retry")
+            wait([fut])  # type: ignore[no-untyped-call]
+            finish(fut, p, slot, key, final=True)
     finally:
         client.close()  # type: ignore[no-untyped-call]
         if cluster is not None:

@@ -293,7 +293,8 @@ class FieldRun:
 
         Checks: time index strictly increasing and uniform (every step within ``TIME_RTOL``·dt
         of ``dt``), finite time; the required columns present (``drive=True`` adds
-        ``omega, omega_ref, u`` for each of ``sides``) and finite in every sample.
+        ``omega, omega_ref, u`` for each of ``sides``), finite in every sample and within the
+        physical range of `trackan.io.align.ABSURD`.
         """
         src = self.meta.source
         t = self.t
@@ -336,6 +337,16 @@ class FieldRun:
                 raise FieldRunError(
                     f"{src}: column {c!r} is not finite ({v[k]!r}) at {_fmt_t(t[k])}; "
                     f"{nf.size} non-finite sample(s)"
+                )
+            from trackan.io.align import ABSURD, ABSURD_DEFAULT
+
+            limit = ABSURD.get(c, ABSURD_DEFAULT)
+            ab = np.flatnonzero(np.abs(v) > limit)
+            if ab.size:
+                k = int(ab[0])
+                raise FieldRunError(
+                    f"{src}: column {c!r} holds an absurd value ({v[k]:.3g}, beyond ±{limit:g})"
+                    f" at {_fmt_t(t[k])}; {ab.size} such sample(s)"
                 )
         return self
 

@@ -4,9 +4,6 @@
 from __future__ import annotations
 
 import shutil
-import signal
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -14,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import trackan as ta
+from tests._deadline import deadline
 from trackan.io import open_run
 from trackan.io.write import write_run
 from trackan.simulate import simulate_field_run
@@ -27,20 +25,6 @@ def originals(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("fuzz")
     run = simulate_field_run("L", duration=2.0, seed=3)
     return {f: write_run(run, d / n, f, compress=f in ("bag", "ros2")) for f, n in FORMATS.items()}
-
-
-@contextmanager
-def deadline(seconds: int) -> Iterator[None]:
-    def boom(signum: int, frame: object) -> None:
-        raise TimeoutError(f"import took longer than {seconds} s")
-
-    old = signal.signal(signal.SIGALRM, boom)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
 
 
 def _target(p: Path) -> Path:

@@ -491,6 +491,7 @@ def open_run(
         al = align(series, rate_hz, gap_periods)
     except ValueError as err:
         raise LogReadError(p, str(err)) from err
+    missing += [sig for sig in series if sig not in al.frame.columns]  # left out by align
     drive_missing = [f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS
                      if f"{s}.{g}" not in al.frame.columns]
     warnings = list(smap.warnings) + col.warnings + al.warnings

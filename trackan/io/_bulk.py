@@ -136,20 +136,18 @@ def gather_rows(buf, start, lens, width):  # type: ignore[no-untyped-def]  # pra
 
 
 @njit(cache=True)
-def df_scan(buf, max_fmt):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """Walk a DataFlash log by its FMT lengths.
+def df_scan(buf, limit, eof, lengths, counts, fmts, nf, base):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """Walk one window of a DataFlash log by its FMT lengths (`lengths`, `counts` and `fmts`
+    are updated in place; FMT offsets are ``base`` + position).
 
-    Returns (counts per type, FMT record offsets, number of FMT offsets, skipped bytes).
+    Records that start before ``limit`` are walked (the window holds up to 255 bytes past it,
+    so each can finish); ``eof``: the window ends the file. Returns (the position where the
+    walk stopped — the next window starts there —, FMT offsets now held, skipped bytes).
     """
     n = buf.shape[0]
-    lengths = np.zeros(256, dtype=np.int64)
-    lengths[128] = 89
-    counts = np.zeros(256, dtype=np.int64)
-    fmts = np.zeros(max_fmt, dtype=np.int64)
-    nf = 0
     skipped = 0
     pos = 0
-    while pos + 3 <= n:
+    while pos < limit and pos + 3 <= n:
         if np.int64(buf[pos]) != 0xA3 or np.int64(buf[pos + 1]) != 0x95:
             skipped += 1
             pos += 1
@@ -161,37 +159,31 @@ def df_scan(buf, max_fmt):  # type: ignore[no-untyped-def]  # pragma: no cover -
             pos += 1
             continue
         if pos + ln > n:
-            skipped += n - pos
+            if eof:
+                skipped += n - pos
+                pos = n
             break
         if t == 128:
             ft = np.int64(buf[pos + 3])
             fl = np.int64(buf[pos + 4])
             if ft != 128 and fl >= 3:
                 lengths[ft] = fl
-            if nf < max_fmt:
-                fmts[nf] = pos
+            if nf < fmts.shape[0]:
+                fmts[nf] = base + pos
                 nf += 1
         counts[t] += 1
         pos += ln
-    return counts, fmts, nf, skipped
+    return pos, nf, skipped
 
 
 @njit(cache=True)
-def df_gather(buf, widths, bases, counts):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One pass: copy the payload of every record of a wanted type (``widths[t] > 0``) into a
-    flat buffer, type t's k-th record at ``bases[t] + k·widths[t]``. ``counts`` (from
-    `df_scan`) sizes the buffer; returns (flat, records written per type)."""
+def df_gather(buf, limit, eof, widths, bases, counts, lens, flat, got):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """One window of the gather pass: copy the payload of every record of a wanted type
+    (``widths[t] > 0``) into ``flat``, type t's k-th record at ``bases[t] + k·widths[t]``
+    (``lens``, ``got`` updated in place). Returns the position where the walk stopped."""
     n = buf.shape[0]
-    total = 0
-    for t in range(256):
-        if widths[t] > 0:
-            total += counts[t] * widths[t]
-    flat = np.zeros(total, dtype=np.uint8)
-    got = np.zeros(256, dtype=np.int64)
-    lens = np.zeros(256, dtype=np.int64)
-    lens[128] = 89
     pos = 0
-    while pos + 3 <= n:
+    while pos < limit and pos + 3 <= n:
         if buf[pos] != 0xA3 or buf[pos + 1] != 0x95:
             pos += 1
             continue
@@ -201,6 +193,8 @@ def df_gather(buf, widths, bases, counts):  # type: ignore[no-untyped-def]  # pr
             pos += 1
             continue
         if pos + ln > n:
+            if eof:
+                pos = n
             break
         if t == 128:
             ft = np.int64(buf[pos + 3])
@@ -213,4 +207,4 @@ def df_gather(buf, widths, bases, counts):  # type: ignore[no-untyped-def]  # pr
             flat[dst:dst + w] = buf[pos + 3:pos + 3 + w]
             got[t] += 1
         pos += ln
-    return flat, got
+    return pos

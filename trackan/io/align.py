@@ -8,7 +8,9 @@ intervals) is a gap: the clock samples inside it are NaN and the gap is recorded
 interpolated across silently. Non-finite samples are dropped and counted; samples whose time
 goes backwards or repeats are put in order (repeats keep the last value) and counted; a source
 whose clock jumps by more than an hour (a corrupted or reset timestamp) keeps its longest
-continuous stretch, and the warning says how many samples were dropped.
+continuous stretch, and the warning says how many samples were dropped. Values beyond any
+physical meaning (`ABSURD`: e.g. |ω| > 1e4 rad/s, |u| > 1e4 V; positions 1e8 m, so UTM
+coordinates pass) are dropped and counted like non-finite ones.
 """
 
 from __future__ import annotations
@@ -88,6 +90,11 @@ def _clean_time(name: str, t: np.ndarray, warnings: list[str]) -> np.ndarray | N
     return idx
 
 
+#: |value| beyond which a sample of a canonical signal is damage, not data.
+ABSURD_DEFAULT = 1e4
+ABSURD: dict[str, float] = {"x": 1e8, "y": 1e8, "left.current": 1e5, "right.current": 1e5}
+
+
 def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) -> Series:
     t = np.asarray(s.t, dtype=np.float64)
     v = np.asarray(s.v, dtype=np.float64)
@@ -97,13 +104,20 @@ def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) ->
     if not ok.all():
         warnings.append(f"{name}: dropped {int((~ok).sum())} non-finite sample(s)")
         t, v = t[ok], v[ok]
+    limit = ABSURD.get(name, ABSURD_DEFAULT)
+    sane = np.abs(v) <= limit
+    if not sane.all():
+        warnings.append(f"{name}: dropped {int((~sane).sum())} absurd sample(s) (|value| > "
+                        f"{limit:g}, e.g. {v[~sane][0]:.3g})")
+        t, v = t[sane], v[sane]
     return Series(t, v, s.kind)
 
 
 def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERIODS
           ) -> Aligned:
-    """Resample ``series`` onto a uniform clock (module docstring). Raises ValueError when a
-    signal has fewer than 2 usable samples or the signals share no time span."""
+    """Resample ``series`` onto a uniform clock (module docstring). A signal with fewer than 2
+    usable samples is left out with a warning; raises ValueError when none is left or the
+    signals share no time span."""
     warnings: list[str] = []
     clean: dict[str, Series] = {}
     cleaned_t: dict[int, np.ndarray | None] = {}  # series sharing one time array: cleaned once
@@ -114,8 +128,12 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
             cleaned_t[key] = _clean_time(name, t_arr, warnings)
         c = _clean(name, s, cleaned_t[key], warnings)
         if c.t.size < 2:
-            raise ValueError(f"signal {name} has {c.t.size} usable sample(s); need at least 2")
+            warnings.append(f"{name}: {c.t.size} usable sample(s) after cleaning; left out "
+                            "(listed as missing)")
+            continue
         clean[name] = c
+    if not clean:
+        raise ValueError(f"no mapped signal has 2 usable samples ({', '.join(series)})")
     start = max(float(c.t[0]) for c in clean.values())
     end = min(float(c.t[-1]) for c in clean.values())
     first = min(float(c.t[0]) for c in clean.values())

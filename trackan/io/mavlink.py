@@ -183,11 +183,15 @@ class DFStats:
     bad_fmt: list[str] = field(default_factory=list)
 
 
-def _fmt_table(buf: np.ndarray, fmts: np.ndarray) -> dict[int, DFType]:
+def _fmt_table(path: Path, fmts: np.ndarray) -> dict[int, DFType]:
     types: dict[int, DFType] = {128: DFType(128, "FMT", 89, "BBnNZ",
                                             ("Type", "Length", "Name", "Format", "Columns"))}
-    for off in fmts:
-        raw = bytes(buf[int(off) + 3:int(off) + 89])
+    with path.open("rb") as fh:
+        raws = []
+        for off in fmts:
+            fh.seek(int(off) + 3)
+            raws.append(fh.read(86))
+    for raw in raws:
         ftid, flen, name, fmt, labels = struct.unpack("<BB4s16s64s", raw)
         if ftid == 128 or flen < 3:
             continue
@@ -197,13 +201,50 @@ def _fmt_table(buf: np.ndarray, fmts: np.ndarray) -> dict[int, DFType]:
     return types
 
 
-def _scan_df(buf: np.ndarray, stats: DFStats) -> dict[int, DFType]:
+#: DataFlash logs are walked in windows of this many bytes (plus the longest record), read into
+#: memory one at a time: memory stays bounded by the window and the kept records, not the file.
+DF_WINDOW = 64 << 20
+_DF_OVERLAP = 256
+
+
+def _df_walk(path: Path, step: Any) -> None:
+    """Call ``step(window, limit, eof, offset) -> stop position`` over the file; each window
+    starts where the previous walk stopped (a record is never split)."""
+    total = path.stat().st_size
+    if total > _MAX_LOG:
+        raise LogReadError(path, f"{total} bytes is beyond what trackan reads")
+    off = 0
+    with path.open("rb") as fh:
+        while off < total:
+            fh.seek(off)
+            want = min(DF_WINDOW + _DF_OVERLAP, total - off)
+            buf = np.fromfile(fh, dtype=np.uint8, count=want)
+            eof = off + want >= total
+            pos = int(step(buf, want if eof else DF_WINDOW, eof, off))
+            if eof:
+                break
+            off += max(pos, 1)
+
+
+def _scan_df(path: Path, stats: DFStats) -> dict[int, DFType]:
     from trackan.io._bulk import df_scan
 
-    counts, fmts, nf, skipped = df_scan(buf, 65536)
+    lengths = np.zeros(256, dtype=np.int64)
+    lengths[128] = 89
+    counts = np.zeros(256, dtype=np.int64)
+    fmts = np.zeros(65536, dtype=np.int64)
+    state = {"nf": 0, "skipped": 0}
+
+    def step(buf: np.ndarray, limit: int, eof: bool, off: int) -> int:
+        pos, nf, skipped = df_scan(buf, limit, eof, lengths, counts, fmts, state["nf"], off)
+        state["nf"] = int(nf)
+        state["skipped"] += int(skipped)
+        return int(pos)
+
+    _df_walk(path, step)
     stats.records = int(counts.sum())
-    stats.skipped_bytes = int(skipped)
-    types = _fmt_table(buf, fmts[:nf])
+    stats.skipped_bytes = state["skipped"]
+    types = _fmt_table(path, fmts[:state["nf"]])
     for tid, t in types.items():
         t.count = int(counts[tid])
     return types
@@ -211,9 +252,8 @@ def _scan_df(buf: np.ndarray, stats: DFStats) -> dict[int, DFType]:
 
 def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
     """(message type → count, duration [s] from the TimeUS fields) of a DataFlash log."""
-    buf = _map(path)
-    types = _scan_df(buf, DFStats())
-    tables = _decode_df(buf, types, {t.name for t in types.values()
+    types = _scan_df(path, DFStats())
+    tables = _decode_df(path, types, {t.name for t in types.values()
                                       if t.count and t.labels[:1] == ("TimeUS",)
                                       and t.fmt[:1] == "Q"}, DFStats())
     lo, hi = np.inf, -np.inf
@@ -226,7 +266,7 @@ def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
     return counts, ((hi - lo) * 1e-6 if hi > lo else 0.0)
 
 
-def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stats: DFStats
+def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DFStats
                ) -> dict[str, dict[str, np.ndarray]]:
     from trackan.io._bulk import df_gather
 
@@ -249,7 +289,13 @@ def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stat
         bases[t.type_id] = base
         counts[t.type_id] = t.count
         base += t.count * (t.length - 3)
-    flat, got = df_gather(buf, widths, bases, counts)
+    flat = np.zeros(base, dtype=np.uint8)
+    got = np.zeros(256, dtype=np.int64)
+    lens = np.zeros(256, dtype=np.int64)
+    lens[128] = 89
+    if base:
+        _df_walk(path, lambda buf, limit, eof, off: df_gather(buf, limit, eof, widths, bases,
+                                                               counts, lens, flat, got))
     out: dict[str, dict[str, np.ndarray]] = {}
     for tid, dt in dtypes.items():
         t = types[tid]
@@ -271,7 +317,6 @@ def _decode_df(buf: np.ndarray, types: dict[int, DFType], wanted: set[str], stat
 
 def read_dataflash(path: Path, wanted: set[str], stats: DFStats
                    ) -> dict[str, dict[str, np.ndarray]]:
-    """Wanted type → field label → values (scaled), decoded in bulk."""
-    buf = _map(path)
-    types = _scan_df(buf, stats)
-    return _decode_df(buf, types, wanted, stats)
+    """Wanted type → field label → values (scaled), decoded in bulk, window by window."""
+    types = _scan_df(path, stats)
+    return _decode_df(path, types, wanted, stats)

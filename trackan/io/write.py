@@ -185,8 +185,8 @@ def _write_tlog(run: FieldRun, path: Path) -> Path:
 
     mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     t0_us = _start_ns(run) // 1000
-    cols = np.stack([_col(run, c) for c in TRACKAN_ARRAY], axis=1).astype(np.float32)
-    cols = np.nan_to_num(cols, nan=0.0)
+    with np.errstate(over="ignore"):  # beyond float32: inf, which the importer counts
+        cols = np.stack([_col(run, c) for c in TRACKAN_ARRAY], axis=1).astype(np.float32)
     with path.open("wb") as fh:
         for k, tk in enumerate(run.t):
             us = t0_us + round(tk * 1e6)
@@ -207,8 +207,8 @@ def _write_bin(run: FieldRun, path: Path) -> Path:
     labels = "TimeUS," + ",".join(TRACKAN_DF_LABELS)
     rec = struct.Struct("<" + fmt)
     length = 3 + rec.size
-    cols = np.stack([_col(run, c) for c in TRACKAN_ARRAY], axis=1)
-    cols = np.nan_to_num(cols, nan=0.0)
+    with np.errstate(over="ignore"):  # NaN stays NaN; beyond float32 becomes inf (counted)
+        cols = np.stack([_col(run, c) for c in TRACKAN_ARRAY], axis=1).astype(np.float32)
     with path.open("wb") as fh:
         fh.write(_df_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns", 89))
         fh.write(_df_fmt(200, "TRK", fmt, labels, length))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -166,6 +167,36 @@ def _side_array(name: str, side: str, values: Any, n: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ReplayError(f"{name}[{side!r}] holds non-finite values")
     return arr
+
+
+def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[str, Any]
+              ) -> tuple[FieldRun, str | None]:
+    """The longest stretch of ``run`` where every signal the replay needs is finite, and a note
+    saying what was skipped (None when nothing was). A replay cannot cross a gap: the plant and
+    the controller states would have to jump over it."""
+    need = [f"{s}.omega_ref" for s in sides if s in SIDES]
+    if disturbance == "reconstructed":
+        need += [f"{s}.{g}" for s in sides if s in SIDES for g in ("omega", "u")]
+    cols = [c for c in need if c in run.data.columns]
+    if not cols or len(run.data) < 2:
+        return run, None
+    ok = np.isfinite(run.data[cols].to_numpy(dtype=np.float64)).all(axis=1)
+    if ok.all():
+        return run, None
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    if starts.size == 0:
+        return run, None  # nothing finite: validate() names the column
+    i = int(np.argmax(stops - starts))
+    a, b = int(starts[i]), int(stops[i])
+    if b - a < 2:
+        return run, None
+    t = run.t
+    gaps = int(np.count_nonzero(np.diff(np.concatenate([[1], ok.astype(np.int8)])) == -1))
+    note = (f"the run has {int((~ok).sum())} sample(s) without {', '.join(cols)} in {gaps} "
+            f"gap(s); replayed the longest gap-free stretch {t[a]:.3f}–{t[b - 1]:.3f} s "
+            f"({(b - a) / ok.size:.0%} of the samples)")
+    return run.window(float(t[a]), float(t[b - 1])), note
 
 
 def _prepare(
@@ -445,12 +476,13 @@ def replay(
     if extra:
         raise ReplayError(f"gains for unknown controller(s) {extra}")
     used = {c: _coerce_gains(c, gains.get(c)) for c in controllers}
+    run, gap_note = _gap_free(run, _sides_of(sides), disturbance)
     sd_all, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
                                  window)
     rows: list[dict[str, Any]] = []
     stab_rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str], pd.DataFrame] = {}
-    notes: list[str] = []
+    notes: list[str] = [gap_note] if gap_note else []
     for c in controllers:
         g = used[c]
         if isinstance(g, AITSMGains) and g.xi2 == AITSMGains().xi2:
@@ -530,6 +562,9 @@ def replay_batch(
     else:
         glist = [_coerce_gains(controller, g) for g in gains_table]
         mat, glist = gains_to_array(cls, None, glist)
+    run, gap_note = _gap_free(run, _sides_of(side), disturbance)
+    if gap_note:
+        warnings.warn(gap_note, stacklevel=2)
     sd_all, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
     frames = []

@@ -16,3 +16,4 @@ def timed(fn: Callable[[], Any], repeat: int) -> float:
         fn()
         out.append(time.perf_counter() - t0)
     return statistics.median(out)
+

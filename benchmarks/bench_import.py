@@ -11,17 +11,28 @@ For each format: trackan's whole import (`trackan.open_run`: frame/decode, map, 
 * DataFlash: pymavlink ``DFReader_binary.recv_match(type=[...])`` over the kept type.
 
 Messages/s count the messages of the file that the import decodes. Files are not committed.
+
+Each timed call runs in a child process of its own (bare and trackan alternating, ``--repeat``
+pairs; trackan's child makes one untimed call first, for numba's cache and the imports). In
+one shared process the bare pymavlink loops leave gigabytes of freed objects behind, and on
+this VM the next allocations then fault pages several times slower (measured: trackan's
+DataFlash import 0.21 s alone, 1.0 s right after the bare loop even after ``gc.collect()``),
+which would bill the library's memory churn to whatever is timed after it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import statistics
+import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from _timing import timed
 
 import trackan as ta
 from trackan.io.write import write_run
@@ -87,39 +98,72 @@ def bare_bin(p: Path) -> int:
     return n
 
 
+BARE = {"mcap": bare_mcap, "bag": bare_bag, "ros2": bare_bag, "tlog": bare_tlog,
+        "bin": bare_bin}
+
+
+def child(which: str, fmt: str, path: str) -> None:
+    """Time one call in this fresh process; print (messages, seconds) as JSON."""
+    p = Path(path)
+    if which == "trackan":
+        ta.open_run(p)  # untimed: numba cache load, first-call imports
+        t0 = time.perf_counter()
+        ta.open_run(p)
+        print(json.dumps([0, time.perf_counter() - t0]))
+        return
+    t0 = time.perf_counter()
+    n = BARE[fmt](p)
+    print(json.dumps([n, time.perf_counter() - t0]))
+
+
+def _timed_child(which: str, fmt: str, p: Path) -> tuple[int, float]:
+    out = subprocess.run([sys.executable, __file__, "--child", which, fmt, str(p)],
+                         capture_output=True, text=True, check=True)
+    n, sec = json.loads(out.stdout.strip().splitlines()[-1])
+    return int(n), float(sec)
+
+
 def main() -> None:
+    if len(sys.argv) == 5 and sys.argv[1] == "--child":
+        child(*sys.argv[2:])
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--messages", type=int, default=1_000_000)
     ap.add_argument("--dir", type=Path, default=Path(tempfile.gettempdir()) / "trackan-bench")
-    ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--formats", default="mcap,bag,ros2,tlog,bin", help="comma-separated")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--formats", default="mcap,bag,ros2,tlog,bin")
     args = ap.parse_args()
     args.dir.mkdir(parents=True, exist_ok=True)
     n = args.messages
-    # ROS layout: 3 messages a sample (+ odom and sinkage every 10th): 3.2 a sample
     plans = {
-        "mcap": (round(n / 3.2), "bench.mcap", bare_mcap),
-        "bag": (round(n / 3.2), "bench.bag", bare_bag),
-        "ros2": (round(n / 3.2), "bench_ros2", bare_bag),
-        "tlog": (n, "bench.tlog", bare_tlog),
-        "bin": (n, "bench.bin", bare_bin),
+        "mcap": (round(n / 3.2), "bench.mcap"),
+        "bag": (round(n / 3.2), "bench.bag"),
+        "ros2": (round(n / 3.2), "bench_ros2"),
+        "tlog": (n, "bench.tlog"),
+        "bin": (n, "bench.bin"),
     }
-    print(f"{n:.0e} messages per file; medians of {args.repeat}")
+    print(f"{n:.0e} messages per file; each call in its own process, bare and trackan "
+          f"alternating; medians of {args.repeat} (ratio: median of the per-pair ratios)")
     print(f"{'format':<6} {'MB':>7} {'bare msg/s':>12} {'trackan msg/s':>14} {'MB/s':>8} "
           f"{'trackan/bare time':>18}")
-    for fmt, (samples, name, bare) in plans.items():
+    for fmt, (samples, name) in plans.items():
         if fmt not in args.formats.split(","):
             continue
         p = args.dir / name
         if not p.exists():
             write_run(_run(samples), p, fmt)
         mb = _size(p) / 1e6
-        count = bare(p)  # also warms caches and the numba kernels' first call
-        ta.open_run(p)
-        t_bare = timed(lambda p=p, bare=bare: bare(p), args.repeat)
-        t_ours = timed(lambda p=p: ta.open_run(p), args.repeat)
+        bare_t, ours_t, ratios = [], [], []
+        count = 0
+        for _ in range(args.repeat):
+            count, tb = _timed_child("bare", fmt, p)
+            _, to = _timed_child("trackan", fmt, p)
+            bare_t.append(tb)
+            ours_t.append(to)
+            ratios.append(to / tb)
+        t_bare, t_ours = statistics.median(bare_t), statistics.median(ours_t)
         print(f"{fmt:<6} {mb:7.1f} {count / t_bare:12.3e} {count / t_ours:14.3e} "
-              f"{mb / t_ours:8.1f} {t_ours / t_bare:18.3f}")
+              f"{mb / t_ours:8.1f} {statistics.median(ratios):18.3f}")
 
 
 if __name__ == "__main__":

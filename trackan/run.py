@@ -210,16 +210,18 @@ class FieldRun:
         dt: float | None = None,
         source: str = "memory",
         meta: RunMeta | None = None,
+        _owned: bool = False,
     ) -> FieldRun:
         """Build a FieldRun from a DataFrame indexed by ``t`` [s] (or with a ``t`` column).
 
         ``dt`` defaults to the median step of the index. Values are converted to float64; the
-        frame is copied, never shared. No validation beyond the index is done here: call
-        `validate` for the checks a task needs.
+        frame is copied, never shared (``_owned``: the caller built the frame for this run and
+        hands it over, as the importers do, so no copy is made). No validation beyond the
+        index is done here: call `validate` for the checks a task needs.
         """
         if not isinstance(df, pd.DataFrame):
             raise FieldRunError(f"{source}: expected a pandas DataFrame, got {type(df).__name__}")
-        frame = df.copy()
+        frame = df if _owned else df.copy()
         if frame.index.name != "t":
             if "t" in frame.columns:
                 frame = frame.set_index("t")

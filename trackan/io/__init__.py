@@ -147,8 +147,11 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
     for key, sp in leaves.items():
         by_topic.setdefault(sp.source, []).append(key)
     acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
-    by_topic_leaves = {tp: [(k, make_getter(leaves[k])) for k in keys]
+    # per topic: (leaf key, getter, the bound appends of its time and value lists)
+    by_topic_leaves = {tp: [(k, make_getter(leaves[k]), acc[k][0].append, acc[k][1].append)
+                            for k in keys]
                        for tp, keys in by_topic.items()}
+    use_header = smap.time == "header"
     first: dict[str, float] = {}
     last: dict[str, float] = {}
     missing_field: dict[str, str] = {}
@@ -163,27 +166,31 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
             base_ns = None
             continue
         ns = rm.log_ns
-        hdr = getattr(rm.msg, "header", None)
-        if smap.time == "header" and hdr is not None and hasattr(hdr, "stamp"):
-            st = hdr.stamp
-            stamp = int(st.sec) * 10**9 + int(st.nanosec)
-            ns = stamp if stamp > 0 else ns
+        msg = rm.msg
+        if use_header:
+            hdr = getattr(msg, "header", None)
+            st = getattr(hdr, "stamp", None) if hdr is not None else None
+            if st is not None:
+                stamp = int(st.sec) * 10**9 + int(st.nanosec)
+                ns = stamp if stamp > 0 else ns
         if base_ns is None:
             base_ns = ns
         t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
-        first.setdefault(rm.topic, t)
-        last[rm.topic] = t
-        for key, getter in by_topic_leaves.get(rm.topic, ()):
+        topic = rm.topic
+        if topic not in first:
+            first[topic] = t
+        last[topic] = t
+        for key, getter, add_t, add_v in by_topic_leaves.get(topic, ()):
             try:
-                val = getter(rm.msg)
+                val = getter(msg)
             except FieldMissingError as err:
                 missing_field.setdefault(key, str(err))
                 continue
             except (TypeError, ValueError):
                 continue
             if val is not None:
-                acc[key][0].append(t)
-                acc[key][1].append(val)
+                add_t(t)
+                add_v(val)
     warnings = list(stats.warnings)
     for key, f in missing_field.items():
         if not acc[key][0]:
@@ -450,8 +457,10 @@ def open_run(
             continue
         used[sig] = spec
         tt = np.asarray(t, dtype=np.float64)  # an array stays the same object: shared times
-        with np.errstate(invalid="ignore", over="ignore"):  # damaged values: align counts them
-            vv = np.asarray(v, dtype=np.float64) * spec.scale + spec.offset
+        vv = np.asarray(v, dtype=np.float64)
+        if spec.scale != 1.0 or spec.offset != 0.0:
+            with np.errstate(invalid="ignore", over="ignore"):  # damaged values: align counts
+                vv = vv * spec.scale + spec.offset
         if spec.per:
             vv = vv / getattr(geo, spec.per)
         if spec.derive == "rate":
@@ -507,7 +516,8 @@ def open_run(
     meta = RunMeta(source=str(p), format=fmt, start_time=start, dt=1.0 / rate_hz, vehicle=geo,
                    signal_map=applied, import_report=report)
     try:
-        return FieldRun.from_frame(al.frame, dt=1.0 / rate_hz, source=str(p), meta=meta)
+        return FieldRun.from_frame(al.frame, dt=1.0 / rate_hz, source=str(p), meta=meta,
+                                   _owned=True)
     except FieldRunError as err:
         raise LogReadError(p, str(err).removeprefix(f"{p}: ")) from err
 

@@ -208,3 +208,17 @@ def df_gather(buf, limit, eof, widths, bases, counts, lens, flat, got):  # type:
             got[t] += 1
         pos += ln
     return pos
+
+
+@njit(cache=True)
+def widen_f32(words, stride, offs, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """float32 fields of fixed-width records (``words``: the records as float32, ``stride``
+    words a record, field j at word ``offs[j]``) into float64 rows ``out[j, :]`` — one pass
+    over the records instead of one strided cast per field."""
+    m = out.shape[1]
+    k = offs.shape[0]
+    for i in range(m):
+        base = i * stride
+        for j in range(k):
+            out[j, i] = words[base + offs[j]]
+    return out

@@ -100,16 +100,20 @@ def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) ->
     v = np.asarray(s.v, dtype=np.float64)
     if idx is not None:
         t, v = t[idx], v[idx]
-    ok = np.isfinite(v)
-    if not ok.all():
-        warnings.append(f"{name}: dropped {int((~ok).sum())} non-finite sample(s)")
-        t, v = t[ok], v[ok]
     limit = ABSURD.get(name, ABSURD_DEFAULT)
-    sane = np.abs(v) <= limit
-    if not sane.all():
-        warnings.append(f"{name}: dropped {int((~sane).sum())} absurd sample(s) (|value| > "
-                        f"{limit:g}, e.g. {v[~sane][0]:.3g})")
-        t, v = t[sane], v[sane]
+    with np.errstate(invalid="ignore"):
+        keep = np.abs(v) <= limit  # one pass: False for NaN, ±inf and absurd values alike
+    if not keep.all():
+        nonfinite = ~np.isfinite(v)
+        n_nf = int(nonfinite.sum())
+        n_abs = int((~keep).sum()) - n_nf
+        if n_nf:
+            warnings.append(f"{name}: dropped {n_nf} non-finite sample(s)")
+        if n_abs:
+            example = v[~keep & ~nonfinite][0]
+            warnings.append(f"{name}: dropped {n_abs} absurd sample(s) (|value| > {limit:g}, "
+                            f"e.g. {example:.3g})")
+        t, v = t[keep], v[keep]
     return Series(t, v, s.kind)
 
 
@@ -153,7 +157,8 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
         raise ValueError(f"the mapped signals span {end - start:.6g} s, {n} control periods: "
                          "more than trackan aligns in one run (corrupted timestamps?)")
     grid = start + dt * np.arange(n)
-    cols: dict[str, np.ndarray] = {}
+    names = list(clean)
+    block = np.empty((n, len(names)), order="F")  # one block, columns contiguous: no copy
     gaps: list[tuple[str, float, float]] = []
     on_clock: dict[int, bool] = {}
     gap_steps: dict[int, np.ndarray] = {}
@@ -182,8 +187,9 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
             inside = (grid > a) & (grid < b)
             out = np.where(inside, np.nan, out)
             gaps.append((name, a - start, b - start))
-        cols[name] = out
-    frame = pd.DataFrame(cols, index=pd.Index(grid - start, name="t"))
+        block[:, names.index(name)] = out
+    frame = pd.DataFrame(block, columns=names, index=pd.Index(grid - start, name="t"),
+                         copy=False)
     if gaps:
         warnings.append(f"{len(gaps)} gap(s) longer than {gap_periods} periods left as gaps")
     return Aligned(frame, start, gaps, warnings)

@@ -20,6 +20,7 @@ decoded with pymavlink's parsers only.
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -289,6 +290,7 @@ def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DF
         bases[t.type_id] = base
         counts[t.type_id] = t.count
         base += t.count * (t.length - 3)
+        base = (base + 7) // 8 * 8  # each type's block starts 8-byte aligned
     flat = np.zeros(base, dtype=np.uint8)
     got = np.zeros(256, dtype=np.int64)
     lens = np.zeros(256, dtype=np.int64)
@@ -301,9 +303,22 @@ def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DF
         t = types[tid]
         w = int(widths[tid])
         b = int(bases[tid])
-        rec = flat[b:b + int(got[tid]) * w].view(dt)
+        m = int(got[tid])
+        raw = flat[b:b + m * w]
+        rec = raw.view(dt)
         cols: dict[str, np.ndarray] = {}
+        fields: Mapping[str, Any] = dt.fields or {}
+        f32 = [lab for ch, lab in zip(t.fmt, t.labels, strict=False)
+               if ch == "f" and lab in fields and fields[lab][1] % 4 == 0]
+        if f32 and w % 4 == 0 and b % 4 == 0 and m:
+            from trackan.io._bulk import widen_f32
+
+            offs = np.array([fields[lab][1] // 4 for lab in f32], dtype=np.int64)
+            wide = widen_f32(raw.view(np.float32), w // 4, offs, np.empty((len(f32), m)))
+            cols.update(zip(f32, wide, strict=True))
         for ch, lab in zip(t.fmt, t.labels, strict=False):
+            if lab in cols:
+                continue
             col = rec[lab]
             scale = _DF_CHARS[ch][1]
             if col.dtype.kind in "iuf":
@@ -311,7 +326,7 @@ def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DF
                 cols[lab] = col * scale if scale != 1.0 else col
             else:
                 cols[lab] = col
-        out[t.name] = cols
+        out[t.name] = {lab: cols[lab] for lab in t.labels if lab in cols}
     return out
 
 

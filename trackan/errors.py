@@ -1,7 +1,20 @@
 """Exception hierarchy: every error trackan raises on purpose derives from `TrackanError`.
 
 Each carries a message that names what was wrong and where (file, column, time, key), so that
-the CLI can print it as one line and exit with code 2.
+the CLI can print it as one line and exit with code 2. Errors about a bad value also derive
+from `ValueError`, so code written against the standard library keeps working::
+
+    TrackanError
+    ├── LogReadError                 a log or run file cannot be read (names the file)
+    ├── FieldRunError (ValueError)   a FieldRun is malformed (column, time, value)
+    ├── ConfigError (ValueError)     a gains/params/map/space file or option is malformed
+    ├── ModelError (ValueError)      physical parameters out of range (plant, soil, geometry)
+    ├── ReplayError (ValueError)     a replay request cannot be carried out
+    ├── IdentificationError (ValueError)   a run cannot be identified at all
+    │   └── SoilFitError             soil tables cannot be fitted
+    └── SimulationError (ValueError) a simulation request cannot be carried out
+
+Anything else that escapes trackan is a bug and should surface as a traceback.
 """
 
 from __future__ import annotations
@@ -9,8 +22,12 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "FieldRunError",
+    "IdentificationError",
     "LogReadError",
+    "ModelError",
     "ReplayError",
+    "SimulationError",
+    "SoilFitError",
     "TrackanError",
 ]
 
@@ -36,5 +53,21 @@ class ConfigError(TrackanError, ValueError):
     """A gains, params or mapping file (or the equivalent options) is malformed."""
 
 
+class ModelError(TrackanError, ValueError):
+    """Physical parameters out of their range (drive plant, soil, vehicle geometry, period)."""
+
+
 class ReplayError(TrackanError, ValueError):
     """A replay request cannot be carried out (bad plant, bad gains, bad window)."""
+
+
+class IdentificationError(TrackanError, ValueError):
+    """The run cannot be identified at all (no usable samples, bad options)."""
+
+
+class SoilFitError(IdentificationError):
+    """Soil tables cannot be fitted (too few points, non-positive values)."""
+
+
+class SimulationError(TrackanError, ValueError):
+    """A simulation cannot be carried out (bad options, or the simulated controller diverged)."""

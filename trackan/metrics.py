@@ -33,6 +33,8 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
+from trackan.errors import ConfigError
+
 __all__ = [
     "DEFAULT_THRESHOLDS",
     "HF_FLOOR",
@@ -123,7 +125,7 @@ def highpass_coeffs(
     """(b, a, zi_unit) of the 2nd-order Butterworth high-pass used by `hf_share`."""
     fs = 1.0 / dt
     if not 0.0 < cutoff_hz < fs / 2.0:
-        raise ValueError(
+        raise ConfigError(
             f"hf cutoff {cutoff_hz} Hz must lie in (0, fs/2) = (0, {fs / 2:g}) Hz at dt = {dt:g} s"
         )
     b, a = signal.butter(2, cutoff_hz, btype="highpass", fs=fs)

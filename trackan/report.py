@@ -482,8 +482,8 @@ def build_report(
     _path(rep, run, None if reference_path is None else np.asarray(reference_path, np.float64))
     drive_cols = all(f"{s}.{g}" in run.data.columns for s in SIDES for g in ("omega", "u"))
     if fit is None and identify and drive_cols:
+        from trackan.errors import IdentificationError
         from trackan.identify import identify_drive
-        from trackan.identify.drive import IdentificationError
 
         try:
             fit = identify_drive(run)

@@ -32,9 +32,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from trackan.errors import FieldRunError, LogReadError
+from trackan.errors import FieldRunError, LogReadError, ModelError
 
 __all__ = [
+    "ABSURD",
+    "ABSURD_DEFAULT",
     "DRIVE_SIGNALS",
     "OPTIONAL_SIGNALS",
     "SIDES",
@@ -64,6 +66,11 @@ SIGNAL_UNITS: Mapping[str, str] = {
     "y": "m",
     "sinkage": "m",
 }
+
+#: |value| beyond which a sample of a canonical signal is damage, not data (UTM-sized
+#: positions pass; currents up to 1e5 A).
+ABSURD_DEFAULT = 1e4
+ABSURD: Mapping[str, float] = {"x": 1e8, "y": 1e8, "left.current": 1e5, "right.current": 1e5}
 
 OPTIONAL_SIGNALS: tuple[str, ...] = tuple(
     c for c in SIGNAL_UNITS if not any(c == f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS)
@@ -96,7 +103,7 @@ class VehicleGeometry:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"VehicleGeometry.{f.name} must be a finite number > 0, got {v!r}")
+                raise ModelError(f"VehicleGeometry.{f.name} must be a finite number > 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -296,7 +303,7 @@ class FieldRun:
         Checks: time index strictly increasing and uniform (every step within ``TIME_RTOL``·dt
         of ``dt``), finite time; the required columns present (``drive=True`` adds
         ``omega, omega_ref, u`` for each of ``sides``), finite in every sample and within the
-        physical range of `trackan.io.align.ABSURD`.
+        physical range of `ABSURD`.
         """
         src = self.meta.source
         t = self.t
@@ -340,8 +347,6 @@ class FieldRun:
                     f"{src}: column {c!r} is not finite ({v[k]!r}) at {_fmt_t(t[k])}; "
                     f"{nf.size} non-finite sample(s)"
                 )
-            from trackan.io.align import ABSURD, ABSURD_DEFAULT
-
             limit = ABSURD.get(c, ABSURD_DEFAULT)
             ab = np.flatnonzero(np.abs(v) > limit)
             if ab.size:

@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from trackan.control.aitsm import AITSMGains
+from trackan.errors import SimulationError
 from trackan.model.drive import DriveParams
 from trackan.model.terrain import SoilParams
 from trackan.model.terrain import soil as terrain_soil
@@ -163,7 +164,7 @@ def drive_bench_run(
     for s in sides:
         tr = res.trace(controller, s)
         if len(tr) != n:
-            raise RuntimeError(f"the logged {controller} diverged on the {s} side at "
+            raise SimulationError(f"the logged {controller} diverged on the {s} side at "
                                f"t = {tr.index[-1]:.3g} s; choose other gains")
         cols[f"{s}.omega"] = tr["omega"].to_numpy() + nz[s]
         cols[f"{s}.omega_ref"] = refs[s]
@@ -252,9 +253,9 @@ def simulate_field_run(
     from trackan.replay.engine import CONTROLLERS
 
     if controller not in CONTROLLERS:
-        raise ValueError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
+        raise SimulationError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
     if path not in ("L", "U"):
-        raise ValueError(f"path must be 'L' or 'U', got {path!r}")
+        raise SimulationError(f"path must be 'L' or 'U', got {path!r}")
     sp = terrain_soil(soil)
     vp = vehicle or VehicleParams()
     sensors = noise if noise is not None else SensorModel()
@@ -269,7 +270,7 @@ def simulate_field_run(
     plants = {sd: plant for sd in SIDES} if isinstance(plant, DriveParams) else (
         dict(plant) if plant is not None else {sd: DriveParams.nominal() for sd in SIDES})
     if substeps < 1:
-        raise ValueError(f"substeps must be >= 1, got {substeps}")
+        raise SimulationError(f"substeps must be >= 1, got {substeps}")
     h = dt / substeps
     zoh = {sd: plants[sd].zoh(h) for sd in SIDES}
     pp = follower or PurePursuit(path_l() if path == "L" else path_u())

@@ -69,7 +69,7 @@ def check_finite(obj: object, names: tuple[str, ...]) -> None:
     for n in names:
         v = getattr(obj, n)
         if not math.isfinite(v):
-            raise ValueError(f"{type(obj).__name__}.{n} must be finite, got {v!r}")
+            raise ConfigError(f"{type(obj).__name__}.{n} must be finite, got {v!r}")
 
 
 def gains_to_array(cls: type[Any], table: pd.DataFrame | None, gains: list[Any] | None = None

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 from trackan.control._gains import check_finite
+from trackan.errors import ConfigError
 from trackan.model.drive import M0, N0
 
 __all__ = ["TABLE1_ASSUMPTIONS", "AITSMGains"]
@@ -63,17 +64,17 @@ class AITSMGains:
     def __post_init__(self) -> None:
         check_finite(self, self.NUMERIC[:-1])
         if self.variant not in self.VARIANTS:
-            raise ValueError(
+            raise ConfigError(
                 f"AITSMGains.variant must be one of {self.VARIANTS}, got {self.variant!r}"
             )
         for n in ("mu1", "mu2", "mu3", "m0", "lambda_min"):
             if getattr(self, n) <= 0:
-                raise ValueError(f"AITSMGains.{n} must be > 0, got {getattr(self, n)!r}")
+                raise ConfigError(f"AITSMGains.{n} must be > 0, got {getattr(self, n)!r}")
         for n in ("k1", "k2", "eta0", "eta1", "eta2", "xi1", "xi2", "eps1", "eps2", "d_max"):
             if getattr(self, n) < 0:
-                raise ValueError(f"AITSMGains.{n} must be >= 0, got {getattr(self, n)!r}")
+                raise ConfigError(f"AITSMGains.{n} must be >= 0, got {getattr(self, n)!r}")
         if not self.lambda_min <= self.lambda0 <= self.lambda_max:
-            raise ValueError(
+            raise ConfigError(
                 f"AITSMGains.lambda0 = {self.lambda0!r} must lie in [lambda_min, lambda_max] = "
                 f"[{self.lambda_min!r}, {self.lambda_max!r}]"
             )

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 from trackan.control._gains import check_finite
+from trackan.errors import ConfigError
 
 __all__ = ["PIDGains"]
 
@@ -40,7 +41,7 @@ class PIDGains:
     def __post_init__(self) -> None:
         check_finite(self, ("kp", "ki", "kd", "d_filter_tau"))
         if self.d_filter_tau < 0:
-            raise ValueError(f"PIDGains.d_filter_tau must be >= 0, got {self.d_filter_tau!r}")
+            raise ConfigError(f"PIDGains.d_filter_tau must be >= 0, got {self.d_filter_tau!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Field name → value, as gain files and sweep tables use."""

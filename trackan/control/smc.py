@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 from trackan.control._gains import check_finite
+from trackan.errors import ConfigError
 
 __all__ = ["SMCGains"]
 
@@ -37,11 +38,11 @@ class SMCGains:
     def __post_init__(self) -> None:
         check_finite(self, ("k", "eta", "boundary"))
         if self.variant not in self.VARIANTS:
-            raise ValueError(
+            raise ConfigError(
                 f"SMCGains.variant must be one of {self.VARIANTS}, got {self.variant!r}"
             )
         if self.boundary < 0:
-            raise ValueError(f"SMCGains.boundary must be >= 0, got {self.boundary!r}")
+            raise ConfigError(f"SMCGains.boundary must be >= 0, got {self.boundary!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Field name → value, as gain files and sweep tables use."""

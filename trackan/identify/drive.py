@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from trackan.errors import TrackanError
+from trackan.errors import IdentificationError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
@@ -85,10 +85,6 @@ LOAD_CI_MAX = 0.1  # V: a load term whose 95 % half-width exceeds this and 25 % 
 SATURATED_SHARE = 0.5
 R2_MIN = 0.9  # below: the model explains too little of the speed's variation to trust m, n
 Z95 = 1.959963984540054
-
-
-class IdentificationError(TrackanError, ValueError):
-    """The run cannot be identified at all (no usable samples, bad options)."""
 
 
 @dataclass(frozen=True)

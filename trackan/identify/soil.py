@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from trackan.errors import TrackanError
+from trackan.errors import SoilFitError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
@@ -41,10 +41,6 @@ __all__ = ["SoilFit", "identify_soil", "identify_soil_from_run"]
 
 Z95 = 1.959963984540054
 REL_CI_MAX = 0.25
-
-
-class SoilFitError(TrackanError, ValueError):
-    """The tables cannot be fitted (too few points, non-positive values)."""
 
 
 @dataclass(frozen=True)

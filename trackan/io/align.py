@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from trackan.run import ABSURD, ABSURD_DEFAULT
+
 __all__ = ["GAP_PERIODS", "Aligned", "Series", "align"]
 
 #: A source interval longer than this many control periods is a gap.
@@ -90,9 +92,6 @@ def _clean_time(name: str, t: np.ndarray, warnings: list[str]) -> np.ndarray | N
     return idx
 
 
-#: |value| beyond which a sample of a canonical signal is damage, not data.
-ABSURD_DEFAULT = 1e4
-ABSURD: dict[str, float] = {"x": 1e8, "y": 1e8, "left.current": 1e5, "right.current": 1e5}
 
 
 def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) -> Series:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from trackan.errors import ModelError
+
 __all__ = ["M0", "N0", "DriveParams"]
 
 #: Nominal TR400 values (paper, after eq 15).
@@ -30,9 +32,9 @@ class DriveParams:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.m) and self.m > 0.0):
-            raise ValueError(f"DriveParams.m must be finite and > 0, got {self.m!r}")
+            raise ModelError(f"DriveParams.m must be finite and > 0, got {self.m!r}")
         if not math.isfinite(self.n):
-            raise ValueError(f"DriveParams.n must be finite, got {self.n!r}")
+            raise ModelError(f"DriveParams.n must be finite, got {self.n!r}")
 
     @classmethod
     def nominal(cls) -> DriveParams:
@@ -89,7 +91,7 @@ class DriveParams:
         keeps full precision.
         """
         if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
+            raise ModelError(f"dt must be finite and > 0, got {dt!r}")
         x = self.n * dt / self.m
         a = math.exp(-x)
         b = dt / self.m if x == 0.0 else -math.expm1(-x) / self.n

@@ -26,6 +26,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from trackan.errors import ModelError
+
 __all__ = [
     "SOIL_PRESETS",
     "SoilParams",
@@ -68,13 +70,13 @@ class SoilParams:
         for f in ("n", "kc", "kphi", "c", "phi", "K"):
             v = getattr(self, f)
             if not (isinstance(v, int | float) and math.isfinite(v)):
-                raise ValueError(f"SoilParams.{f} must be a finite number, got {v!r}")
+                raise ModelError(f"SoilParams.{f} must be a finite number, got {v!r}")
         if self.n <= 0 or self.K <= 0:
-            raise ValueError(f"SoilParams: n and K must be > 0, got n={self.n}, K={self.K}")
+            raise ModelError(f"SoilParams: n and K must be > 0, got n={self.n}, K={self.K}")
         if self.kc < 0 or self.kphi < 0 or self.c < 0:
-            raise ValueError("SoilParams: kc, kphi and c must be >= 0")
+            raise ModelError("SoilParams: kc, kphi and c must be >= 0")
         if not 0 <= self.phi < math.pi / 2:
-            raise ValueError(f"SoilParams.phi must lie in [0, π/2), got {self.phi}")
+            raise ModelError(f"SoilParams.phi must lie in [0, π/2), got {self.phi}")
 
     @classmethod
     def from_wong(cls, name: str, n: float, kc_kN: float, kphi_kN: float, c_kPa: float,
@@ -114,7 +116,7 @@ def soil(name_or_params: str | SoilParams) -> SoilParams:
     try:
         return SOIL_PRESETS[name_or_params]
     except KeyError:
-        raise ValueError(f"unknown soil {name_or_params!r}; presets: "
+        raise ModelError(f"unknown soil {name_or_params!r}; presets: "
                          f"{', '.join(SOIL_PRESETS)}") from None
 
 

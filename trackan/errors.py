@@ -41,11 +41,16 @@ class FieldRunError(TrackanError, ValueError):
 
 
 class LogReadError(TrackanError):
-    """A log or run file could not be read. The message names the file and the reason."""
+    """A log or run file could not be read. The message names the file and the reason.
 
-    def __init__(self, path: object, reason: str) -> None:
+    ``detail`` keeps the full text of a long library message whose one-line form was cut
+    (the CLI prints it under ``--verbose``).
+    """
+
+    def __init__(self, path: object, reason: str, detail: str | None = None) -> None:
         self.path = str(path)
         self.reason = reason
+        self.detail = detail
         super().__init__(f"{self.path}: {reason}")
 
 

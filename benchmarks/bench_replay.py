@@ -5,7 +5,7 @@
 For AITSM and PID, on the same 100 Hz reference and load:
 
 * plain Python: a lean loop of the same step over lists (one gain set, metrics only, the
-  power forms of `trackan.replay._pow`), written out here as a user would;
+  power forms of `trackan.control._pow`), written out here as a user would;
 * python-control: `control.input_output_response` on an equivalent discrete-time
   `NonlinearIOSystem` (plant + controller states, dt = 0.01 s), on a short span, scaled;
 * trackan `replay` with one gain set (traces on);
@@ -25,13 +25,13 @@ import pandas as pd
 from _timing import timed
 
 import trackan as ta
-from trackan.replay._pow import pow_mode, pow_ref
+from trackan.control._pow import mode_of, pow_of
 from trackan.simulate import reference_profile
 
 
 def _plain_aitsm(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,
                  b: float, dt: float, u_max: float) -> float:
-    m1, m2, m3 = pow_mode(g.mu1), pow_mode(g.mu2), pow_mode(g.mu3)
+    m1, m2, m3 = (mode_of(g.mu1), mode_of(g.mu2), mode_of(g.mu3))
     w = ref[0]
     lam, ei, d0, d1 = g.lambda0, 0.0, 0.0, 0.0
     se = 0.0
@@ -39,12 +39,12 @@ def _plain_aitsm(g: Any, ref: list[float], dref: list[float], dist: list[float],
         e = w - ref[k]
         ae = abs(e)
         sg = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
-        eid = (g.k1 * pow_ref(ae, g.mu1, m1) + g.k2 * pow_ref(ae, g.mu2, m2)) * sg
+        eid = (g.k1 * pow_of(ae, g.mu1, m1) + g.k2 * pow_of(ae, g.mu2, m2)) * sg
         s = e + lam * ei
         a_s = abs(s)
         ss = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
         u = g.n0 * w + g.m0 * (dref[k] - lam * eid - (d0 + d1 * abs(w)) * ss - g.xi1 * s
-                               - g.xi2 * pow_ref(a_s, g.mu3, m3) * ss)
+                               - g.xi2 * pow_of(a_s, g.mu3, m3) * ss)
         u = -u_max if u < -u_max else (u_max if u > u_max else u)
         if a_s >= g.eps1:
             d0 = min(d0 + dt * g.eta0 * a_s, g.d_max)

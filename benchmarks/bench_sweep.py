@@ -19,7 +19,7 @@ import argparse
 import numpy as np
 from _timing import timed
 
-from trackan.replay import replay_batch
+from trackan.engine import replay_batch
 from trackan.simulate import drive_bench_run
 from trackan.tune import Axis, Space, sweep
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import trackan as ta
-from trackan.replay.disturbance import sg_window_samples
+from trackan.model.drive import sg_window_samples
 
 
 def _simulate(plant: ta.DriveParams, dt: float, t: np.ndarray, u: np.ndarray, d: np.ndarray

@@ -51,7 +51,8 @@ def test_from_mapping_reports_keys_and_types() -> None:
 
 def test_table_to_matrix_uses_defaults_and_names_bad_rows() -> None:
     mat, gl = gains_to_array(ta.SMCGains, pd.DataFrame({"k": [1.0, 2.0]}))
-    assert mat.shape == (2, 4) and gl[1] == ta.SMCGains(k=2.0)
+    # SMC carries its own m0, n0 (architecture issue): k, eta, variant, boundary, m0, n0
+    assert mat.shape == (2, 6) and gl[1] == ta.SMCGains(k=2.0)
     with pytest.raises(ta.ConfigError, match="row 1"):
         gains_to_array(ta.SMCGains, pd.DataFrame({"k": [1.0, float("inf")]}))
     with pytest.raises(ta.ConfigError, match="unknown column"):

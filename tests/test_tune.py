@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 import trackan as ta
 from trackan.cli import app
 from trackan.control import SMCGains
-from trackan.replay import replay
+from trackan.engine import replay
 from trackan.tune import Axis, Space, parse_constraint, parse_grid, sweep
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data_samples" / "field_L_sandy_loam_aitsm.parquet"

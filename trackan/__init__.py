@@ -1,50 +1,87 @@
-"""trackan: read tracked-robot field logs, replay drive controllers offline, simulate field runs.
+"""trackan: read tracked-robot field logs, identify the robot, replay drive controllers offline.
 
-The public API, by name (see README.md for the glossary of signals and units).
+The public API, by name (see README.md for the glossary of signals and units). Names are
+imported when first used (PEP 562), so ``import trackan`` and the command line start fast;
+every subpackage is reachable as an attribute (``trackan.tune``, ``trackan.report`` …).
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from trackan._version import __version__
-from trackan.control import (
-    TABLE1_ASSUMPTIONS,
-    AITSMGains,
-    PIDGains,
-    SMCGains,
-    StabilityReport,
-    predict_stability,
-    predict_stability_table,
-)
-from trackan.errors import (
-    ConfigError,
-    FieldRunError,
-    LogReadError,
-    ReplayError,
-    TrackanError,
-)
-from trackan.identify import DriveFit, SoilFit, identify_drive, identify_soil
-from trackan.io import open_run, sniff_format
-from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
-from trackan.model.drive import DriveParams
-from trackan.replay import ReplayResult, reconstruct_load, replay, replay_batch
-from trackan.run import FieldRun, ImportReport, RunMeta, SourceReport, VehicleGeometry
-from trackan.simulate import simulate_field_run
+
+#: public name → the module that defines it
+_EXPORTS: dict[str, str] = {
+    "TABLE1_ASSUMPTIONS": "trackan.control",
+    "AITSMGains": "trackan.control",
+    "CONTROLLERS": "trackan.control",
+    "ControllerSpec": "trackan.control",
+    "PIDGains": "trackan.control",
+    "SMCGains": "trackan.control",
+    "StabilityReport": "trackan.control",
+    "predict_stability": "trackan.control",
+    "predict_stability_table": "trackan.control",
+    "ConfigError": "trackan.errors",
+    "FieldRunError": "trackan.errors",
+    "IdentificationError": "trackan.errors",
+    "LogReadError": "trackan.errors",
+    "ModelError": "trackan.errors",
+    "ReplayError": "trackan.errors",
+    "SimulationError": "trackan.errors",
+    "SoilFitError": "trackan.errors",
+    "TrackanError": "trackan.errors",
+    "DriveFit": "trackan.identify",
+    "SoilFit": "trackan.identify",
+    "identify_drive": "trackan.identify",
+    "identify_soil": "trackan.identify",
+    "open_run": "trackan.io",
+    "sniff_format": "trackan.io",
+    "Metrics": "trackan.metrics",
+    "VerdictThresholds": "trackan.metrics",
+    "compute_metrics": "trackan.metrics",
+    "improvement": "trackan.metrics",
+    "DriveParams": "trackan.model.drive",
+    "reconstruct_load": "trackan.model.drive",
+    "ReplayResult": "trackan.engine",
+    "replay": "trackan.engine",
+    "replay_batch": "trackan.engine",
+    "FieldRun": "trackan.run",
+    "ImportReport": "trackan.run",
+    "RunMeta": "trackan.run",
+    "SourceReport": "trackan.run",
+    "VehicleGeometry": "trackan.run",
+    "simulate_field_run": "trackan.simulate",
+}
+
+#: subpackages and modules reachable as attributes
+_MODULES = ("batch", "cli", "control", "engine", "errors", "files", "identify", "io", "metrics",
+            "model", "pipeline", "report", "run", "simulate", "tune")
 
 __all__ = [
+    "CONTROLLERS",
     "TABLE1_ASSUMPTIONS",
     "AITSMGains",
     "ConfigError",
+    "ControllerSpec",
     "DriveFit",
     "DriveParams",
     "FieldRun",
     "FieldRunError",
+    "IdentificationError",
     "ImportReport",
     "LogReadError",
     "Metrics",
+    "ModelError",
     "PIDGains",
     "ReplayError",
     "ReplayResult",
     "RunMeta",
     "SMCGains",
+    "SimulationError",
     "SoilFit",
+    "SoilFitError",
     "SourceReport",
     "StabilityReport",
     "TrackanError",
@@ -64,3 +101,50 @@ __all__ = [
     "simulate_field_run",
     "sniff_format",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    where = _EXPORTS.get(name)
+    if where is not None:
+        value = getattr(importlib.import_module(where), name)
+        globals()[name] = value
+        return value
+    if name in _MODULES:
+        return importlib.import_module(f"trackan.{name}")
+    raise AttributeError(f"module 'trackan' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*__all__, *_MODULES})
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from trackan.control import (
+        CONTROLLERS,
+        TABLE1_ASSUMPTIONS,
+        AITSMGains,
+        ControllerSpec,
+        PIDGains,
+        SMCGains,
+        StabilityReport,
+        predict_stability,
+        predict_stability_table,
+    )
+    from trackan.engine import ReplayResult, replay, replay_batch
+    from trackan.errors import (
+        ConfigError,
+        FieldRunError,
+        IdentificationError,
+        LogReadError,
+        ModelError,
+        ReplayError,
+        SimulationError,
+        SoilFitError,
+        TrackanError,
+    )
+    from trackan.identify import DriveFit, SoilFit, identify_drive, identify_soil
+    from trackan.io import open_run, sniff_format
+    from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
+    from trackan.model.drive import DriveParams, reconstruct_load
+    from trackan.run import FieldRun, ImportReport, RunMeta, SourceReport, VehicleGeometry
+    from trackan.simulate import simulate_field_run

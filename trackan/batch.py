@@ -190,7 +190,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
         return r
 
     if "replay" in steps:
-        from trackan.replay import replay
+        from trackan.engine import replay
 
         res = replay(run, controllers=tuple(opts.get("controllers", ("aitsm", "smc", "pid"))),
                      plant=plant or None)

@@ -50,6 +50,7 @@ __all__ = [
     "rmse",
     "tv_rate",
     "verdict",
+    "verdicts",
     "window_slice",
 ]
 
@@ -159,18 +160,28 @@ def window_slice(t: np.ndarray, window: tuple[float, float] | None) -> slice:
     return slice(k0, max(k0, k1))
 
 
+def verdicts(diverged: np.ndarray, saturated_share: np.ndarray, hf_share: np.ndarray,
+             reversal_rate: np.ndarray, dt: float,
+             thresholds: VerdictThresholds = DEFAULT_THRESHOLDS) -> np.ndarray:
+    """`verdict` on arrays (one per gain set): the one verdict rule, as an object array."""
+    th = thresholds
+    out = np.where(
+        diverged, "diverged",
+        np.where((hf_share > th.hf_share) & (reversal_rate * dt > th.reversal_share),
+                 "chattering",
+                 np.where(saturated_share > th.saturated_share, "saturated", "ok")),
+    )
+    return out.astype(object)
+
+
 def verdict(
     *, diverged: bool, saturated_share: float, hf_share: float, reversal_rate: float, dt: float,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
 ) -> str:
     """``diverged`` > ``chattering`` > ``saturated`` > ``ok`` (see module docstring)."""
-    if diverged:
-        return "diverged"
-    if hf_share > thresholds.hf_share and reversal_rate * dt > thresholds.reversal_share:
-        return "chattering"
-    if saturated_share > thresholds.saturated_share:
-        return "saturated"
-    return "ok"
+    return str(verdicts(np.asarray([diverged]), np.asarray([saturated_share]),
+                        np.asarray([hf_share]), np.asarray([reversal_rate]), dt,
+                        thresholds)[0])
 
 
 def compute_metrics(

@@ -465,7 +465,7 @@ def build_report(
     plant when it is determined, else nominal); ``sweep``: a sweep table or its Parquet path
     (a folder source uses its ``sweep.parquet``). ``fit`` (a DriveFit) and ``result`` (a
     ReplayResult) already computed for this run are used instead of computing them again."""
-    from trackan.replay import replay
+    from trackan.engine import replay
 
     run, folder = _load(source, preset, signal_map, vehicle)
     soil = None

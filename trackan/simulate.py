@@ -145,7 +145,7 @@ def drive_bench_run(
         reference: side → wheel-speed reference [rad/s] per sample (default
             `reference_profile`).
     """
-    from trackan.replay.engine import replay
+    from trackan.engine import replay
 
     n = round(duration / dt)
     t = np.arange(n) * dt
@@ -249,8 +249,7 @@ def simulate_field_run(
             ∂d/∂ω reaches several V per rad/s against the drive's n ≈ 1 — so one explicit step
             per 10 ms period would be unstable; 10 substeps of 1 ms are not.
     """
-    from trackan.control.discrete import make_controller
-    from trackan.replay.engine import CONTROLLERS
+    from trackan.control import CONTROLLERS, make_step
 
     if controller not in CONTROLLERS:
         raise SimulationError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
@@ -260,11 +259,11 @@ def simulate_field_run(
     vp = vehicle or VehicleParams()
     sensors = noise if noise is not None else SensorModel()
     if gains is None:
-        g = BENCH_GAINS if controller == "aitsm" else CONTROLLERS[controller]()
+        g = BENCH_GAINS if controller == "aitsm" else CONTROLLERS[controller].gains()
     elif isinstance(gains, Mapping):
         from trackan.control._gains import gains_from_mapping
 
-        g = gains_from_mapping(CONTROLLERS[controller], gains)
+        g = gains_from_mapping(CONTROLLERS[controller].gains, gains)
     else:
         g = gains
     plants = {sd: plant for sd in SIDES} if isinstance(plant, DriveParams) else (
@@ -275,7 +274,7 @@ def simulate_field_run(
     zoh = {sd: plants[sd].zoh(h) for sd in SIDES}
     pp = follower or PurePursuit(path_l() if path == "L" else path_u())
     rng = np.random.default_rng(seed)
-    ctl = {sd: make_controller(g, dt, u_max) for sd in SIDES}
+    ctl = {sd: make_step(g, dt, u_max) for sd in SIDES}
     st = VehicleState()
     w = {"left": 0.0, "right": 0.0}
     prev_ref = {"left": 0.0, "right": 0.0}

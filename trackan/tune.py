@@ -10,7 +10,7 @@ controller, from Python, from ``--grid`` specs or from a TOML file::
     variant = "corrected"                            # fixed
 
 `sweep` draws gain sets (``grid``, ``random``, ``lhs`` — scipy's Latin hypercube — or
-``optuna``, optional, with batched ask/tell), replays them all with `trackan.replay_batch`
+``optuna``, optional, with batched ask/tell), replays them all with `trackan.engine.replay_batch`
 (chunked, with a rich progress bar when it takes a while), and returns a `SweepResult`: one row
 per gain set with the metrics of each side (``left.rmse``, …), the predicted stability per side
 (CONTROLLERS.md §7), the objective and chattering index as the worst side, feasibility under
@@ -53,11 +53,9 @@ DEFAULT_GRID_COUNT = 5
 
 
 def _controller_cls(controller: str) -> Any:
-    from trackan.replay.engine import CONTROLLERS
+    from trackan.control import spec
 
-    if controller not in CONTROLLERS:
-        raise ConfigError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
-    return CONTROLLERS[controller]
+    return spec(controller).gains
 
 
 @dataclass(frozen=True)
@@ -139,9 +137,9 @@ class Space:
         cls = _controller_cls(self.controller)
         names = {f.name: f for f in dataclasses.fields(cls)}
         for ax in self.axes:
-            if ax.name not in names or ax.name not in cls.NUMERIC:
+            if ax.name not in names or ax.name not in cls.KERNEL_FIELDS:
                 raise ConfigError(f"{self.controller}: {ax.name!r} is not a numeric gain; "
-                                  f"known: {', '.join(cls.NUMERIC)}")
+                                  f"known: {', '.join(cls.KERNEL_FIELDS)}")
         dup = {a.name for a in self.axes if sum(b.name == a.name for b in self.axes) > 1}
         if dup:
             raise ConfigError(f"{self.controller}: axis {', '.join(sorted(dup))} given twice")
@@ -359,8 +357,8 @@ def sweep(
     the chunks run as Dask tasks on its cluster (for sweeps larger than one machine)."""
     import time
 
-    from trackan.control.stability import predict_stability
-    from trackan.replay.engine import replay_batch
+    from trackan.control import predict_stability
+    from trackan.engine import replay_batch
 
     if space.controller != controller:
         raise ConfigError(f"the space is for {space.controller}, the sweep for {controller}")

@@ -16,9 +16,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import trackan as ta
+from trackan.engine import DEFAULT_OMEGA_BOUND
+from trackan.engine.reference import replay_ref
 from trackan.metrics import compute_metrics
-from trackan.replay import DEFAULT_OMEGA_BOUND
-from trackan.replay._reference import replay_ref
 
 
 def _mu(cheap: tuple[float, ...], lo: float, hi: float) -> st.SearchStrategy[float]:

@@ -58,7 +58,7 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
 
 def read_gains_file(path: Path) -> dict[str, Any]:
     """Gains TOML: tables ``[aitsm]``, ``[smc]``, ``[pid]`` with gain-field keys (+ variant)."""
-    from trackan.replay.engine import CONTROLLERS
+    from trackan.control import CONTROLLERS
 
     doc = read_toml(path, "gains")
     unknown = [k for k in doc if k not in CONTROLLERS]
@@ -70,7 +70,7 @@ def read_gains_file(path: Path) -> dict[str, Any]:
     for name, table in doc.items():
         if not isinstance(table, dict):
             raise ConfigError(f"{path}: [{name}] must be a table of gains")
-        out[name] = gains_from_mapping(CONTROLLERS[name], table, where=f"{path} [{name}]")
+        out[name] = gains_from_mapping(CONTROLLERS[name].gains, table, where=f"{path} [{name}]")
     return out
 
 

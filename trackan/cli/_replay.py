@@ -40,7 +40,7 @@ def replay_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
     """Replay controllers on LOG's references against the plant and the logged load."""
-    from trackan.replay.engine import replay
+    from trackan.engine import replay
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     if plant is not None and params is not None:

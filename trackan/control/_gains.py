@@ -12,17 +12,52 @@ import pandas as pd
 
 from trackan.errors import ConfigError
 
-__all__ = ["Gains", "gains_from_mapping", "gains_to_array"]
+__all__ = ["Gains", "GainsBase", "check_finite", "gains_from_mapping", "gains_to_array"]
 
 
 class Gains(Protocol):
-    """What every gain dataclass provides (PIDGains, SMCGains, AITSMGains)."""
+    """What every gain dataclass provides (see `GainsBase`)."""
 
     NAME: ClassVar[str]
     VARIANTS: ClassVar[tuple[str, ...]]
-    NUMERIC: ClassVar[tuple[str, ...]]
+    KERNEL_FIELDS: ClassVar[tuple[str, ...]]
 
     def to_dict(self) -> dict[str, Any]: ...
+
+    def as_row(self) -> tuple[float, ...]: ...
+
+
+class GainsBase:
+    """Mixin of the gain dataclasses: ``KERNEL_FIELDS`` is the one place that orders a gain
+    set's numbers for the kernels (numbers as they are, the variant as its index in
+    ``VARIANTS``, booleans as 0/1); kernels look their columns up with `column`."""
+
+    __slots__ = ()
+    NAME: ClassVar[str]
+    VARIANTS: ClassVar[tuple[str, ...]] = ()
+    KERNEL_FIELDS: ClassVar[tuple[str, ...]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Field name → value, as gain files and sweep tables use."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
+    def as_row(self) -> tuple[float, ...]:
+        """The kernels' numeric row, in the order of ``KERNEL_FIELDS``."""
+        out = []
+        for name in self.KERNEL_FIELDS:
+            v = getattr(self, name)
+            out.append(float(self.VARIANTS.index(v)) if isinstance(v, str) else float(v))
+        return tuple(out)
+
+    @classmethod
+    def column(cls, name: str) -> int:
+        """The kernel column of field ``name``."""
+        return cls.KERNEL_FIELDS.index(name)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Every field, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))  # type: ignore[arg-type]
 
 
 G = TypeVar("G")
@@ -65,7 +100,7 @@ def gains_from_mapping(cls: type[G], values: Mapping[str, Any], where: str = "ga
 
 
 def check_finite(obj: object, names: tuple[str, ...]) -> None:
-    """Raise ValueError naming the first non-finite numeric field."""
+    """Raise ConfigError naming the first non-finite numeric field."""
     for n in names:
         v = getattr(obj, n)
         if not math.isfinite(v):
@@ -78,8 +113,7 @@ def gains_to_array(cls: type[Any], table: pd.DataFrame | None, gains: list[Any] 
 
     Absent columns take the defaults. Each row is validated by building the dataclass, so a bad
     value is reported with its row number. Returns (matrix, list of dataclass instances). The
-    matrix columns are ``cls.NUMERIC`` followed by the variant code (index in ``cls.VARIANTS``)
-    or the boolean flags, as the kernels expect.
+    matrix columns are ``cls.KERNEL_FIELDS`` (`GainsBase.as_row`).
     """
     if gains is None:
         if table is None:

@@ -1,15 +1,25 @@
-"""Adaptive integral terminal sliding mode controller (paper eqs 21–31, CONTROLLERS.md §3)."""
+"""Adaptive integral terminal sliding mode controller (paper eqs 21–31, CONTROLLERS.md §3).
+
+Everything about AITSM in one place: its gains (Table 1 defaults), its plain-Python step (the
+oracle of `trackan.engine.kernels.aitsm`), its stability prediction (§7), its trace columns and
+how its gain sets group into kernel blocks.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from trackan.control._gains import check_finite
+import numpy as np
+
+from trackan.control._gains import GainsBase, check_finite
+from trackan.control._pow import mode_of, pow_of
+from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
 from trackan.errors import ConfigError
 from trackan.model.drive import M0, N0
 
-__all__ = ["TABLE1_ASSUMPTIONS", "AITSMGains"]
+__all__ = ["SPEC", "TABLE1_ASSUMPTIONS", "AITSMGains", "AITSMStep"]
 
 #: What the Table 1 defaults assume beyond the paper.
 TABLE1_ASSUMPTIONS: dict[str, str] = {
@@ -20,7 +30,7 @@ TABLE1_ASSUMPTIONS: dict[str, str] = {
 
 
 @dataclass(frozen=True, slots=True)
-class AITSMGains:
+class AITSMGains(GainsBase):
     """AITSM gains; defaults are the paper's Table 1 (ξ2 = 5 assumed, see TABLE1_ASSUMPTIONS).
 
     Law (``variant="corrected"``, default)::
@@ -56,13 +66,13 @@ class AITSMGains:
 
     NAME: ClassVar[str] = "aitsm"
     VARIANTS: ClassVar[tuple[str, ...]] = ("corrected", "paper")
-    NUMERIC: ClassVar[tuple[str, ...]] = (
+    KERNEL_FIELDS: ClassVar[tuple[str, ...]] = (
         "k1", "k2", "lambda0", "eta0", "eta1", "eta2", "mu1", "mu2", "mu3", "xi1", "xi2",
         "eps1", "eps2", "m0", "n0", "lambda_min", "lambda_max", "d_max", "variant",
     )
 
     def __post_init__(self) -> None:
-        check_finite(self, self.NUMERIC[:-1])
+        check_finite(self, self.KERNEL_FIELDS[:-1])
         if self.variant not in self.VARIANTS:
             raise ConfigError(
                 f"AITSMGains.variant must be one of {self.VARIANTS}, got {self.variant!r}"
@@ -79,11 +89,148 @@ class AITSMGains:
                 f"[{self.lambda_min!r}, {self.lambda_max!r}]"
             )
 
-    def to_dict(self) -> dict[str, Any]:
-        """Field name → value, as gain files and sweep tables use."""
-        return asdict(self)
 
-    def as_row(self) -> tuple[float, ...]:
-        """The kernels' numeric row (variant as its index in VARIANTS)."""
-        vals = [float(getattr(self, n)) for n in self.NUMERIC[:-1]]
-        return (*vals, float(self.VARIANTS.index(self.variant)))
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+class AITSMStep:
+    """AITSM (eqs 21–31), corrected or printed law, with dead zones and projections, one
+    period at a time. ``used`` after a step: (s, λ̂, D̂0, D̂1) used in it."""
+
+    def __init__(self, g: AITSMGains, dt: float, u_max: float = 24.0) -> None:
+        self.g, self.dt, self.u_max = g, dt, u_max
+        self.m1 = mode_of(g.mu1)
+        self.m2 = mode_of(g.mu2)
+        self.m3 = mode_of(g.mu3)
+        self.corrected = g.variant == "corrected"
+        self.lam = g.lambda0
+        self.ei = 0.0
+        self.d0 = 0.0
+        self.d1 = 0.0
+        self.used: tuple[float, ...] = (0.0, g.lambda0, 0.0, 0.0)
+
+    def reset(self, e0: float) -> None:
+        """Start on the sliding surface: ``e_I(0) = −e(0)/λ̂(0)``, D̂0 = D̂1 = 0."""
+        self.lam = self.g.lambda0
+        self.ei = -e0 / self.lam
+        self.d0 = self.d1 = 0.0
+
+    def step(self, wm: float, ref: float, dref: float) -> tuple[float, float]:
+        g, dt = self.g, self.dt
+        e = wm - ref
+        ae = abs(e)
+        sg = _sign(e)
+        eid = (g.k1 * pow_of(ae, g.mu1, self.m1) + g.k2 * pow_of(ae, g.mu2, self.m2)) * sg
+        lam, ei, d0, d1 = self.lam, self.ei, self.d0, self.d1
+        s = e + lam * ei
+        a_s = abs(s)
+        ss = _sign(s)
+        rs = g.xi1 * s + g.xi2 * pow_of(a_s, g.mu3, self.m3) * ss
+        dh = d0 + d1 * abs(wm)
+        if self.corrected:
+            u_raw = g.n0 * wm + g.m0 * (dref - lam * eid - dh * ss - rs)
+        else:
+            u_raw = g.n0 * wm + g.m0 * ref - g.m0 * lam * eid + dh * sg - rs
+        self.used = (s, lam, d0, d1)
+        if not math.isfinite(u_raw):
+            return u_raw, u_raw
+        if a_s >= g.eps1:
+            d0 = d0 + dt * g.eta0 * a_s
+            d1 = d1 + dt * g.eta1 * a_s * abs(wm)
+        if a_s >= g.eps2:
+            lam = lam - dt * g.eta2 * ei * s
+        self.ei = ei + dt * eid
+        self.lam = _clip(lam, g.lambda_min, g.lambda_max)
+        self.d0 = _clip(d0, 0.0, g.d_max)
+        self.d1 = _clip(d1, 0.0, g.d_max)
+        return u_raw, _clip(u_raw, -self.u_max, self.u_max)
+
+    def state_ok(self) -> bool:
+        return math.isfinite(self.ei)
+
+
+# -- stability (CONTROLLERS.md §7) ----------------------------------------------------------------
+
+_GRID = np.logspace(-9, 4, 1400)
+
+
+def terminal_interval(g: AITSMGains, dt: float, lam: float) -> tuple[float, float]:
+    """(band, escape) of the terminal dynamics at λ̂ = lam; (nan, nan) if no contraction.
+
+    On s = 0, ``e[k+1] = e[k] − dt·λ̂·(k1|e|^μ1 + k2|e|^μ2)·sgn e`` contracts |e| only where
+    ``dt·λ̂·(k1 x^μ1 + k2 x^μ2) < 2x``: for μ2 < 1 < μ1 an interval ``(band, escape)``.
+    """
+    from scipy.optimize import brentq
+
+    def f(x: float) -> float:  # < 0 where a step contracts
+        return float(dt * lam * (g.k1 * x ** (g.mu1 - 1) + g.k2 * x ** (g.mu2 - 1)) - 2.0)
+
+    xs = _GRID
+    vals = dt * lam * (g.k1 * xs ** (g.mu1 - 1) + g.k2 * xs ** (g.mu2 - 1)) - 2.0
+    neg = np.flatnonzero(vals < 0)
+    if neg.size == 0:
+        return math.nan, math.nan
+    i0, i1 = int(neg[0]), int(neg[-1])
+    lo = brentq(f, xs[i0 - 1], xs[i0]) if i0 > 0 else 0.0
+    hi = brentq(f, xs[i1], xs[i1 + 1]) if i1 + 1 < xs.size else math.inf
+    return float(lo), float(hi)
+
+
+def stability(g: AITSMGains, a: float, b: float, dt: float) -> StabilityReport:
+    """The reaching pole on s, ``1 − b·m0·ξ1`` (≈ 1 − dt·ξ1 when m0 = m), and the terminal
+    interval at λ̂(0) (`terminal_interval`). Below the band the error chatters with about that
+    amplitude; above the escape it grows until the command saturates; no interval: unstable.
+    The ``"paper"`` variant has no such analysis (its sign slip makes the switching term push
+    s away): it is reported as not predicted."""
+    del a
+    pole = 1.0 - b * g.m0 * g.xi1
+    rho = abs(pole)
+    if g.variant != "corrected":
+        return StabilityReport("aitsm", None, rho, (complex(pole),),
+                               reason="no prediction for the printed ('paper') law")
+    band, escape = terminal_interval(g, dt, g.lambda0)
+    if math.isnan(band):
+        return StabilityReport(
+            "aitsm", False, rho, (complex(pole),),
+            reason=(
+                f"terminal dynamics never contract at dt = {dt:g} s, λ̂(0) = {g.lambda0:g} "
+                f"(dt·λ̂·k2 = {dt * g.lambda0 * g.k2:.3g}): errors chatter or grow"
+            ),
+        )
+    why = (
+        f"reaching pole 1 − b·m0·ξ1 = {pole:.4g}; terminal dynamics contract for "
+        f"{band:.3g} < |e| < {escape:.3g} rad/s"
+    )
+    return StabilityReport("aitsm", rho < 1.0, rho, (complex(pole),), band=band, escape=escape,
+                           reason=why)
+
+
+def _block_key(g: AITSMGains) -> tuple[Any, ...]:
+    """A kernel block shares its exponent modes and its variant (loop-invariant there)."""
+    return (mode_of(g.mu1), mode_of(g.mu2), mode_of(g.mu3),
+            g.variant)
+
+
+def _notes(g: AITSMGains) -> tuple[str, ...]:
+    if g.xi2 == AITSMGains().xi2:
+        return ("aitsm: ξ2 = 5 is trackan's assumption (the paper gives no ξ2)",)
+    return ()
+
+
+SPEC = ControllerSpec(
+    name="aitsm",
+    title="adaptive integral terminal sliding mode (Li et al., eqs 21–31)",
+    gains=AITSMGains,
+    step=AITSMStep,
+    trace=(*BASE_TRACE, "s", "lambda_hat", "d0_hat", "d1_hat"),
+    stability=stability,
+    block_key=_block_key,
+    kernel="trackan.engine.kernels.aitsm",
+    notes=_notes,
+    projection="λ̂/D̂",
+)

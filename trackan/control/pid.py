@@ -1,18 +1,22 @@
-"""PID baseline (paper eq 37, CONTROLLERS.md §5)."""
+"""PID baseline (paper eq 37, CONTROLLERS.md §5): gains, step, stability, spec."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from trackan.control._gains import check_finite
+import numpy as np
+
+from trackan.control._gains import GainsBase, check_finite
+from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
 from trackan.errors import ConfigError
 
-__all__ = ["PIDGains"]
+__all__ = ["SPEC", "PIDGains", "PIDStep"]
 
 
 @dataclass(frozen=True, slots=True)
-class PIDGains:
+class PIDGains(GainsBase):
     """PID gains; defaults are the paper's Table 1.
 
     ``e_p = ω_d − ω``; ``u[k] = kp·e_p[k] + ki·dt·Σ_{j<k} e_p[j] + kd·D[k]`` with
@@ -35,18 +39,83 @@ class PIDGains:
     d_filter_tau: float = 0.0
 
     NAME: ClassVar[str] = "pid"
-    VARIANTS: ClassVar[tuple[str, ...]] = ()
-    NUMERIC: ClassVar[tuple[str, ...]] = ("kp", "ki", "kd", "anti_windup", "d_filter_tau")
+    KERNEL_FIELDS: ClassVar[tuple[str, ...]] = ("kp", "ki", "kd", "anti_windup", "d_filter_tau")
 
     def __post_init__(self) -> None:
         check_finite(self, ("kp", "ki", "kd", "d_filter_tau"))
         if self.d_filter_tau < 0:
             raise ConfigError(f"PIDGains.d_filter_tau must be >= 0, got {self.d_filter_tau!r}")
 
-    def to_dict(self) -> dict[str, Any]:
-        """Field name → value, as gain files and sweep tables use."""
-        return asdict(self)
 
-    def as_row(self) -> tuple[float, ...]:
-        """The kernels' numeric row."""
-        return (self.kp, self.ki, self.kd, float(self.anti_windup), self.d_filter_tau)
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+class PIDStep:
+    """PID (eq 37): backward-difference derivative (optionally low-passed), clamping
+    anti-windup; ``u[k] = Kp·e_p[k] + Ki·dt·Σ_{j<k} e_p[j] + Kd·D[k]``."""
+
+    def __init__(self, g: PIDGains, dt: float, u_max: float = 24.0) -> None:
+        self.g, self.dt, self.u_max = g, dt, u_max
+        self.alpha = g.d_filter_tau / (g.d_filter_tau + dt)
+        self.integ = 0.0
+        self.e_prev = 0.0
+        self.dfilt = 0.0
+        self.used: tuple[float, ...] = ()
+
+    def reset(self, e0: float) -> None:
+        """Zero integral, no derivative kick: ``e_p[−1] = e_p[0] = −e0``."""
+        self.integ = 0.0
+        self.e_prev = -e0
+        self.dfilt = 0.0
+
+    def step(self, wm: float, ref: float, dref: float) -> tuple[float, float]:
+        g, dt, u_max = self.g, self.dt, self.u_max
+        ep = ref - wm
+        self.dfilt = self.alpha * self.dfilt + (1.0 - self.alpha) * ((ep - self.e_prev) / dt)
+        u_raw = g.kp * ep + g.ki * self.integ + g.kd * self.dfilt
+        if not math.isfinite(u_raw):
+            return u_raw, u_raw
+        clamp = g.anti_windup and ((u_raw > u_max and ep > 0.0) or (u_raw < -u_max and ep < 0.0))
+        if not clamp:
+            self.integ = self.integ + dt * ep
+        self.e_prev = ep
+        return u_raw, _clip(u_raw, -u_max, u_max)
+
+    def state_ok(self) -> bool:
+        return True
+
+
+def stability(g: PIDGains, a: float, b: float, dt: float) -> StabilityReport:
+    """The roots of ``(z − a)(z − 1)(z − α) + b·[Kp(z − 1)(z − α) + Ki·dt·(z − α) +
+    (Kd/dt)(1 − α)(z − 1)²]`` with α = τ/(τ+dt) the derivative filter (for α = 0 this is the
+    polynomial printed in CONTROLLERS.md §7)."""
+    al = g.d_filter_tau / (g.d_filter_tau + dt)
+    P = np.polynomial.Polynomial
+    z = P([0.0, 1.0])
+    char = (z - a) * (z - 1) * (z - al) + b * (
+        g.kp * (z - 1) * (z - al) + g.ki * dt * (z - al) + (g.kd / dt) * (1 - al) * (z - 1) ** 2
+    )
+    roots = char.roots()
+    rho = float(np.max(np.abs(roots)))
+    stable = rho < 1.0
+    why = f"largest closed-loop root |z| = {rho:.4g}"
+    if not stable and g.kd > 0 and b * g.kd / dt > 1.0:
+        why += f" (derivative term b·Kd/dt = {b * g.kd / dt:.3g} > 1)"
+    return StabilityReport("pid", stable, rho, tuple(complex(r) for r in roots), reason=why)
+
+
+def _block_key(g: PIDGains) -> tuple[Any, ...]:
+    return ()
+
+
+SPEC = ControllerSpec(
+    name="pid",
+    title="PID baseline (paper eq 37)",
+    gains=PIDGains,
+    step=PIDStep,
+    trace=BASE_TRACE,
+    stability=stability,
+    block_key=_block_key,
+    kernel="trackan.engine.kernels.pid",
+)

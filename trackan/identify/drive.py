@@ -239,7 +239,7 @@ def _body_accel(run: FieldRun) -> dict[str, np.ndarray]:
     derivative, order 2, `BODY_WINDOW_S`)."""
     from scipy.signal import savgol_filter
 
-    from trackan.replay.disturbance import sg_window_samples
+    from trackan.model.drive import sg_window_samples
 
     out = {}
     n = sg_window_samples(run.dt, BODY_WINDOW_S)

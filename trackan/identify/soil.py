@@ -13,7 +13,7 @@ Rig data (`identify_soil`):
 
 Driving log (`identify_soil_from_run`): per side the slip ``i = 1 − v_side/(ω·r_s)`` (with
 ``v_side = v ∓ r·B/2``) and the thrust ``F = d/G`` from the load the drive model leaves
-(`trackan.replay.reconstruct_load` with the drive's own m, n — not a driving-log m_eff, which
+(`trackan.model.drive.reconstruct_load` with the drive's own m, n — not a driving-log m_eff, which
 has absorbed the body's inertia — and G the drive's volts per newton of track force); fitted to
 Janosi's ``F(i) = F_max·[1 − K/(iL)·(1 − exp(−iL/K))]``. One log has one vehicle weight W:
 ``F_max = A·c + W·tanφ`` is determined, c and φ separately are not; compaction resistance needs
@@ -264,7 +264,7 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
     `trackan.model.vehicle.VehicleParams.load_gain`). ``drive_fit`` is accepted for the CLI and
     used only for its n when ``drive`` is not given.
     """
-    from trackan.replay.disturbance import reconstruct_load
+    from trackan.model.drive import reconstruct_load
 
     geo = run.meta.vehicle
     need = ["v", "yaw_rate"] + [f"{s}.{g}" for s in SIDES for g in ("omega", "u")]

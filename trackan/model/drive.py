@@ -1,7 +1,22 @@
 """One track's drive: ``m·dω/dt + n·ω + d = u`` (paper eqs 8–15, CONTROLLERS.md §1).
 
 ω [rad/s] drive-wheel speed, u [V] armature voltage, d [V] lumped load. The replay engine and
-the identification (to come) use the exact zero-order-hold discretisation of this linear ODE.
+the identification use one discretisation, `zoh`: the exact zero-order-hold solution of this
+linear ODE (`from_zoh` is its inverse). `reconstruct_load` inverts the drive model on logged
+signals to estimate the load.
+
+Reconstruction, ``d = S[u] − m·S'[ω] − n·S[ω]``: S and S' are one Savitzky–Golay filter and its
+derivative, applied alike to every term (the filter is linear, so this estimates the smoothed
+load; filtering u too matters: the raw command of a closed loop changes every period in ways
+the smoothed ω̇ cannot follow, and leaving it unfiltered puts that high-frequency content into
+d — on the bundled bench sample it made the load error five times larger). The filter is
+`scipy.signal.savgol_filter` (polynomial order ``SG_ORDER`` = 2, window ``SG_WINDOW_S`` = 0.11 s,
+i.e. 11 samples at 100 Hz, rounded to an odd count of at least 5; ``mode="interp"`` fits the
+ends). The window trades noise for bandwidth: on white speed noise of σ rad/s the estimate
+carries ``σ·sqrt((m·g_d)² + (n·g_s)²)`` of noise, with the derivative gain
+``g_d = sqrt(12/(N(N²−1)))/dt`` and the smoothing gain ``g_s = sqrt(3(3N²−7)/(4N(N²−4)))`` (the
+two terms are uncorrelated): 0.62·σ V for the nominal plant at 100 Hz. Loads faster than about
+1/window are smoothed.
 """
 
 from __future__ import annotations
@@ -9,9 +24,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from trackan.errors import ModelError
+import numpy as np
 
-__all__ = ["M0", "N0", "DriveParams"]
+from trackan.errors import FieldRunError, ModelError
+
+__all__ = ["M0", "N0", "SG_ORDER", "SG_WINDOW_S", "DriveParams", "from_zoh", "reconstruct_load",
+           "sg_window_samples", "zoh"]
 
 #: Nominal TR400 values (paper, after eq 15).
 M0 = 0.043
@@ -84,20 +102,72 @@ class DriveParams:
         return tau_F * R_d / (gear_ratio * efficiency * k_t)
 
     def zoh(self, dt: float) -> tuple[float, float]:
-        """Exact zero-order-hold coefficients (a, b) for period ``dt`` [s].
-
-        ``ω[k+1] = a·ω[k] + b·(u[k] − d[k])`` with ``a = exp(−n·dt/m)`` and
-        ``b = (1 − a)/n`` (``dt/m`` when n = 0), computed with expm1 so that small n·dt/m
-        keeps full precision.
-        """
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ModelError(f"dt must be finite and > 0, got {dt!r}")
-        x = self.n * dt / self.m
-        a = math.exp(-x)
-        b = dt / self.m if x == 0.0 else -math.expm1(-x) / self.n
-        return a, b
+        """Exact zero-order-hold coefficients (a, b) for period ``dt`` [s] (`zoh`)."""
+        return zoh(self.m, self.n, dt)
 
     def step(self, omega: float, u: float, d: float, dt: float) -> float:
         """One exact ZOH step of the drive from speed ``omega`` under held ``u`` and ``d``."""
         a, b = self.zoh(dt)
         return a * omega + b * (u - d)
+
+
+def zoh(m: float, n: float, dt: float) -> tuple[float, float]:
+    """Exact zero-order-hold coefficients of ``m·dω/dt + n·ω + d = u`` for period ``dt`` [s].
+
+    ``ω[k+1] = a·ω[k] + b·(u[k] − d[k])`` with ``a = exp(−n·dt/m)`` and ``b = (1 − a)/n``
+    (``dt/m`` when n = 0), computed with expm1 so that small n·dt/m keeps full precision.
+    """
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ModelError(f"dt must be finite and > 0, got {dt!r}")
+    x = n * dt / m
+    a = math.exp(-x)
+    b = dt / m if x == 0.0 else -math.expm1(-x) / n
+    return a, b
+
+
+def from_zoh(a: float, b: float, dt: float) -> tuple[float, float] | None:
+    """The inverse of `zoh`: (m, n) from (a, b), or None when no drive with m > 0, n > 0 has
+    those coefficients (a outside (0, 1) or b <= 0)."""
+    if not (0.0 < a < 1.0) or b <= 0.0:
+        return None
+    n = (1.0 - a) / b
+    return -n * dt / math.log(a), n
+
+
+SG_ORDER = 2
+SG_WINDOW_S = 0.11
+
+
+def sg_window_samples(dt: float, window_s: float = SG_WINDOW_S, order: int = SG_ORDER) -> int:
+    """Odd sample count of the Savitzky–Golay window for period ``dt`` [s]."""
+    n = round(window_s / dt)
+    n = max(n, order + 3)
+    return n if n % 2 == 1 else n + 1
+
+
+def reconstruct_load(
+    omega: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    plant: DriveParams,
+    *,
+    window_s: float = SG_WINDOW_S,
+    order: int = SG_ORDER,
+) -> np.ndarray:
+    """The lumped load d [V] per sample from logged ω [rad/s] and u [V] (module docstring)."""
+    from scipy.signal import savgol_filter
+
+    omega = np.asarray(omega, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    if omega.shape != u.shape or omega.ndim != 1:
+        raise FieldRunError(
+            f"omega and u must be 1-D of equal length, got {omega.shape}, {u.shape}")
+    n = sg_window_samples(dt, window_s, order)
+    if omega.size < n:
+        raise FieldRunError(
+            f"the run has {omega.size} samples, fewer than the {n}-sample derivative window"
+        )
+    w = savgol_filter(omega, n, order, deriv=0, mode="interp")
+    dw = savgol_filter(omega, n, order, deriv=1, delta=dt, mode="interp")
+    us = savgol_filter(u, n, order, deriv=0, mode="interp")
+    return np.asarray(us - plant.m * dw - plant.n * w, dtype=np.float64)

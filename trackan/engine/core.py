@@ -1,15 +1,18 @@
-"""Offline replay of AITSM, SMC and PID on a FieldRun's references (CONTROLLERS.md).
+"""Offline replay of the registered controllers on a FieldRun's references (CONTROLLERS.md).
 
-`replay` runs one gain set per controller and side and keeps traces; `replay_batch` runs a table
-of gain sets of one controller and keeps only metrics, for sweeps. Both go through the numba
-kernels of `_kernels.py`; `_reference.py` holds the plain-Python oracle they are tested against.
+`replay` runs one gain set per controller and keeps traces; `replay_batch` runs a table of gain
+sets of one controller and keeps only metrics, for sweeps. Both go through the compiled kernels
+of `trackan.engine.kernels` (one per controller, found through the registry
+`trackan.control.CONTROLLERS`); `trackan.engine.reference` holds the plain-Python oracle they are
+tested against.
 
 The plant of each side is the drive model with (m, n) from ``plant`` (default nominal) and the
-load from ``disturbance``: ``"reconstructed"`` (from the log, see `disturbance.reconstruct_load`),
-``"none"``, or a mapping side → array [V] on the run's samples. With ``rate_hz`` above the log's
-rate the controller and plant run on a finer clock: the reference is interpolated linearly, the
-load held. A run diverges when |ω| exceeds ``omega_bound`` (default 1000 rad/s) or a state or
-command stops being finite; its trace ends there and its metrics cover what ran.
+load from ``disturbance``: ``"reconstructed"`` (from the log, see
+`trackan.model.drive.reconstruct_load`), ``"none"``, or a mapping side → array [V] on the run's
+samples. With ``rate_hz`` above the log's rate the controller and plant run on a finer clock:
+the reference is interpolated linearly, the load held. A run diverges when |ω| exceeds
+``omega_bound`` (default 1000 rad/s) or a state or command stops being finite; its trace ends
+there and its metrics cover what ran.
 """
 
 from __future__ import annotations
@@ -19,16 +22,15 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 
-from trackan.control._gains import gains_from_mapping, gains_to_array
-from trackan.control.aitsm import AITSMGains
-from trackan.control.pid import PIDGains
-from trackan.control.smc import SMCGains
-from trackan.control.stability import predict_stability
+from trackan._numba import announce_compile
+from trackan.control import CONTROLLERS, ControllerSpec, coerce_gains, spec
+from trackan.control._gains import gains_to_array
+from trackan.engine import kernels as kern
 from trackan.errors import FieldRunError, ReplayError
 from trackan.metrics import (
     DEFAULT_THRESHOLDS,
@@ -36,50 +38,36 @@ from trackan.metrics import (
     METRIC_COLUMNS,
     VerdictThresholds,
     highpass_coeffs,
+    improvement,
+    verdicts,
     window_slice,
 )
-from trackan.model.drive import M0, N0, DriveParams
-from trackan.replay import _kernels as kern
-from trackan.replay._pow import pow_mode
-from trackan.replay.disturbance import reconstruct_load
+from trackan.model.drive import DriveParams, reconstruct_load
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
-    "CONTROLLERS",
     "DEFAULT_OMEGA_BOUND",
-    "TRACE_COLUMNS",
     "ReplayResult",
     "replay",
     "replay_batch",
 ]
-
-GainSet = AITSMGains | SMCGains | PIDGains
-
-#: Controller name → its gain dataclass.
-CONTROLLERS: Mapping[str, type[GainSet]] = {"aitsm": AITSMGains, "smc": SMCGains, "pid": PIDGains}
-
-#: Columns of the kernel traces per controller.
-TRACE_COLUMNS: Mapping[str, tuple[str, ...]] = {
-    "aitsm": ("omega", "u", "e", "s", "lambda_hat", "d0_hat", "d1_hat"),
-    "smc": ("omega", "u", "e"),
-    "pid": ("omega", "u", "e"),
-}
 
 #: |ω| [rad/s] beyond which a replay has diverged.
 DEFAULT_OMEGA_BOUND = 1e3
 
 
 @dataclass(frozen=True, slots=True)
-class _Side:
-    """What the kernels need for one side."""
+class _Prepared:
+    """What the kernels need, per side (rows in the order of ``sides``)."""
 
+    sides: tuple[str, ...]
     t: np.ndarray
-    ref: np.ndarray
+    ref: np.ndarray  # (ns, N)
     dref: np.ndarray
     dist: np.ndarray
     noise: np.ndarray
-    omega0: float
-    plant: DriveParams
+    omega0: np.ndarray  # (ns,)
+    plants: Mapping[str, DriveParams]
     dt: float
     k0: int
     k1: int
@@ -91,8 +79,9 @@ class ReplayResult:
 
     Attributes:
         metrics: DataFrame indexed by (controller, side), columns `METRIC_COLUMNS`.
-        traces: (controller, side) → DataFrame indexed by t with ``omega_ref, omega, u, e, d``
-            (and for AITSM ``s, lambda_hat, d0_hat, d1_hat``), as long as the replay ran.
+        traces: (controller, side) → DataFrame indexed by t with ``omega_ref``, the controller's
+            trace columns (``omega, u, e`` and, for AITSM, ``s, lambda_hat, d0_hat, d1_hat``)
+            and ``d``, as long as the replay ran.
         stability: DataFrame indexed by (controller, side): ``predicted`` (stable / unstable /
             unknown), ``spectral_radius, band, escape, reason`` and ``agrees``: predicted stable
             and the verdict is ok or chattering (inside the predicted band), or predicted
@@ -106,7 +95,7 @@ class ReplayResult:
     metrics: pd.DataFrame
     traces: Mapping[tuple[str, str], pd.DataFrame]
     stability: pd.DataFrame
-    gains: Mapping[str, GainSet]
+    gains: Mapping[str, Any]
     plant: Mapping[str, DriveParams]
     dt: float
     rate_hz: float
@@ -125,7 +114,8 @@ class ReplayResult:
 
     def table2(self, proposed: str = "aitsm", baselines: Sequence[str] = ("smc", "pid")
                ) -> pd.DataFrame:
-        """The paper's Table 2 form: MAXE and RMSE per side, with improvements [%]."""
+        """The paper's Table 2 form: MAXE and RMSE per side, with improvements [%]
+        (`trackan.metrics.improvement`)."""
         rows = []
         for side in dict.fromkeys(self.metrics.index.get_level_values("side")):
             for crit in ("maxe", "rmse"):
@@ -137,7 +127,7 @@ class ReplayResult:
                         continue
                     v = float(self.metrics.loc[(bl, side), crit])
                     row[bl] = v
-                    row[f"improvement_vs_{bl}_pct"] = 100.0 * (v - p) / v if v else 0.0
+                    row[f"improvement_vs_{bl}_pct"] = 100.0 * cast(float, improvement(v, p))
                 rows.append(row)
         return pd.DataFrame(rows).set_index(["side", "criterion"])
 
@@ -208,7 +198,7 @@ def _prepare(
     seed: int,
     rate_hz: float | None,
     window: tuple[float, float] | None,
-) -> tuple[dict[str, _Side], str]:
+) -> tuple[_Prepared, str]:
     bad = [s for s in sides if s not in SIDES]
     if bad or not sides:
         raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
@@ -251,7 +241,7 @@ def _prepare(
             f"({t[0]:.6g} to {t[-1]:.6g} s)"
         )
     hold = np.clip(np.floor((t - t_log[0]) / dt_log + 1e-9).astype(np.int64), 0, n_log - 1)
-    out: dict[str, _Side] = {}
+    refs, drefs, dists, noises, w0s = [], [], [], [], []
     for i, side in enumerate(sides):
         ref_log = run.side(side, "omega_ref")
         ref = ref_log if rate_hz is None else np.interp(t, t_log, ref_log)
@@ -263,7 +253,7 @@ def _prepare(
                 try:
                     d_log = reconstruct_load(run.side(side, "omega"), run.side(side, "u"),
                                              dt_log, plants[side])
-                except ValueError as err:
+                except FieldRunError as err:
                     raise ReplayError(f"{run.meta.source}: {side}: {err}") from err
         else:
             if side not in disturbance:
@@ -284,29 +274,28 @@ def _prepare(
         w0 = float(run.data[f"{side}.omega"].iloc[0]) if f"{side}.omega" in cols else ref[0]
         if not math.isfinite(w0):
             w0 = float(ref[0])
-        out[side] = _Side(t, np.ascontiguousarray(ref), np.ascontiguousarray(dref),
-                          np.ascontiguousarray(dist), np.ascontiguousarray(nz), w0, plants[side],
-                          dt, sl.start, sl.stop)
-    return out, dist_name
+        refs.append(ref)
+        drefs.append(dref)
+        dists.append(dist)
+        noises.append(nz)
+        w0s.append(w0)
+    prep = _Prepared(tuple(sides), t, np.ascontiguousarray(np.stack(refs)),
+                     np.ascontiguousarray(np.stack(drefs)), np.ascontiguousarray(np.stack(dists)),
+                     np.ascontiguousarray(np.stack(noises)), np.asarray(w0s, dtype=np.float64),
+                     plants, dt, sl.start, sl.stop)
+    return prep, dist_name
 
 
 # -- kernels --------------------------------------------------------------------------------------
 
 
-def _group_key(g: GainSet) -> tuple[Any, ...]:
-    if isinstance(g, AITSMGains):
-        return (pow_mode(g.mu1), pow_mode(g.mu2), pow_mode(g.mu3), g.variant)
-    if isinstance(g, SMCGains):
-        return (g.variant,)
-    return ()
-
-
-def _arrange(mat: np.ndarray, gains: Sequence[GainSet]) -> tuple[np.ndarray, np.ndarray]:
-    """Sort sets so every block of `BLOCK` rows shares exponent modes and variant; pad groups.
+def _arrange(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Sort sets so every block of `BLOCK` rows shares the spec's block key; pad groups.
 
     Returns (arranged matrix, original index per row, −1 for padding).
     """
-    keys = [_group_key(g) for g in gains]
+    keys = [sp.block_key(g) for g in gains]
     order = sorted(range(len(gains)), key=lambda i: keys[i])
     rows: list[int] = []
     idx: list[int] = []
@@ -318,37 +307,42 @@ def _arrange(mat: np.ndarray, gains: Sequence[GainSet]) -> tuple[np.ndarray, np.
     return np.ascontiguousarray(mat[rows]), np.asarray(idx, dtype=np.int64)
 
 
-def _run_kernel(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: _Side,
+def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _Prepared,
                 u_max: float, omega_bound: float, cutoff_hz: float, record: bool,
                 k0: int, k1: int) -> tuple[np.ndarray, np.ndarray | None]:
-    """Accumulators (S, N_ACC) in the order of ``gains``, and traces of the first set."""
-    G, idx = _arrange(mat, gains)
-    hb, ha, hzi = highpass_coeffs(sd.dt, cutoff_hz)
-    a, b = sd.plant.zoh(sd.dt)
-    n = sd.ref.size
-    ntr = len(TRACE_COLUMNS[controller])
+    """Accumulators (S, ns, N_ACC) in the order of ``gains``, and traces (ns, ntr, N) of the
+    first set."""
+    G, idx = _arrange(sp, mat, gains)
+    hb, ha, hzi = highpass_coeffs(pr.dt, cutoff_hz)
+    ns, n = pr.ref.shape
+    prow = np.zeros(len(kern.PLANT_FIELDS))
+    for i, s in enumerate(pr.sides):
+        a, b = pr.plants[s].zoh(pr.dt)
+        prow[3 * i:3 * i + 3] = (a, b, 0.0)
+    P = np.ascontiguousarray(np.broadcast_to(prow, (G.shape[0], prow.size)))
+    plant = kern.PlantInputs(P, np.ascontiguousarray(pr.dist[None]),
+                             np.zeros(G.shape[0], dtype=np.int64))
+    drive = kern.DriveInputs(pr.ref, pr.dref, pr.noise, np.zeros(ns), pr.omega0)
+    cfg = kern.AccConfig(float(pr.dt), float(u_max), float(omega_bound), int(k0), int(k1),
+                         hb, ha, hzi, False)
     # the recorded set must sit in row 0: with a single set it does (padding copies it)
-    tr = np.full((1, ntr, n), np.nan) if record else np.zeros((0, 1, 1))
-    out = np.zeros((G.shape[0], kern.N_ACC))
-    args = (G, sd.ref, sd.dref, sd.dist, sd.noise, a, b, sd.dt, u_max, sd.omega0, omega_bound,
-            k0, k1, hb, ha, hzi)
-    if controller == "aitsm":
-        kern.aitsm_kernel(*args, record, tr, out)
-    elif controller == "smc":
-        kern.smc_kernel(*args, M0, N0, record, tr, out)
-    else:
-        kern.pid_kernel(*args, record, tr, out)
-    res = np.empty((len(gains), kern.N_ACC))
+    tr = np.full((ns, len(sp.trace), n), np.nan) if record else np.zeros((ns, 1, 1))
+    out = np.zeros((G.shape[0], ns, kern.N_ACC))
+    run = kern.kernel_of(sp.kernel)
+    announce_compile(run)
+    run(G, drive, plant, cfg, record, tr, out)
+    res = np.empty((len(gains), ns, kern.N_ACC))
     keep = idx >= 0
     res[idx[keep]] = out[keep]
-    return res, (tr[0] if record else None)
+    return res, (tr if record else None)
 
 
-def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
+def _finalize(acc: np.ndarray, t: np.ndarray, dt: float, th: VerdictThresholds
               ) -> dict[str, np.ndarray]:
+    """Metrics of one side from its accumulators (S, N_ACC)."""
     n = acc[:, kern.ACC_N]
     nn = np.maximum(n, 1.0)
-    span = nn * sd.dt
+    span = nn * dt
     den = acc[:, kern.ACC_S2] - acc[:, kern.ACC_S1] ** 2 / nn
     live = (den > HF_FLOOR * acc[:, kern.ACC_SU2]) & (den > 0.0)
     hf = np.minimum(1.0, np.where(live, acc[:, kern.ACC_HF] / np.where(live, den, 1.0), 0.0))
@@ -356,21 +350,16 @@ def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
     rev = acc[:, kern.ACC_REV] / span
     div = acc[:, kern.ACC_DIV]
     diverged = div >= 0
-    div_t = np.where(diverged, sd.t[0] + np.maximum(div, 0) * sd.dt, np.nan)
-    verdict = np.where(
-        diverged, "diverged",
-        np.where((hf > th.hf_share) & (rev * sd.dt > th.reversal_share), "chattering",
-                 np.where(sat > th.saturated_share, "saturated", "ok")),
-    )
+    div_t = np.where(diverged, t[0] + np.maximum(div, 0) * dt, np.nan)
     return {
         "rmse": np.sqrt(acc[:, kern.ACC_SE2] / nn),
         "maxe": acc[:, kern.ACC_MAXE],
-        "iae": acc[:, kern.ACC_SAE] * sd.dt,
-        "energy": acc[:, kern.ACC_SU2] * sd.dt,
+        "iae": acc[:, kern.ACC_SAE] * dt,
+        "energy": acc[:, kern.ACC_SU2] * dt,
         "tv_rate": acc[:, kern.ACC_TV] / span,
         "hf_share": hf,
         "reversal_rate": rev,
-        "verdict": verdict.astype(object),
+        "verdict": verdicts(diverged, sat, hf, rev, dt, th),
         "diverged_at": div_t,
         "saturated_share": sat,
         "projection_share": acc[:, kern.ACC_PROJ] / nn,
@@ -379,19 +368,24 @@ def _finalize(acc: np.ndarray, sd: _Side, u_max: float, th: VerdictThresholds
     }
 
 
-def _metrics_for(controller: str, mat: np.ndarray, gains: Sequence[GainSet], sd: _Side,
+def _metrics_for(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _Prepared,
                  u_max: float, omega_bound: float, cutoff_hz: float, th: VerdictThresholds,
-                 record: bool) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
-    acc, tr = _run_kernel(controller, mat, gains, sd, u_max, omega_bound, cutoff_hz, record,
-                          sd.k0, sd.k1)
-    empty = np.flatnonzero(acc[:, kern.ACC_N] == 0)
-    if empty.size and (sd.k0 > 0 or sd.k1 < sd.ref.size):
+                 record: bool) -> tuple[dict[str, dict[str, np.ndarray]], np.ndarray | None]:
+    """side → metric arrays (one entry per gain set), and the traces of set 0."""
+    acc, tr = _run_kernel(sp, mat, gains, pr, u_max, omega_bound, cutoff_hz, record, pr.k0,
+                          pr.k1)
+    n_all = pr.ref.shape[1]
+    empty = np.flatnonzero((acc[:, :, kern.ACC_N] == 0).any(axis=1))
+    if empty.size and (pr.k0 > 0 or pr.k1 < n_all):
         # diverged before the window: metrics over everything that ran instead
         sub = [gains[int(i)] for i in empty]
-        acc2, _ = _run_kernel(controller, mat[empty], sub, sd, u_max, omega_bound, cutoff_hz,
-                              False, 0, sd.ref.size)
-        acc[empty] = acc2
-    return _finalize(acc, sd, u_max, th), tr
+        acc2, _ = _run_kernel(sp, mat[empty], sub, pr, u_max, omega_bound, cutoff_hz, False, 0,
+                              n_all)
+        for q, i in enumerate(empty):
+            for sd in range(acc.shape[1]):
+                if acc[i, sd, kern.ACC_N] == 0:
+                    acc[i, sd] = acc2[q, sd]
+    return {s: _finalize(acc[:, sd], pr.t, pr.dt, th) for sd, s in enumerate(pr.sides)}, tr
 
 
 # -- public -------------------------------------------------------------------------------------
@@ -403,18 +397,6 @@ def _agrees(stable: bool, verdict: str) -> bool:
     if stable:
         return verdict in ("ok", "chattering")
     return verdict in ("diverged", "chattering", "saturated")
-
-
-def _coerce_gains(controller: str, g: Any) -> GainSet:
-    cls = CONTROLLERS[controller]
-    if g is None:
-        return cls()
-    if isinstance(g, cls):
-        return g
-    if isinstance(g, Mapping):
-        return gains_from_mapping(cls, g, where=f"gains[{controller!r}]")
-    raise ReplayError(f"gains[{controller!r}] must be a {cls.__name__} or a mapping, got "
-                      f"{type(g).__name__}")
 
 
 def _check_common(u_max: float, omega_bound: float) -> None:
@@ -452,8 +434,8 @@ def replay(
     Args:
         run: the FieldRun (needs ``<side>.omega_ref``; ``omega`` and ``u`` for the reconstructed
             load).
-        controllers: any of ``"aitsm"``, ``"smc"``, ``"pid"``.
-        gains: controller → gain dataclass or mapping of fields (defaults: paper Table 1).
+        controllers: names in the registry `trackan.control.CONTROLLERS`.
+        gains: controller → gain dataclass or mapping of fields (defaults: the spec's).
         plant: one DriveParams for both sides, or side → DriveParams (default nominal).
         disturbance: ``"reconstructed"``, ``"none"`` or side → load array [V].
         u_max: command limit [V].
@@ -475,40 +457,42 @@ def replay(
     extra = [k for k in gains if k not in CONTROLLERS]
     if extra:
         raise ReplayError(f"gains for unknown controller(s) {extra}")
-    used = {c: _coerce_gains(c, gains.get(c)) for c in controllers}
+    used = {c: coerce_gains(c, gains.get(c)) for c in controllers}
     run, gap_note = _gap_free(run, _sides_of(sides), disturbance)
-    sd_all, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
-                                 window)
+    pr, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
+                             window)
     rows: list[dict[str, Any]] = []
     stab_rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str], pd.DataFrame] = {}
     notes: list[str] = [gap_note] if gap_note else []
     for c in controllers:
+        sp = spec(c)
         g = used[c]
-        if isinstance(g, AITSMGains) and g.xi2 == AITSMGains().xi2:
-            notes.append("aitsm: ξ2 = 5 is trackan's assumption (the paper gives no ξ2)")
-        for side, sd in sd_all.items():
-            mat = np.array([g.as_row()], dtype=np.float64)
-            m, tr = _metrics_for(c, mat, [g], sd, u_max, omega_bound, cutoff_hz, thresholds,
-                                 True)
+        notes += sp.notes(g)
+        mat = np.array([g.as_row()], dtype=np.float64)
+        per_side, tr = _metrics_for(sp, mat, [g], pr, u_max, omega_bound, cutoff_hz, thresholds,
+                                    True)
+        if tr is None:  # pragma: no cover - record=True always returns traces
+            raise RuntimeError("the kernel returned no trace")
+        for sd, side in enumerate(pr.sides):
+            m = per_side[side]
             rec: dict[str, Any] = {"controller": c, "side": side}
             rec.update({k: m[k][0] for k in METRIC_COLUMNS})
             rec["diverged_at"] = None if math.isnan(m["diverged_at"][0]) else float(
                 m["diverged_at"][0])
             rows.append(rec)
-            if c == "aitsm" and m["projection_share"][0] > 0:
-                notes.append(f"aitsm {side}: λ̂/D̂ projection active in "
+            if sp.projection and m["projection_share"][0] > 0:
+                notes.append(f"{c} {side}: {sp.projection} projection active in "
                              f"{100 * m['projection_share'][0]:.1f} % of the steps")
-            if tr is None:  # pragma: no cover - record=True always returns traces
-                raise RuntimeError("the kernel returned no trace")
             dk = int(m["div_k"][0])
-            nrec = dk if dk >= 0 else sd.ref.size
-            df = pd.DataFrame({"omega_ref": sd.ref[:nrec]}, index=pd.Index(sd.t[:nrec], name="t"))
-            for i, col in enumerate(TRACE_COLUMNS[c]):
-                df[col] = tr[i, :nrec]
-            df["d"] = sd.dist[:nrec]
+            nrec = dk if dk >= 0 else pr.ref.shape[1]
+            df = pd.DataFrame({"omega_ref": pr.ref[sd, :nrec]},
+                              index=pd.Index(pr.t[:nrec], name="t"))
+            for i, col in enumerate(sp.trace):
+                df[col] = tr[sd, i, :nrec]
+            df["d"] = pr.dist[sd, :nrec]
             traces[(c, side)] = df
-            rep = predict_stability(g, sd.plant, sd.dt)
+            rep = sp.stability(g, *pr.plants[side].zoh(pr.dt), pr.dt)
             pred = "unknown" if rep.stable is None else ("stable" if rep.stable else "unstable")
             agrees = None if rep.stable is None else _agrees(rep.stable, rec["verdict"])
             stab_rows.append({"controller": c, "side": side, "predicted": pred,
@@ -519,10 +503,9 @@ def replay(
                              f"{rec['verdict']}")
     metrics = pd.DataFrame(rows).set_index(["controller", "side"])[list(METRIC_COLUMNS)]
     stability = pd.DataFrame(stab_rows).set_index(["controller", "side"])
-    dt = next(iter(sd_all.values())).dt
     return ReplayResult(
         metrics=metrics, traces=traces, stability=stability, gains=used,
-        plant={s: sd.plant for s, sd in sd_all.items()}, dt=dt, rate_hz=1.0 / dt, u_max=u_max,
+        plant=dict(pr.plants), dt=pr.dt, rate_hz=1.0 / pr.dt, u_max=u_max,
         window=window, disturbance=dist_name, notes=tuple(dict.fromkeys(notes)),
     )
 
@@ -530,7 +513,7 @@ def replay(
 def replay_batch(
     run: FieldRun,
     controller: str,
-    gains_table: pd.DataFrame | Sequence[GainSet],
+    gains_table: pd.DataFrame | Sequence[Any],
     side: str = "both",
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
     disturbance: str | Mapping[str, Any] = "reconstructed",
@@ -554,23 +537,24 @@ def replay_batch(
     _check_common(u_max, omega_bound)
     if controller not in CONTROLLERS:
         raise ReplayError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
-    cls = CONTROLLERS[controller]
+    sp = spec(controller)
     if len(gains_table) == 0:
         raise ReplayError("the gains table is empty")
     if isinstance(gains_table, pd.DataFrame):
-        mat, glist = gains_to_array(cls, gains_table)
+        mat, glist = gains_to_array(sp.gains, gains_table)
     else:
-        glist = [_coerce_gains(controller, g) for g in gains_table]
-        mat, glist = gains_to_array(cls, None, glist)
+        glist = [coerce_gains(controller, g) for g in gains_table]
+        mat, glist = gains_to_array(sp.gains, None, glist)
     run, gap_note = _gap_free(run, _sides_of(side), disturbance)
     if gap_note:
         warnings.warn(gap_note, stacklevel=2)
-    sd_all, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
+    pr, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
+    per_side, _ = _metrics_for(sp, mat, glist, pr, u_max, omega_bound, cutoff_hz, thresholds,
+                               False)
     frames = []
-    for s, sd in sd_all.items():
-        m, _ = _metrics_for(controller, mat, glist, sd, u_max, omega_bound, cutoff_hz,
-                            thresholds, False)
+    for s in pr.sides:
+        m = per_side[s]
         df = pd.DataFrame({"set": np.arange(len(glist)), "side": s})
         df = pd.concat([df, gain_cols], axis=1)
         for k in (*METRIC_COLUMNS, "projection_share"):

@@ -1,0 +1,99 @@
+"""What a controller is to trackan: its `ControllerSpec`, and the records every spec shares.
+
+A controller module (``aitsm.py``, ``smc.py``, ``pid.py``, …) holds its gains, its plain-Python
+step (the oracle the compiled kernels are tested against), its stability prediction, its trace
+columns and how its gain sets group into kernel blocks, and ends with one ``SPEC``. The registry
+`trackan.control.CONTROLLERS` maps names to specs; nothing else in trackan branches on a
+controller's type or name.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from trackan.errors import ConfigError
+
+__all__ = ["BASE_TRACE", "ControllerSpec", "StabilityReport", "Step"]
+
+#: Trace columns every controller records (per sample k): the plant's ω, the applied u and
+#: the error e = ω − ω_ref. A spec's ``trace`` starts with these.
+BASE_TRACE: tuple[str, ...] = ("omega", "u", "e")
+
+
+@dataclass(frozen=True, slots=True)
+class StabilityReport:
+    """A controller's predicted stability for one gain set (CONTROLLERS.md §7).
+
+    Attributes:
+        controller: the registry name.
+        stable: predicted stable (None when no prediction is made, e.g. AITSM ``"paper"``).
+        spectral_radius: largest pole modulus of the linear part.
+        poles: the poles.
+        band: chattering band [rad/s] (AITSM terminal band, SMC b·η), else NaN.
+        escape: AITSM error beyond which the terminal dynamics diverge [rad/s], else NaN.
+        reason: one line saying why.
+    """
+
+    controller: str
+    stable: bool | None
+    spectral_radius: float
+    poles: tuple[complex, ...]
+    band: float = math.nan
+    escape: float = math.nan
+    reason: str = ""
+
+
+class Step(Protocol):
+    """A controller stepped one period at a time (plain Python).
+
+    ``step`` takes the measured speed ``wm`` [rad/s], the reference ``ref`` [rad/s] and its
+    derivative ``dref`` [rad/s²] of this period and returns ``(u_raw, u)``: the law's command
+    and the command clipped to ±u_max [V]; the states then advance by forward Euler with dt.
+    ``used`` holds the spec's extra trace values (beyond `BASE_TRACE`) used in the last step;
+    ``state_ok`` says whether every state is still finite.
+    """
+
+    used: tuple[float, ...]
+
+    def reset(self, e0: float) -> None: ...
+
+    def step(self, wm: float, ref: float, dref: float) -> tuple[float, float]: ...
+
+    def state_ok(self) -> bool: ...
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerSpec:
+    """Everything trackan needs to know about one controller.
+
+    Attributes:
+        name: registry name (``"aitsm"``).
+        title: one-line human description.
+        gains: the frozen gains dataclass (defaults: the paper's Table 1 or the robot's own).
+        step: the plain-Python step class, ``step(gains, dt, u_max)`` (the oracle).
+        trace: trace columns, `BASE_TRACE` first.
+        stability: ``(gains, a, b, dt) → StabilityReport`` for the ZOH plant coefficients.
+        block_key: gain set → the values a kernel block must share (exponent modes, variant).
+        kernel: the module of its compiled kernel, imported when a replay first needs it.
+        notes: gain set → assumptions worth stating when it is used.
+        projection: what the kernel's projection counter counts (AITSM: "λ̂/D̂"); empty when
+            the controller projects nothing.
+    """
+
+    name: str
+    title: str
+    gains: type[Any]
+    step: Callable[[Any, float, float], Step]
+    trace: tuple[str, ...]
+    stability: Callable[[Any, float, float, float], StabilityReport]
+    block_key: Callable[[Any], tuple[Any, ...]]
+    kernel: str
+    notes: Callable[[Any], tuple[str, ...]] = lambda g: ()
+    projection: str = ""
+
+    def __post_init__(self) -> None:
+        if self.trace[: len(BASE_TRACE)] != BASE_TRACE:
+            raise ConfigError(f"{self.name}: trace must start with {BASE_TRACE}")

@@ -1,0 +1,96 @@
+"""The compiled replay kernels, behind one typed interface.
+
+Every controller's kernel module (``aitsm.py``, ``smc.py``, ``pid.py``, …) exports ``run`` with
+the same signature::
+
+    run(G, drive: DriveInputs, plant: PlantInputs, cfg: AccConfig, record, tr, out)
+
+* ``G`` (S, len(KERNEL_FIELDS)): one gain set per row, columns as the gains class's
+  ``KERNEL_FIELDS``; S is a multiple of `BLOCK` and every block shares the spec's
+  ``block_key`` and its residual row (the caller arranges and pads, see
+  `trackan.engine.core`).
+* `DriveInputs`, `PlantInputs`, `AccConfig`: the run's per-side signals, the plant (one
+  parameter row per gain row, residual loads), the metric window and limits.
+* ``record``: write the traces of row 0 into ``tr`` (ns, len(spec.trace), N).
+* ``out`` (S, ns, N_ACC): the accumulators of `_common` per row and side.
+
+The shared pieces (lane layout, accumulators, sensor, plant step, divergence) live in
+`_common`; the power forms in `trackan.control._pow`. Semantics of step k, for each side:
+the controller sees ``ωm = Q(ω[k] + noise[k])``; computes ``u_raw[k]``, clipped to ``u[k]``; its
+states advance by forward Euler; the plant advances (`_common.drive_next`); the lane has
+diverged at ``t[k]`` when ``u_raw[k]`` is not finite, at ``t[k+1]`` when ``ω[k+1]`` or a
+controller state is not finite or ``|ω[k+1]| > omega_bound``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from trackan.engine.kernels._common import (
+    ACC_DIV,
+    ACC_HF,
+    ACC_MAXE,
+    ACC_N,
+    ACC_PROJ,
+    ACC_REV,
+    ACC_S1,
+    ACC_S2,
+    ACC_SAE,
+    ACC_SAT,
+    ACC_SE2,
+    ACC_SU2,
+    ACC_TV,
+    BLOCK,
+    N_ACC,
+    PLANT_FIELDS,
+)
+
+__all__ = [
+    "ACC_DIV", "ACC_HF", "ACC_MAXE", "ACC_N", "ACC_PROJ", "ACC_REV", "ACC_S1", "ACC_S2",
+    "ACC_SAE", "ACC_SAT", "ACC_SE2", "ACC_SU2", "ACC_TV", "BLOCK", "N_ACC", "PLANT_FIELDS",
+    "AccConfig", "DriveInputs", "PlantInputs", "kernel_of",
+]
+
+
+class DriveInputs(NamedTuple):
+    """The run's per-side signals on the replay clock (ns sides, N samples)."""
+
+    ref: np.ndarray  #: (ns, N) reference ω_ref [rad/s]
+    dref: np.ndarray  #: (ns, N) its derivative [rad/s²]
+    noise: np.ndarray  #: (ns, N) measurement noise added to ω [rad/s]
+    quant: np.ndarray  #: (ns,) quantisation step of the measured ω [rad/s]; 0 = none
+    omega0: np.ndarray  #: (ns,) ω at the first sample [rad/s]
+
+
+class PlantInputs(NamedTuple):
+    """The plant: one parameter row per gain row, and the residual loads they index."""
+
+    P: np.ndarray  #: (S, len(PLANT_FIELDS)) per-row plant parameters
+    res: np.ndarray  #: (R, ns, N) residual load of each side [V]
+    ridx: np.ndarray  #: (S,) int64: the residual row of each gain row
+
+
+class AccConfig(NamedTuple):
+    """Period, limits and the metric window."""
+
+    dt: float  #: replay period [s]
+    u_max: float  #: command limit [V]
+    omega_bound: float  #: |ω| beyond which a lane has diverged [rad/s]
+    k0: int  #: first sample of the metric window
+    k1: int  #: one past its last sample
+    hb: np.ndarray  #: high-pass numerator (hf_share)
+    ha: np.ndarray  #: high-pass denominator
+    hzi: np.ndarray  #: its steady-state initial conditions per unit input
+    measured: bool  #: accumulate the error of the measured ω (else the plant's ω)
+
+
+Kernel = Callable[..., None]
+
+
+def kernel_of(module: str) -> Any:
+    """The compiled ``run`` of a kernel module (a spec's ``kernel``), imported on first use."""
+    return importlib.import_module(module).run

@@ -29,8 +29,6 @@ import csv
 import glob
 import hashlib
 import json
-import os
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +36,9 @@ from typing import Any
 
 import pandas as pd
 
-from trackan.errors import ConfigError
+from trackan._atomic import atomic_write
+from trackan.errors import ConfigError, IdentificationError
+from trackan.files import BatchLayout, Slot
 
 __all__ = ["STEPS", "BatchResult", "discover", "run_batch"]
 
@@ -124,22 +124,6 @@ def _content_hash(path: Path) -> str:
     return h.hexdigest()
 
 
-def _slot(out: Path, path: Path) -> Path:
-    """The per-file output folder: a sanitised name plus a hash of the absolute input path."""
-    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", path.name).strip("._") or "log"
-    tag = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:10]
-    slot = (out / "files" / f"{safe[:60]}-{tag}").resolve()
-    if (out / "files").resolve() not in slot.parents:  # cannot happen after sanitising
-        raise ConfigError(f"output folder for {path} would leave {out}")
-    return slot
-
-
-def _atomic_write(path: Path, write: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    write(tmp)
-    tmp.replace(path)
-
-
 def process_file(path: str, slot: str, opts: Mapping[str, Any]
                  ) -> list[dict[str, Any]] | dict[str, str]:
     """One log through the steps (runs on a Dask worker). Returns the result rows, or
@@ -156,29 +140,34 @@ def process_file(path: str, slot: str, opts: Mapping[str, Any]
 def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, Any]]:
     import math
 
-    from trackan.io import open_run
+    from trackan.files import Slot, params_toml
+    from trackan.pipeline import SweepRequest, analyse
 
-    p, d = Path(path), Path(slot)
-    d.mkdir(parents=True, exist_ok=True)
+    p, sl = Path(path), Slot(Path(slot))
+    sl.folder.mkdir(parents=True, exist_ok=True)
     steps = opts["steps"]
-    run = open_run(p, preset=opts.get("preset"), signal_map=opts.get("signal_map"),
-                   vehicle=opts.get("vehicle"))
+    sweep = None
+    if "sweep" in steps:
+        sweep = SweepRequest(opts["sweep_controller"], opts["sweep_space"],
+                             method=opts.get("sweep_method", "lhs"), n=opts.get("sweep_n", 256))
+    an = analyse(p, preset=opts.get("preset"), signal_map=opts.get("signal_map"),
+                 vehicle=opts.get("vehicle"), identify="identify" in steps,
+                 load_model=opts.get("load_model", "coulomb"),
+                 controllers=tuple(opts.get("controllers", ("aitsm", "smc", "pid")))
+                 if "replay" in steps else (), sweep=sweep)
+    run = an.run
     if "import" in steps:
-        run.to_parquet(d / "run.parquet")
+        run.to_parquet(sl.run)
     rep = run.meta.import_report
     base: dict[str, Any] = {"file": str(p), "format": run.meta.format,
                             "duration_s": run.duration,
                             "import_warnings": len(rep.warnings) if rep is not None else 0}
     fits: dict[str, Any] = {}
-    plant: dict[str, Any] = {}
-    fit = res = None
-    if "identify" in steps:
-        from trackan.identify import identify_drive
-
-        fit = identify_drive(run, load_model=opts.get("load_model", "coulomb"))
-        (d / "params.toml").write_text(fit.to_toml(), encoding="utf-8")
-        fits = fit.sides
-        plant = fit.params() if len(fit.params()) == 2 else {}
+    if an.fit is not None:
+        atomic_write(sl.params, lambda t: t.write_text(params_toml(an.fit), encoding="utf-8"))
+        fits = an.fit.sides
+    elif an.identify_error is not None:
+        raise IdentificationError(an.identify_error)
     rows: list[dict[str, Any]] = []
 
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -189,30 +178,19 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
         r.update({k: (v.item() if hasattr(v, "item") else v) for k, v in metrics.items()})
         return r
 
-    if "replay" in steps:
-        from trackan.engine import replay
-
-        res = replay(run, controllers=tuple(opts.get("controllers", ("aitsm", "smc", "pid"))),
-                     plant=plant or None)
-        for key, met in res.metrics.iterrows():
-            ctl_side: tuple[str, str] = key  # type: ignore[assignment]
+    if an.result is not None:
+        for key, met in an.result.metrics.iterrows():
+            ctl_side: tuple[str, str] = key
             rows.append(row(ctl_side[1], ctl_side[0], {str(k): v for k, v in met.items()}))
-    if "sweep" in steps:
-        from trackan.tune import Space, sweep
-
-        space = Space.from_mapping(opts["sweep_controller"], opts["sweep_space"])
-        sw = sweep(run, opts["sweep_controller"], space, method=opts.get("sweep_method", "lhs"),
-                   n=opts.get("sweep_n", 256), seed=0, plant=plant or None, progress=False)
-        sw.to_parquet(d / "sweep.parquet")
-        if sw.best is not None:
-            for side, sm in sw.metrics_of(sw.best).items():
+    if an.sweep is not None:
+        an.sweep.to_parquet(sl.sweep)
+        if an.sweep.best is not None:
+            for side, sm in an.sweep.metrics_of(an.sweep.best).items():
                 rows.append(row(side, f"{opts['sweep_controller']}:swept", sm))
     if "report" in steps:
         from trackan.report import build_report
 
-        build_report(run, d / "report.html", controllers=tuple(opts.get("controllers", ())),
-                     plant=plant or None, identify="identify" in steps, fit=fit, result=res,
-                     sweep=d / "sweep.parquet" if "sweep" in steps else None)
+        build_report(an, sl.report)
     if not rows:  # import/identify only: one row per side with what is known
         for s in ("left", "right"):
             rows.append(row(s, "", {}))
@@ -272,14 +250,15 @@ def run_batch(
     failures: dict[str, str] = {text: why for text, why in problems}
     skipped: list[str] = []
     todo: list[tuple[Path, Path, str]] = []
+    layout = BatchLayout(out_p)
     for p in paths:
-        slot = _slot(out_p, p)
+        slot = layout.slot(p).folder
         try:
             key = f"{_content_hash(p)}:{opts_key}"
         except OSError as err:
             failures[str(p)] = f"cannot be read: {err}"
             continue
-        done = slot / "done.json"
+        done = Slot(slot).done
         if not force and done.is_file():
             try:
                 rec = json.loads(done.read_text(encoding="utf-8"))
@@ -295,7 +274,7 @@ def run_batch(
     def flush() -> None:
         rows = [r for rs in results.values() for r in rs]
         table = pd.DataFrame(rows)
-        _atomic_write(out_p / "results.parquet", lambda t: table.to_parquet(t, index=False))
+        atomic_write(layout.results, lambda t: table.to_parquet(t, index=False))
 
         def write_fail(t: Path) -> None:
             with t.open("w", newline="", encoding="utf-8") as fh:
@@ -304,7 +283,7 @@ def run_batch(
                 for f, e in sorted(failures.items()):
                     w.writerow([f, e])
 
-        _atomic_write(out_p / "failures.csv", write_fail)
+        atomic_write(layout.failures, write_fail)
 
     flush()
     if todo:
@@ -314,8 +293,8 @@ def run_batch(
     if "report" in steps:
         from trackan.report import build_index
 
-        reports = {f: str((_slot(out_p, Path(f)) / "report.html").relative_to(out_p.resolve()))
-                   for f in results if (_slot(out_p, Path(f)) / "report.html").is_file()}
+        reports = {f: str(layout.slot(Path(f)).report.relative_to(out_p.resolve()))
+                   for f in results if layout.slot(Path(f)).report.is_file()}
         build_index(out_p, reports, pd.DataFrame([r for rs in results.values() for r in rs]),
                     sorted(failures.items()))
     return BatchResult(pd.DataFrame([r for rs in results.values() for r in rs]),
@@ -344,7 +323,7 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
         if isinstance(out, list):
             results[str(p)] = out
             failures.pop(str(p), None)
-            _atomic_write(slot / "done.json", lambda t: t.write_text(
+            atomic_write(Slot(slot).done, lambda t: t.write_text(
                 json.dumps({"key": key, "rows": out}, default=_json_default),
                 encoding="utf-8"))
             processed.append(str(p))

@@ -12,7 +12,8 @@ from `ValueError`, so code written against the standard library keeps working::
     ├── ReplayError (ValueError)     a replay request cannot be carried out
     ├── IdentificationError (ValueError)   a run cannot be identified at all
     │   └── SoilFitError             soil tables cannot be fitted
-    └── SimulationError (ValueError) a simulation request cannot be carried out
+    ├── SimulationError (ValueError) a simulation request cannot be carried out
+    └── OutputError (OSError)        an output cannot be written (names the path)
 
 Anything else that escapes trackan is a bug and should surface as a traceback.
 """
@@ -25,6 +26,7 @@ __all__ = [
     "IdentificationError",
     "LogReadError",
     "ModelError",
+    "OutputError",
     "ReplayError",
     "SimulationError",
     "SoilFitError",
@@ -76,3 +78,8 @@ class SoilFitError(IdentificationError):
 
 class SimulationError(TrackanError, ValueError):
     """A simulation cannot be carried out (bad options, or the simulated controller diverged)."""
+
+
+class OutputError(TrackanError, OSError):
+    """An output file cannot be written (missing or read-only folder, full disk, not a regular
+    file). The old file at that path, if any, is left as it was."""

@@ -1,8 +1,9 @@
 """Self-contained HTML reports of a run: what the paper shows in Figs 4–12 and Table 2, for any
 log, in one file that opens offline.
 
-`build_report(source, out, ...)` takes a FieldRun, a log path, or a batch output folder of one
-file (``run.parquet`` with ``params.toml`` and ``sweep.parquet`` beside it). The report holds:
+`build_report(source, out, ...)` renders a `trackan.pipeline.Analysis`, or runs the pipeline on a
+FieldRun, a log path, or a batch output folder of one file (``run.parquet`` with
+``params.toml`` and ``sweep.parquet`` beside it) first. The report holds:
 
 * the run summary and the import report (sources, rates, gaps, derived signals, warnings);
 * the path (x, y), with the reference path when given;
@@ -427,20 +428,8 @@ def _sweep(rep: _Report, table: pd.DataFrame) -> None:
                   "dimensions": dims}], {"height": 420})
 
 
-def _load(source: FieldRun | str | Path, preset: str | None, signal_map: Any,
-          vehicle: Any) -> tuple[FieldRun, Path | None]:
-    if isinstance(source, FieldRun):
-        return source, None
-    p = Path(source)
-    if p.is_dir() and (p / "run.parquet").is_file():
-        return FieldRun.read_parquet(p / "run.parquet"), p
-    from trackan.io import open_run
-
-    return open_run(p, preset=preset, signal_map=signal_map, vehicle=vehicle), None
-
-
 def build_report(
-    source: FieldRun | str | Path,
+    source: Any,
     out: str | Path | None = None,
     *,
     controllers: Sequence[str] = ("aitsm", "smc", "pid"),
@@ -453,66 +442,59 @@ def build_report(
     signal_map: Any = None,
     vehicle: Any = None,
     reference_path: Any = None,
-    fit: Any = None,
-    result: Any = None,
 ) -> str:
     """Build the report (module docstring); write it to ``out`` when given. Returns the HTML.
 
+    ``source``: a `trackan.pipeline.Analysis` (rendered as it is), a FieldRun, a log path, or a
+    batch file folder (its ``run.parquet``, with the ``sweep.parquet`` and the soil of the
+    ``params.toml`` beside it). Anything but an Analysis goes through `trackan.pipeline.analyse`
+    with ``controllers``, ``gains``, ``plant`` (default: the identified plant when it is
+    determined, else nominal) and ``identify``.
     ``reference_path``: (N, 2) points [m] of the path the robot was to follow, drawn with the
     logged path (a log does not say which path was planned; for the bundled samples it is
     ``trackan.simulate.sample_follower(kind).path``).
-    ``plant``: DriveParams or side → DriveParams for the replays (default: the identified
-    plant when it is determined, else nominal); ``sweep``: a sweep table or its Parquet path
-    (a folder source uses its ``sweep.parquet``). ``fit`` (a DriveFit) and ``result`` (a
-    ReplayResult) already computed for this run are used instead of computing them again."""
-    from trackan.engine import replay
+    ``sweep``: a sweep table or its Parquet path, shown when the Analysis holds none."""
+    from trackan.files import BatchLayout, read_soil_table
+    from trackan.pipeline import Analysis, analyse
 
-    run, folder = _load(source, preset, signal_map, vehicle)
     soil = None
-    if folder is not None:
-        if sweep is None and (folder / "sweep.parquet").is_file():
-            sweep = folder / "sweep.parquet"
-        if plant is None and (folder / "params.toml").is_file():
-            from trackan._toml import read_toml
-
-            doc = read_toml(folder / "params.toml", "params")
-            soil = doc.get("soil") if isinstance(doc.get("soil"), Mapping) else None
+    if isinstance(source, Analysis):
+        an = source
+    else:
+        slot = None if isinstance(source, FieldRun) else BatchLayout.of_slot(Path(source))
+        if slot is not None:
+            run = FieldRun.read_parquet(slot.run)
+            if sweep is None and slot.sweep.is_file():
+                sweep = slot.sweep
+            if plant is None and slot.params.is_file():
+                soil = read_soil_table(slot.params)
+            source = run
+        an = analyse(source, preset=preset, signal_map=signal_map, vehicle=vehicle,
+                     identify=identify, controllers=controllers, gains=gains, plant=plant)
+    run = an.run
     rep = _Report(title or f"trackan report: {Path(run.meta.source).name}")
     _summary(rep, run)
     _path(rep, run, None if reference_path is None else np.asarray(reference_path, np.float64))
-    drive_cols = all(f"{s}.{g}" in run.data.columns for s in SIDES for g in ("omega", "u"))
-    if fit is None and identify and drive_cols:
-        from trackan.errors import IdentificationError
-        from trackan.identify import identify_drive
-
-        try:
-            fit = identify_drive(run)
-        except IdentificationError as err:
-            rep.p(f"identification not possible: {err}")
-    if plant is None and fit is not None and set(fit.params()) == set(SIDES):
-        plant = fit.params()
-    res = result
-    refs = all(f"{s}.omega_ref" in run.data.columns for s in SIDES)
-    if res is None and controllers and refs:
-        res = replay(run, controllers=tuple(controllers), gains=gains, plant=plant)
-    elif res is None and controllers:
-        rep.p("no replay: the run has no per-side reference ω_ref")
+    for note in an.notes:
+        rep.p(note)
+    res = an.result
     _sides(rep, run, res)
     if res is not None:
         _comparison(rep, res)
         if res.notes:
             rep.raw("<ul>" + "".join(f"<li>{_esc(n)}</li>" for n in res.notes) + "</ul>")
-    if fit is not None:
-        _identification(rep, run, fit, soil)
-    if sweep is not None:
+    if an.fit is not None:
+        _identification(rep, run, an.fit, soil)
+    if an.sweep is not None:
+        _sweep(rep, an.sweep.table)
+    elif sweep is not None:
         table = sweep if isinstance(sweep, pd.DataFrame) else _read_sweep(Path(sweep))
         _sweep(rep, table)
     text = rep.render()
     if out is not None:
-        o = Path(out)
-        tmp = o.with_name(o.name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(o)
+        from trackan._atomic import atomic_write_text
+
+        atomic_write_text(out, text)
     return text
 
 
@@ -544,11 +526,10 @@ def build_index(out_dir: str | Path, reports: Mapping[str, str], results: pd.Dat
             f"<h2>Campaign</h2>{_table(table)}"
             + (f"<h2>Failed files</h2><ul>{fails}</ul>" if fails else "")
             + "</body></html>")
-    path = o / "index.html"
-    tmp = path.with_name(".index.html.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    from trackan._atomic import atomic_write_text
+    from trackan.files import BatchLayout
+
+    return atomic_write_text(BatchLayout(o).index, page)
 
 
 def check_report_source(path: Path) -> None:

@@ -364,13 +364,14 @@ class FieldRun:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        p = Path(path)
+        from trackan._atomic import atomic_write
+
         table = pa.Table.from_pandas(self.data, preserve_index=True)
         md = dict(table.schema.metadata or {})
         md[_META_KEY] = self.meta.to_json().encode()
         table = table.replace_schema_metadata(md)
-        pq.write_table(table, p, compression="zstd")
-        return p
+        # pyarrow deletes its target when a write fails: write beside it, then rename
+        return atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
     @classmethod
     def read_parquet(cls, path: str | Path) -> FieldRun:

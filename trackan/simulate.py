@@ -42,7 +42,7 @@ from trackan.model.vehicle import (
     track_forces,
     vehicle_step,
 )
-from trackan.run import SIDES, FieldRun, ImportReport, RunMeta, VehicleGeometry
+from trackan.run import SIDES, FieldRun, ImportReport, RunMeta
 
 __all__ = [
     "BENCH_GAINS",
@@ -328,7 +328,7 @@ def simulate_field_run(
         f"vehicle {vp}",
         f"sensors {sensors}; seed {seed}",
     ))
-    geo = VehicleGeometry(vp.sprocket_radius, vp.track_gauge, vp.track_length, vp.track_width)
+    geo = vp.geometry
     meta = RunMeta(source=f"simulate:{path}:{sp.name}:{controller}", format="simulated", dt=dt,
                    vehicle=geo, import_report=report)
     return FieldRun.from_frame(df, dt=dt, source=meta.source, meta=meta)

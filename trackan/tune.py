@@ -264,27 +264,19 @@ class SweepResult:
         return self.table[self.table["pareto"]].sort_values("objective")
 
     def to_parquet(self, path: str | Path) -> Path:
-        p = Path(path)
-        tmp = p.with_name(p.name + ".tmp")
-        self.table.to_parquet(tmp, index=True)
-        tmp.replace(p)
-        return p
+        from trackan._atomic import atomic_write
+
+        return atomic_write(path, lambda tmp: self.table.to_parquet(tmp, index=True))
 
     def gains_toml(self, row: int | None = None) -> str:
         """A gains file (for ``trackan replay --gains``) of the best set or of ``row``."""
         r = self.best if row is None else row
         if r is None:
             raise ConfigError("no gain set satisfies the constraints; nothing to emit")
-        g = self.gains_of(r)
-        lines = [f"# trackan sweep: row {r}, objective {self.objective}", f"[{self.controller}]"]
-        for k, v in g.to_dict().items():
-            if isinstance(v, bool):
-                lines.append(f"{k} = {'true' if v else 'false'}")
-            elif isinstance(v, str):
-                lines.append(f'{k} = "{v}"')
-            else:
-                lines.append(f"{k} = {float(v)!r}")
-        return "\n".join(lines) + "\n"
+        from trackan.files import gains_toml
+
+        return gains_toml(self.controller, self.gains_of(r),
+                          f"trackan sweep: row {r}, objective {self.objective}")
 
     def summary(self, table_path: str | None = None) -> dict[str, Any]:
         """The ``trackan sweep --json`` document."""

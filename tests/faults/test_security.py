@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import trackan as ta
-from trackan.batch import _slot
+from trackan.files import BatchLayout
 from trackan.io import open_run
 from trackan.io.mapping import parse_source
 from trackan.io.write import write_run
@@ -70,7 +70,7 @@ def test_map_text_is_parsed_never_run(tmp_path: Path) -> None:
                                   ".hidden", "C:\\evil.bin"])
 def test_batch_output_folders_stay_inside_out(tmp_path: Path, name: str) -> None:
     out = tmp_path / "out"
-    slot = _slot(out, Path(name))
+    slot = BatchLayout(out).slot(Path(name)).folder
     assert slot.parent == (out / "files").resolve()  # a direct child, whatever the name
     assert slot.name not in (".", "..") and not slot.name.startswith(".")
     assert len(slot.name) < 100

@@ -8,15 +8,15 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
-from trackan._toml import read_toml
-from trackan.control._gains import gains_from_mapping
 from trackan.errors import ConfigError, TrackanError
-from trackan.model.drive import DriveParams
-from trackan.run import SIDES, FieldRun
+
+if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --help)
+    from trackan.model.drive import DriveParams
+    from trackan.run import FieldRun
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -57,53 +57,26 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
 
 
 def read_gains_file(path: Path) -> dict[str, Any]:
-    """Gains TOML: tables ``[aitsm]``, ``[smc]``, ``[pid]`` with gain-field keys (+ variant)."""
-    from trackan.control import CONTROLLERS
+    """Gains TOML (`trackan.files.read_gains`)."""
+    from trackan.files import read_gains
 
-    doc = read_toml(path, "gains")
-    unknown = [k for k in doc if k not in CONTROLLERS]
-    if unknown:
-        raise ConfigError(
-            f"{path}: unknown table(s) {', '.join(unknown)}; expected {', '.join(CONTROLLERS)}"
-        )
-    out: dict[str, Any] = {}
-    for name, table in doc.items():
-        if not isinstance(table, dict):
-            raise ConfigError(f"{path}: [{name}] must be a table of gains")
-        out[name] = gains_from_mapping(CONTROLLERS[name].gains, table, where=f"{path} [{name}]")
-    return out
+    return read_gains(path)
 
 
 def read_params_file(path: Path) -> dict[str, DriveParams]:
-    """Params TOML: ``[left]`` and ``[right]`` tables with ``m`` and ``n`` (other keys, such as
-    the intervals ``trackan identify`` writes, are kept out of the plant)."""
-    doc = read_toml(path, "params")
-    out: dict[str, DriveParams] = {}
-    for side in SIDES:
-        tab = doc.get(side)
-        if not isinstance(tab, dict):
-            raise ConfigError(f"{path}: missing table [{side}] with m and n")
-        try:
-            m, n = tab["m"], tab["n"]
-        except KeyError as err:
-            raise ConfigError(f"{path}: [{side}] lacks key {err.args[0]!r}") from err
-        if isinstance(m, bool) or isinstance(n, bool) or not (
-            isinstance(m, int | float) and isinstance(n, int | float)
-        ):
-            raise ConfigError(f"{path}: [{side}] m and n must be numbers")
-        try:
-            out[side] = DriveParams(float(m), float(n))
-        except ValueError as err:
-            raise ConfigError(f"{path}: [{side}] {err}") from err
-        verdict = tab.get("verdict")
-        if isinstance(verdict, str) and verdict != "ok":
-            typer.echo(f"trackan: warning: {path} [{side}] was identified with verdict "
-                       f"{verdict!r}; using m, n anyway", err=True)
+    """Params TOML (`trackan.files.read_params`); its warnings go to stderr."""
+    from trackan.files import read_params
+
+    out, warnings = read_params(path)
+    for w in warnings:
+        typer.echo(f"trackan: warning: {w}", err=True)
     return out
 
 
 def parse_plant(text: str) -> DriveParams:
     """``M,N`` → DriveParams."""
+    from trackan.model.drive import DriveParams
+
     parts = text.split(",")
     try:
         if len(parts) != 2:

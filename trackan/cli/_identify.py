@@ -60,10 +60,10 @@ def identify_cmd(
         soil_fit = identify_soil_from_run(run, fit)
         doc["soil"] = soil_fit.to_dict()
     if out is not None:
-        text = fit.to_toml()
-        if soil_fit is not None:
-            text += soil_fit.to_toml()
-        out.write_text(text, encoding="utf-8")
+        from trackan._atomic import atomic_write_text
+        from trackan.files import params_toml
+
+        atomic_write_text(out, params_toml(fit, soil_fit))
     if as_json:
         print_json(doc)
         return

@@ -35,6 +35,8 @@ def report_cmd(
 ) -> None:
     """Write one HTML file with the run, the import report, the paths, the tracking of each
     side, the Table 2 comparison, spectra, identification and sweep results."""
+    from trackan._atomic import atomic_write_bytes
+    from trackan.files import BatchLayout
     from trackan.report import build_index, build_report, check_report_source
 
     if plant is not None and params is not None:
@@ -43,25 +45,24 @@ def report_cmd(
     g = read_gains_file(gains) if gains is not None else None
     ctls = tuple(c.strip() for c in controllers.split(",") if c.strip())
     t0 = time.perf_counter()
-    if source.is_dir() and (source / "results.parquet").is_file() and (source / "files").is_dir():
+    layout = BatchLayout(source)
+    if layout.is_batch():
         import csv
 
         import pandas as pd
 
         reports: dict[str, str] = {}
-        for slot in sorted((source / "files").iterdir()):
-            if not (slot / "run.parquet").is_file():
-                continue
-            build_report(slot, slot / "report.html", controllers=ctls, gains=g, plant=pl,
+        for slot in layout.slots():
+            build_report(slot.folder, slot.report, controllers=ctls, gains=g, plant=pl,
                          identify=not no_identify)
-            reports[str(slot.name)] = str((slot / "report.html").relative_to(source))
+            reports[slot.folder.name] = str(slot.report.relative_to(source))
         fails = []
-        if (source / "failures.csv").is_file():
-            with (source / "failures.csv").open(encoding="utf-8") as fh:
+        if layout.failures.is_file():
+            with layout.failures.open(encoding="utf-8") as fh:
                 fails = [(r["file"], r["error"]) for r in csv.DictReader(fh)]
-        idx = build_index(source, reports, pd.read_parquet(source / "results.parquet"), fails)
+        idx = build_index(source, reports, pd.read_parquet(layout.results), fails)
         if out is not None and out.resolve() != idx.resolve():
-            out.write_bytes(idx.read_bytes())
+            atomic_write_bytes(out, idx.read_bytes())
         typer.echo(f"wrote {len(reports)} report(s) and {out or idx} "
                    f"in {time.perf_counter() - t0:.1f} s")
         return

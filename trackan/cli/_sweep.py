@@ -7,6 +7,7 @@ from typing import Any
 
 import typer
 
+from trackan._atomic import atomic_write_text
 from trackan.cli._common import (
     cli_errors,
     load_run,
@@ -64,7 +65,7 @@ def sweep_cmd(
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
-        emit_gains.write_text(res.gains_toml(), encoding="utf-8")
+        atomic_write_text(emit_gains, res.gains_toml())
     if as_json:
         print_json(res.summary(str(out) if out is not None else None))
         return

@@ -51,7 +51,6 @@ What the data cannot determine is said, not returned as a number:
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -60,7 +59,8 @@ from typing import Any
 import numpy as np
 
 from trackan.errors import IdentificationError
-from trackan.model.drive import DriveParams
+from trackan.identify._intervals import intervals, jacobian_covariance
+from trackan.model.drive import DriveParams, from_zoh, zoh
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["LOAD_MODELS", "MIN_SAMPLES", "REL_CI_MAX", "DriveFit", "SideFit", "identify_drive"]
@@ -84,7 +84,6 @@ REL_CI_MAX = 0.25  # a 95 % interval wider than ±25 % of the value: not determi
 LOAD_CI_MAX = 0.1  # V: a load term whose 95 % half-width exceeds this and 25 % of it
 SATURATED_SHARE = 0.5
 R2_MIN = 0.9  # below: the model explains too little of the speed's variation to trust m, n
-Z95 = 1.959963984540054
 
 
 @dataclass(frozen=True)
@@ -171,22 +170,10 @@ class DriveFit:
         return out
 
     def to_toml(self) -> str:
-        """A params file for ``trackan replay --params``: ``[left]``/``[right]`` with m, n (only
-        when determined), intervals, verdict and fit quality."""
-        lines = [f"# trackan identify: load model {self.load_model!r}, dt = {self.dt:g} s"]
-        for s, f in self.sides.items():
-            lines.append(f"\n[{s}]")
-            if f.m is not None and f.n is not None:
-                lines += [f"m = {f.m!r}", f"n = {f.n!r}",
-                          f"m_ci = [{f.ci['m'][0]!r}, {f.ci['m'][1]!r}]",
-                          f"n_ci = [{f.ci['n'][0]!r}, {f.ci['n'][1]!r}]"]
-            else:
-                lines.append("# m, n not determined by this log")
-            for k, v in f.load.items():
-                if v is not None:
-                    lines.append(f"{json.dumps(k)} = {v!r}")
-            lines += [f'verdict = "{f.verdict}"', f"r2 = {f.r2!r}", f"nrmse = {f.nrmse!r}"]
-        return "\n".join(lines) + "\n"
+        """A params file for ``trackan replay --params`` (`trackan.files.params_toml`)."""
+        from trackan.files import params_toml
+
+        return params_toml(self)
 
 
 # -- data preparation ---------------------------------------------------------------------------
@@ -267,19 +254,6 @@ class _Channel:
 # -- the two stages -----------------------------------------------------------------------------
 
 
-def _from_ab(a: float, b: float, dt: float) -> tuple[float, float] | None:
-    if not (0.0 < a < 1.0) or b <= 0.0:
-        return None
-    n = (1.0 - a) / b
-    return -n * dt / math.log(a), n
-
-
-def _ab(m: float, n: float, dt: float) -> tuple[float, float]:
-    a = math.exp(-n * dt / m)
-    b = -math.expm1(-n * dt / m) / n if n != 0.0 else dt / m
-    return a, b
-
-
 def _ls(chans: Sequence[_Channel], dt: float) -> tuple[np.ndarray | None, float, np.ndarray]:
     """Stage 1: θ = [m, n, loads…] (None: unphysical), the condition number, and the raw
     coefficient vector [a, b, g…]."""
@@ -302,7 +276,7 @@ def _ls(chans: Sequence[_Channel], dt: float) -> tuple[np.ndarray | None, float,
     norms[norms == 0] = 1.0
     cond = float(np.linalg.cond(X / norms))
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    mn = _from_ab(float(coef[0]), float(coef[1]), dt)
+    mn = from_zoh(float(coef[0]), float(coef[1]), dt)
     if mn is None:
         return None, cond, coef
     loads = coef[2:] / coef[1]
@@ -313,7 +287,7 @@ def _simulate(theta: np.ndarray, chans: Sequence[_Channel], dt: float) -> list[n
     """ω̂ per channel (NaN outside the segments), each segment from its first logged speed."""
     from scipy.signal import lfilter
 
-    a, b = _ab(float(theta[0]), float(theta[1]), dt)
+    a, b = zoh(float(theta[0]), float(theta[1]), dt)
     out = []
     off = 2
     for c in chans:
@@ -382,7 +356,8 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
     if theta_ls is None:
         notes.append(f"the one-step least-squares map is unphysical (a = {coef[0]:.4g}, b = "
                      f"{coef[1]:.4g}); output error started from the nominal plant")
-        start = np.concatenate([[0.043, 1.025], np.zeros(len(names) - 2)])
+        nom = DriveParams.nominal()
+        start = np.concatenate([[nom.m, nom.n], np.zeros(len(names) - 2)])
     else:
         start = theta_ls
     if method == "ls" and theta_ls is not None:
@@ -392,19 +367,8 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
     else:
         sol = _oe(start, chans, dt, loss)
         theta, jac, resid = sol.x, sol.jac, _residuals(sol.x, chans, dt)
-    dof = max(resid.size - theta.size, 1)
-    s2 = float(resid @ resid) / dof
-    jtj = jac.T @ jac
-    try:
-        cov = np.linalg.inv(jtj) * s2
-    except np.linalg.LinAlgError:
-        cov = np.linalg.pinv(jtj) * s2
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
-    corr = np.where(np.isfinite(corr), corr, 0.0)
-    ci = {nm: (float(v - Z95 * e), float(v + Z95 * e)) for nm, v, e in zip(names, theta, se,
-                                                                             strict=True)}
+    _, se, corr = jacobian_covariance(jac, resid)
+    ci = intervals(names, theta, se)
     if bootstrap > 0:
         rng = np.random.default_rng(seed)
         sims = _simulate(theta, chans, dt)

@@ -34,12 +34,12 @@ from typing import Any
 import numpy as np
 
 from trackan.errors import SoilFitError
+from trackan.identify._intervals import Z95, intervals, jacobian_covariance
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["SoilFit", "identify_soil", "identify_soil_from_run"]
 
-Z95 = 1.959963984540054
 REL_CI_MAX = 0.25
 
 
@@ -77,11 +77,10 @@ class SoilFit:
         return lines
 
     def to_toml(self) -> str:
-        lines = ["\n[soil]"]
-        for k in self.determined:
-            lines.append(f"{k} = {self.values[k]!r}")
-        lines.append(f"undetermined = {list(self.undetermined)!r}".replace("'", '"'))
-        return "\n".join(lines) + "\n"
+        """The ``[soil]`` table of a params file (`trackan.files.soil_toml`)."""
+        from trackan.files import soil_toml
+
+        return soil_toml(self)
 
 
 def _nls(fun: Any, x0: np.ndarray, names: Sequence[str], lower: np.ndarray | None = None
@@ -91,17 +90,8 @@ def _nls(fun: Any, x0: np.ndarray, names: Sequence[str], lower: np.ndarray | Non
 
     lo = lower if lower is not None else np.full(x0.size, -np.inf)
     sol = least_squares(fun, x0, bounds=(lo, np.full(x0.size, np.inf)), x_scale="jac")
-    r = sol.fun
-    dof = max(r.size - x0.size, 1)
-    s2 = float(r @ r) / dof
-    try:
-        cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2
-    except np.linalg.LinAlgError:
-        cov = np.linalg.pinv(sol.jac.T @ sol.jac) * s2
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
-    return sol.x, se, np.where(np.isfinite(corr), corr, 0.0)
+    _, se, corr = jacobian_covariance(sol.jac, sol.fun)
+    return sol.x, se, corr
 
 
 def _judge(names: Sequence[str], x: np.ndarray, se: np.ndarray) -> tuple[list[str], list[str]]:
@@ -239,7 +229,7 @@ def identify_soil(plate: Sequence[tuple[float, Any, Any]] | None = None,
     fits = ([_plate(plate)] if plate else []) + ([_shear(shear)] if shear else [])
     for v, se, d, u, nm, corr, nt in fits:
         values.update(v)
-        ci.update({k: (v[k] - Z95 * e, v[k] + Z95 * e) for k, e in zip(nm, se, strict=True)})
+        ci.update(intervals(nm, np.array([v[k] for k in nm]), se))
         names += nm
         blocks.append(corr)
         det += d
@@ -325,6 +315,6 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
     notes.append("one vehicle weight: F_max = A·c + W·tanφ is determined as a whole, not c and "
                  "φ; compaction resistance needs a hard-ground baseline")
     vals = dict(zip(names, x.tolist(), strict=True))
-    ci = {k: (vals[k] - Z95 * e, vals[k] + Z95 * e) for k, e in zip(names, se, strict=True)}
+    ci = intervals(names, x, se)
     return SoilFit(vals, ci, tuple(names), corr, tuple(det), tuple(dict.fromkeys(und)),
                    tuple(notes), {k: _UNITS[k] for k in vals})

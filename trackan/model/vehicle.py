@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from trackan.model.terrain import (
     tractive_effort,
     turning_resistance,
 )
+from trackan.run import VehicleGeometry
 
 __all__ = ["G", "PurePursuit", "VehicleParams", "VehicleState", "path_l", "path_u",
            "vehicle_step"]
@@ -44,8 +45,8 @@ class VehicleParams:
 
     Attributes:
         mass: vehicle mass [kg]. yaw_inertia: [kg·m²].
-        track_gauge: B [m]. track_length: L [m]. track_width: b [m].
-        sprocket_radius: r_s [m].
+        geometry: sprocket radius, track gauge, length and width (`trackan.run.VehicleGeometry`,
+            the one record of them; also exposed as properties here).
         load_gain: drive load per newton of track force [V/N].
         mu_max: turning-resistance coefficient at R → 0 [–].
         v_eps: slip regularisation speed [m/s]. r_eps: yaw-rate smoothing [rad/s].
@@ -53,19 +54,44 @@ class VehicleParams:
 
     mass: float = 50.0
     yaw_inertia: float = 2.5
-    track_gauge: float = 0.55
-    track_length: float = 0.50
-    track_width: float = 0.10
-    sprocket_radius: float = 0.12
+    geometry: VehicleGeometry = field(default_factory=VehicleGeometry)
     load_gain: float = 0.008
     mu_max: float = 0.5
     v_eps: float = 0.2
     r_eps: float = 0.02
 
     @property
+    def track_gauge(self) -> float:
+        """B [m]."""
+        return self.geometry.track_gauge
+
+    @property
+    def track_length(self) -> float:
+        """L [m]."""
+        return self.geometry.track_length
+
+    @property
+    def track_width(self) -> float:
+        """b [m]."""
+        return self.geometry.track_width
+
+    @property
+    def sprocket_radius(self) -> float:
+        """r_s [m]."""
+        return self.geometry.sprocket_radius
+
+    @property
     def weight(self) -> float:
         """Vehicle weight [N]."""
         return self.mass * G
+
+    def __repr__(self) -> str:
+        g = self.geometry
+        return (f"VehicleParams(mass={self.mass!r}, yaw_inertia={self.yaw_inertia!r}, "
+                f"track_gauge={g.track_gauge!r}, track_length={g.track_length!r}, "
+                f"track_width={g.track_width!r}, sprocket_radius={g.sprocket_radius!r}, "
+                f"load_gain={self.load_gain!r}, mu_max={self.mu_max!r}, v_eps={self.v_eps!r}, "
+                f"r_eps={self.r_eps!r})")
 
 
 @dataclass(slots=True)

@@ -27,9 +27,9 @@ _PKG = Path(__file__).resolve().parent
 
 
 def _sources_tag() -> str:
-    """A short hash of the files compiled code is built from (control/, engine/kernels/)."""
+    """A short hash of the files compiled code is built from (control/, engine/kernels/, io/)."""
     h = hashlib.sha256()
-    for folder in (_PKG / "control", _PKG / "engine" / "kernels"):
+    for folder in (_PKG / "control", _PKG / "engine" / "kernels", _PKG / "io"):
         for f in sorted(folder.glob("*.py")):
             h.update(f.name.encode())
             h.update(f.read_bytes())

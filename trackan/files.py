@@ -152,25 +152,11 @@ class Slot:
 
     folder: Path
 
-    @property
-    def run(self) -> Path:
-        return self.folder / "run.parquet"
-
-    @property
-    def params(self) -> Path:
-        return self.folder / "params.toml"
-
-    @property
-    def sweep(self) -> Path:
-        return self.folder / "sweep.parquet"
-
-    @property
-    def report(self) -> Path:
-        return self.folder / "report.html"
-
-    @property
-    def done(self) -> Path:
-        return self.folder / "done.json"
+    run = property(lambda self: self.folder / "run.parquet", doc="The FieldRun (Parquet).")
+    params = property(lambda self: self.folder / "params.toml", doc="The identified plant.")
+    sweep = property(lambda self: self.folder / "sweep.parquet", doc="The sweep table.")
+    report = property(lambda self: self.folder / "report.html", doc="The HTML report.")
+    done = property(lambda self: self.folder / "done.json", doc="Resume record: key and rows.")
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,21 +165,11 @@ class BatchLayout:
 
     out: Path
 
-    @property
-    def results(self) -> Path:
-        return self.out / "results.parquet"
-
-    @property
-    def failures(self) -> Path:
-        return self.out / "failures.csv"
-
-    @property
-    def index(self) -> Path:
-        return self.out / "index.html"
-
-    @property
-    def files(self) -> Path:
-        return self.out / "files"
+    results = property(lambda self: self.out / "results.parquet",
+                       doc="One row per file × side × controller.")
+    failures = property(lambda self: self.out / "failures.csv", doc="file,error per failure.")
+    index = property(lambda self: self.out / "index.html", doc="Links to the reports.")
+    files = property(lambda self: self.out / "files", doc="The per-file folders.")
 
     def slot(self, path: Path) -> Slot:
         """The per-file output folder: a sanitised name plus a hash of the absolute input

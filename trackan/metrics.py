@@ -14,7 +14,7 @@ Definitions, over the samples in the window (``n`` samples, span ``T = n·dt``):
   ``cutoff_hz`` (default 10 Hz; run causally from the first sample, started at steady state),
   divided by the energy of u about its window mean, capped at 1. A sine well above the cutoff
   gives ≈ 1, a slow signal ≈ 0, a u constant to round-off (energy about the mean below
-  ``HF_FLOOR``·Σu²) exactly 0;
+  ``HF_FLOOR``·Σu², or below ``HF_TINY``) exactly 0;
 * ``saturated_share`` [–]: share of samples with ``|u| >= u_max``.
 
 Verdicts (`VerdictThresholds`): ``diverged`` when the replay blew up (|ω| beyond its bound or a
@@ -38,6 +38,7 @@ from trackan.errors import ConfigError
 __all__ = [
     "DEFAULT_THRESHOLDS",
     "HF_FLOOR",
+    "HF_TINY",
     "METRIC_COLUMNS",
     "Metrics",
     "VerdictThresholds",
@@ -56,6 +57,9 @@ __all__ = [
 
 #: Relative energy below which u counts as constant for `hf_share`.
 HF_FLOOR = 1e-18
+#: Absolute energy about the mean [V²·samples] below which u counts as constant: squares of
+#: such u are subnormal floats, which carry too few digits for a share.
+HF_TINY = 1e-280
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate", "verdict",
@@ -145,7 +149,7 @@ def hf_share(u_full: np.ndarray, dt: float, cutoff_hz: float = 10.0,
     uw, yw = u_full[sl], y[sl]
     dev = uw - uw.mean() if uw.size else uw
     den = float(np.sum(dev * dev))
-    if den <= HF_FLOOR * float(np.sum(uw * uw)) or den == 0.0:
+    if den <= HF_FLOOR * float(np.sum(uw * uw)) or den <= HF_TINY:
         return 0.0  # u constant to round-off: nothing above the cutoff
     return min(1.0, float(np.sum(yw * yw) / den))
 

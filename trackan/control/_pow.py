@@ -30,25 +30,16 @@ POW_FORMS: dict[int, tuple[float, str]] = {
 }
 
 
+#: the exponents of modes 1, 2, … (the table above, in mode order)
+_EXPONENTS: tuple[float, ...] = tuple(POW_FORMS[m][0] for m in range(1, len(POW_FORMS) + 1))
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def pow_mode(mu: float) -> int:  # pragma: no cover - compiled
     """The evaluation mode of exponent ``mu`` (`POW_FORMS`; 0 = general)."""
-    if mu == 1.0:
-        return 1
-    if mu == 2.0:
-        return 2
-    if mu == 0.5:
-        return 3
-    if mu == 0.25:
-        return 4
-    if mu == 2.5:
-        return 5
-    if mu == 1.5:
-        return 6
-    if mu == 0.75:
-        return 7
-    if mu == 3.0:
-        return 8
+    for i in range(len(_EXPONENTS)):
+        if mu == _EXPONENTS[i]:
+            return i + 1
     return 0
 
 

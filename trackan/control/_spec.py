@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numpy as np
+
 from trackan.errors import ConfigError
 
 __all__ = ["BASE_TRACE", "ControllerSpec", "StabilityReport", "Step"]
@@ -79,6 +81,9 @@ class ControllerSpec:
         block_key: gain set → the values a kernel block must share (exponent modes, variant).
         kernel: the module of its compiled kernel, imported when a replay first needs it.
         notes: gain set → assumptions worth stating when it is used.
+        sample: ``rng → gains``: a random gain set over the space the controller is meant
+            for, every variant and exponent form included (the registry-wide property tests
+            draw from it, so a new controller is checked against its oracle with no new test).
         projection: what the kernel's projection counter counts (AITSM: "λ̂/D̂"); empty when
             the controller projects nothing.
     """
@@ -91,6 +96,7 @@ class ControllerSpec:
     stability: Callable[[Any, float, float, float], StabilityReport]
     block_key: Callable[[Any], tuple[Any, ...]]
     kernel: str
+    sample: Callable[[np.random.Generator], Any]
     notes: Callable[[Any], tuple[str, ...]] = lambda g: ()
     projection: str = ""
 

@@ -216,6 +216,23 @@ def _block_key(g: AITSMGains) -> tuple[Any, ...]:
             g.variant)
 
 
+def sample(rng: np.random.Generator) -> AITSMGains:
+    """A random AITSM gain set: both variants, cheap and general exponents, zeros included."""
+
+    def pick(cheap: tuple[float, ...], lo: float, hi: float) -> float:
+        return float(rng.choice(cheap)) if rng.random() < 0.5 else float(rng.uniform(lo, hi))
+
+    def gain(hi: float) -> float:
+        return 0.0 if rng.random() < 0.1 else float(rng.uniform(0.0, hi))
+
+    return AITSMGains(
+        k1=gain(3.0), k2=gain(5.0), lambda0=float(rng.uniform(0.5, 20.0)), eta0=gain(300.0),
+        eta1=gain(60.0), eta2=gain(300.0), mu1=pick((2.5, 1.5, 2.0, 1.0, 3.0), 1.05, 3.0),
+        mu2=pick((0.5, 0.25, 0.75), 0.1, 0.95), mu3=pick((0.25, 0.5), 0.1, 0.95),
+        xi1=gain(80.0), xi2=gain(10.0), eps1=gain(3.0), eps2=gain(0.01),
+        variant=str(rng.choice(AITSMGains.VARIANTS)))
+
+
 def _notes(g: AITSMGains) -> tuple[str, ...]:
     if g.xi2 == AITSMGains().xi2:
         return ("aitsm: ξ2 = 5 is trackan's assumption (the paper gives no ξ2)",)
@@ -231,6 +248,7 @@ SPEC = ControllerSpec(
     stability=stability,
     block_key=_block_key,
     kernel="trackan.engine.kernels.aitsm",
+    sample=sample,
     notes=_notes,
     projection="λ̂/D̂",
 )

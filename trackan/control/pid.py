@@ -105,6 +105,13 @@ def stability(g: PIDGains, a: float, b: float, dt: float) -> StabilityReport:
     return StabilityReport("pid", stable, rho, tuple(complex(r) for r in roots), reason=why)
 
 
+def sample(rng: np.random.Generator) -> PIDGains:
+    """A random PID gain set: with and without anti-windup and a derivative filter."""
+    return PIDGains(kp=float(rng.uniform(0.0, 10.0)), ki=float(rng.uniform(0.0, 5.0)),
+                    kd=float(rng.uniform(0.0, 0.05)), anti_windup=bool(rng.random() < 0.5),
+                    d_filter_tau=0.0 if rng.random() < 0.5 else float(rng.uniform(0.001, 0.1)))
+
+
 def _block_key(g: PIDGains) -> tuple[Any, ...]:
     return ()
 
@@ -118,4 +125,5 @@ SPEC = ControllerSpec(
     stability=stability,
     block_key=_block_key,
     kernel="trackan.engine.kernels.pid",
+    sample=sample,
 )

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
+
 from trackan.control._gains import GainsBase, check_finite
 from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
 from trackan.errors import ConfigError
@@ -98,6 +100,14 @@ def stability(g: SMCGains, a: float, b: float, dt: float) -> StabilityReport:
     return StabilityReport("smc", rho < 1.0, rho, (complex(pole),), band=band, reason=why)
 
 
+def sample(rng: np.random.Generator) -> SMCGains:
+    """A random SMC gain set: both variants, with and without a boundary layer."""
+    return SMCGains(k=float(rng.uniform(0.0, 8.0)), eta=float(rng.uniform(0.0, 2.0)),
+                    variant=str(rng.choice(SMCGains.VARIANTS)),
+                    boundary=0.0 if rng.random() < 0.5 else float(rng.uniform(0.01, 1.0)),
+                    m0=float(rng.uniform(0.02, 0.1)), n0=float(rng.uniform(0.0, 2.0)))
+
+
 def _block_key(g: SMCGains) -> tuple[Any, ...]:
     return (g.variant,)
 
@@ -111,4 +121,5 @@ SPEC = ControllerSpec(
     stability=stability,
     block_key=_block_key,
     kernel="trackan.engine.kernels.smc",
+    sample=sample,
 )

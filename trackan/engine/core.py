@@ -35,6 +35,7 @@ from trackan.errors import FieldRunError, ReplayError
 from trackan.metrics import (
     DEFAULT_THRESHOLDS,
     HF_FLOOR,
+    HF_TINY,
     METRIC_COLUMNS,
     VerdictThresholds,
     highpass_coeffs,
@@ -344,7 +345,7 @@ def _finalize(acc: np.ndarray, t: np.ndarray, dt: float, th: VerdictThresholds
     nn = np.maximum(n, 1.0)
     span = nn * dt
     den = acc[:, kern.ACC_S2] - acc[:, kern.ACC_S1] ** 2 / nn
-    live = (den > HF_FLOOR * acc[:, kern.ACC_SU2]) & (den > 0.0)
+    live = (den > HF_FLOOR * acc[:, kern.ACC_SU2]) & (den > HF_TINY)
     hf = np.minimum(1.0, np.where(live, acc[:, kern.ACC_HF] / np.where(live, den, 1.0), 0.0))
     sat = acc[:, kern.ACC_SAT] / nn
     rev = acc[:, kern.ACC_REV] / span

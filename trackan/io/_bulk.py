@@ -9,7 +9,8 @@ types are then gathered into zero-padded rows and viewed through numpy structure
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from trackan._numba import njit
 
 __all__ = ["df_gather", "df_scan", "gather_rows", "tlog_collect", "tlog_scan"]
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,16 @@ __all__ = ["G", "PurePursuit", "VehicleParams", "VehicleState", "path_l", "path_
            "vehicle_step"]
 
 G = 9.81
+
+
+class _FromGeometry:
+    """A read-only attribute that is the geometry's field of the same name."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> float:
+        return float(getattr(obj.geometry, self.name))
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,25 +71,10 @@ class VehicleParams:
     v_eps: float = 0.2
     r_eps: float = 0.02
 
-    @property
-    def track_gauge(self) -> float:
-        """B [m]."""
-        return self.geometry.track_gauge
-
-    @property
-    def track_length(self) -> float:
-        """L [m]."""
-        return self.geometry.track_length
-
-    @property
-    def track_width(self) -> float:
-        """b [m]."""
-        return self.geometry.track_width
-
-    @property
-    def sprocket_radius(self) -> float:
-        """r_s [m]."""
-        return self.geometry.sprocket_radius
+    track_gauge = _FromGeometry()  # B [m]
+    track_length = _FromGeometry()  # L [m]
+    track_width = _FromGeometry()  # b [m]
+    sprocket_radius = _FromGeometry()  # r_s [m]
 
     @property
     def weight(self) -> float:

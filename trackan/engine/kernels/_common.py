@@ -68,8 +68,9 @@ def measure(w: float, nk: float, q: float, iq: float) -> float:  # pragma: no co
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def init_block(st, P, omega0, lo, ns):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Common and plant rows of a block's lanes (every lane alive, ω from the run's start)."""
+def init_block(st, G, g_row, P, omega0, lo, ns):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """A block's lanes at the start: alive, ω from the run's start, the plant parameters, and
+    the gain sets ``G[lo:lo+BLOCK]`` copied into rows ``g_row…`` of both sides' lanes."""
     for sd in range(ns):
         pa = 0 if sd == 0 else 3
         for j in range(BLOCK):
@@ -80,6 +81,24 @@ def init_block(st, P, omega0, lo, ns):  # type: ignore[no-untyped-def]  # pragma
             st[P_A, ln] = P[lo + j, pa]
             st[P_B, ln] = P[lo + j, pa + 1]
             st[P_BD, ln] = P[lo + j, pa + 2]
+            for q in range(G.shape[1]):
+                st[g_row + q, ln] = G[lo + j, q]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def side_at(ref, dref, noise, quant, res, rrow, sd, k):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """What side ``sd`` shares across a block at step k: reference, its derivative, the noise
+    sample, the quantisation step and its inverse, the residual load."""
+    q = quant[sd]
+    return (ref[sd, k], dref[sd, k], noise[sd, k], q, 1.0 / q if q > 0.0 else 0.0,
+            res[rrow, sd, k])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def first_error(ref, noise, quant, omega0, sd):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The measured error ``e = ωm − ω_ref`` at the first sample of side sd."""
+    q = quant[sd]
+    return measure(omega0[sd], noise[sd, 0], q, 1.0 / q if q > 0.0 else 0.0) - ref[sd, 0]
 
 
 @njit(cache=True, inline="always", error_model="numpy")

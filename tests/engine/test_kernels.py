@@ -1,8 +1,10 @@
-"""The numba kernels against the plain-Python oracle (`replay/_reference.py`) and `metrics`.
+"""The compiled kernels against the plain-Python oracle (`trackan.engine.reference`) and
+`trackan.metrics`, for every controller in the registry.
 
-Random gains (every variant, cheap and general exponents mixed), references, loads, plants,
-noise, windows and rates: traces agree to 1e-9 relative, and the in-kernel metric accumulators
-agree with `trackan.metrics` computed on the oracle's traces.
+Random gains (drawn by each spec's ``sample``: every variant, cheap and general exponents
+mixed), references, loads, plants, noise, windows and rates: traces agree to 1e-9 relative, and
+the in-kernel metric accumulators agree with `trackan.metrics` computed on the oracle's traces.
+A controller added to the registry is checked here with no new test.
 """
 
 from __future__ import annotations
@@ -12,35 +14,15 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import trackan as ta
+from trackan.control import CONTROLLERS
 from trackan.engine import DEFAULT_OMEGA_BOUND
 from trackan.engine.reference import replay_ref
 from trackan.metrics import compute_metrics
-
-
-def _mu(cheap: tuple[float, ...], lo: float, hi: float) -> st.SearchStrategy[float]:
-    return st.one_of(st.sampled_from(cheap), st.floats(lo, hi))
-
-
-aitsm_gains = st.builds(
-    ta.AITSMGains,
-    k1=st.floats(0.0, 3.0), k2=st.floats(0.0, 5.0), lambda0=st.floats(0.5, 20.0),
-    eta0=st.floats(0.0, 300.0), eta1=st.floats(0.0, 60.0), eta2=st.floats(0.0, 300.0),
-    mu1=_mu((2.5, 1.5, 2.0, 1.0, 3.0), 1.05, 3.0), mu2=_mu((0.5, 0.25, 0.75), 0.1, 0.95),
-    mu3=_mu((0.25, 0.5), 0.1, 0.95), xi1=st.floats(0.0, 80.0), xi2=st.floats(0.0, 10.0),
-    eps1=st.floats(0.0, 3.0), eps2=st.floats(0.0, 0.01),
-    variant=st.sampled_from(["corrected", "paper"]),
-)
-smc_gains = st.builds(ta.SMCGains, k=st.floats(0.0, 8.0), eta=st.floats(0.0, 2.0),
-                      variant=st.sampled_from(["paper", "model"]),
-                      boundary=st.one_of(st.just(0.0), st.floats(0.01, 1.0)))
-pid_gains = st.builds(ta.PIDGains, kp=st.floats(0.0, 10.0), ki=st.floats(0.0, 5.0),
-                      kd=st.floats(0.0, 0.05), anti_windup=st.booleans(),
-                      d_filter_tau=st.one_of(st.just(0.0), st.floats(0.001, 0.1)))
-GAINS = {"aitsm": aitsm_gains, "smc": smc_gains, "pid": pid_gains}
 
 
 @st.composite
@@ -94,35 +76,22 @@ def _check_one(name: str, g: Any, sc: dict[str, Any]) -> None:
         assert np.isfinite(res.metrics.loc[(name, "left"), c]), c
 
 
+@pytest.mark.parametrize("name", list(CONTROLLERS))
 @settings(max_examples=150)
-@given(g=aitsm_gains, sc=scenarios())
-def test_aitsm_kernel_equals_reference(g: ta.AITSMGains, sc: dict[str, Any]) -> None:
-    _check_one("aitsm", g, sc)
+@given(seed=st.integers(0, 2**32 - 1), sc=scenarios())
+def test_kernel_equals_reference(name: str, seed: int, sc: dict[str, Any]) -> None:
+    """Every registered controller's kernel against its plain-Python step (the oracle), on
+    gain sets its spec draws (every variant and exponent form)."""
+    _check_one(name, CONTROLLERS[name].sample(np.random.default_rng(seed)), sc)
 
 
-@settings(max_examples=150)
-@given(g=smc_gains, sc=scenarios())
-def test_smc_kernel_equals_reference(g: ta.SMCGains, sc: dict[str, Any]) -> None:
-    _check_one("smc", g, sc)
-
-
-@settings(max_examples=150)
-@given(g=pid_gains, sc=scenarios())
-def test_pid_kernel_equals_reference(g: ta.PIDGains, sc: dict[str, Any]) -> None:
-    _check_one("pid", g, sc)
-
-
-@st.composite
-def batches(draw: Any) -> tuple[str, list[Any]]:
-    name = draw(st.sampled_from(["aitsm", "smc", "pid"]))
-    return name, draw(st.lists(GAINS[name], min_size=1, max_size=7))
-
-
-@given(batch=batches(), sc=scenarios(), w=st.tuples(st.floats(0, 0.6), st.floats(0.3, 1.0)))
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+@given(seeds=st.lists(st.integers(0, 2**32 - 1), min_size=1, max_size=7), sc=scenarios(),
+       w=st.tuples(st.floats(0, 0.6), st.floats(0.3, 1.0)))
 def test_batch_metrics_equal_metrics_of_reference_traces(
-    batch: tuple[str, list[Any]], sc: dict[str, Any], w: tuple[float, float]
+    name: str, seeds: list[int], sc: dict[str, Any], w: tuple[float, float]
 ) -> None:
-    name, gl = batch
+    gl = [CONTROLLERS[name].sample(np.random.default_rng(s)) for s in seeds]
     span = sc["t"][-1]
     lo, hi = sorted(w)
     window = (lo * span, max(hi, lo + 0.2) * span)

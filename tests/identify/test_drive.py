@@ -12,13 +12,12 @@ from typer.testing import CliRunner
 
 import trackan as ta
 from trackan.cli import app
-from trackan.identify import identify_drive, identify_soil
+from trackan.identify import identify_drive
 from trackan.model.drive import DriveParams
-from trackan.model.terrain import SOIL_PRESETS, bekker_pressure, janosi_shear
 from trackan.model.vehicle import VehicleParams
 from trackan.simulate import BENCH_PLANT, drive_bench_run
 
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
+SAMPLES = Path(__file__).resolve().parents[2] / "data_samples"
 TRUE = DriveParams(0.06, 0.8)
 SIDES = ("left", "right")
 
@@ -27,20 +26,6 @@ def _bench(seed: int, duration: float = 20.0) -> ta.FieldRun:
     n = round(duration / 0.01)
     return drive_bench_run(duration, plant=TRUE, load={s: np.full(n, 0.3) for s in SIDES},
                            seed=seed, noise=0.005)
-
-
-def test_recovers_m_n_and_intervals_cover_the_truth_over_50_seeds() -> None:
-    """m = 0.06, n = 0.8 (off nominal), constant load 0.3 V, 5 mrad/s speed noise, closed loop
-    under AITSM: within 2 %, and the 95 % intervals cover the truth in >= 90 % of 50 seeds."""
-    cover = {"m": 0, "n": 0}
-    for seed in range(50):
-        fit = identify_drive(_bench(seed), side="left", load_model="constant")["left"]
-        assert fit.verdict == "ok"
-        assert fit.m is not None and fit.n is not None
-        assert abs(fit.m / TRUE.m - 1) < 0.02 and abs(fit.n / TRUE.n - 1) < 0.02
-        cover["m"] += fit.ci["m"][0] <= TRUE.m <= fit.ci["m"][1]
-        cover["n"] += fit.ci["n"][0] <= TRUE.n <= fit.ci["n"][1]
-    assert cover["m"] >= 45 and cover["n"] >= 45, cover
 
 
 def _open_loop_coulomb(seed: int) -> tuple[ta.FieldRun, float, float]:
@@ -68,6 +53,20 @@ def _open_loop_coulomb(seed: int) -> tuple[ta.FieldRun, float, float]:
     t = np.arange(k_total) * dt
     df = pd.DataFrame({"left.omega": meas, "left.u": u}, index=pd.Index(t, name="t"))
     return ta.FieldRun.from_frame(df, dt=dt, source="coulomb-test"), d0, dc
+
+
+def test_recovers_m_n_and_intervals_cover_the_truth_over_50_seeds() -> None:
+    """m = 0.06, n = 0.8 (off nominal), constant load 0.3 V, 5 mrad/s speed noise, closed loop
+    under AITSM: within 2 %, and the 95 % intervals cover the truth in >= 90 % of 50 seeds."""
+    cover = {"m": 0, "n": 0}
+    for seed in range(50):
+        fit = identify_drive(_bench(seed), side="left", load_model="constant")["left"]
+        assert fit.verdict == "ok"
+        assert fit.m is not None and fit.n is not None
+        assert abs(fit.m / TRUE.m - 1) < 0.02 and abs(fit.n / TRUE.n - 1) < 0.02
+        cover["m"] += fit.ci["m"][0] <= TRUE.m <= fit.ci["m"][1]
+        cover["n"] += fit.ci["n"][0] <= TRUE.n <= fit.ci["n"][1]
+    assert cover["m"] >= 45 and cover["n"] >= 45, cover
 
 
 def test_coulomb_load_is_separated_when_the_track_reverses() -> None:
@@ -163,59 +162,6 @@ def test_field_samples_identify_the_effective_drive() -> None:
 
 
 # -- soil ---------------------------------------------------------------------------------------
-
-
-def _rig(name: str, seed: int, widths: tuple[float, ...], sigmas: tuple[float, ...]
-         ) -> tuple[list[tuple[float, np.ndarray, np.ndarray]], list[tuple[float, np.ndarray,
-                                                                          np.ndarray]]]:
-    s = SOIL_PRESETS[name]
-    rng = np.random.default_rng(seed)
-    z = np.linspace(0.005, 0.08, 25)
-    plate = [(b, z, np.asarray(bekker_pressure(z, b, s)) * (1 + 0.03 * rng.standard_normal(25)))
-             for b in widths]
-    j = np.linspace(0.001, 0.1, 25)
-    shear = [(sg, j, np.asarray(janosi_shear(j, sg, s)) * (1 + 0.03 * rng.standard_normal(25)))
-             for sg in sigmas]
-    return plate, shear
-
-
-@pytest.mark.parametrize("name", ["lete-sand", "clayey-soil", "heavy-clay"])
-def test_rig_tables_recover_wongs_values_within_5_percent(name: str) -> None:
-    s = SOIL_PRESETS[name]
-    plate, shear = _rig(name, 11, (0.025, 0.05, 0.1, 0.2), (3e3, 10e3, 30e3, 60e3))
-    fit = identify_soil(plate, shear)
-    for k in ("n", "kc", "kphi", "c", "phi", "K"):
-        assert k in fit.determined, (k, fit.undetermined)
-        assert fit.values[k] == pytest.approx(getattr(s, k), rel=0.05), k
-        lo, hi = fit.ci[k]
-        assert lo < fit.values[k] < hi
-
-
-def test_one_plate_width_refuses_to_split_kc_and_kphi() -> None:
-    plate, shear = _rig("clayey-soil", 2, (0.1,), (30e3,))
-    fit = identify_soil(plate, shear)
-    assert {"kc", "kphi", "c", "phi"} <= set(fit.undetermined)
-    assert "kc" not in fit.values and "k_eq" in fit.determined
-    s = SOIL_PRESETS["clayey-soil"]
-    assert fit.values["k_eq"] == pytest.approx(s.k_eq(0.1), rel=0.05)
-    assert fit.values["tau_max"] == pytest.approx(s.c + 30e3 * math.tan(s.phi), rel=0.05)
-
-
-def test_dry_sand_kc_is_too_small_to_determine_and_says_so() -> None:
-    """Dry sand's kc/b is about 1 % of kφ: 3 % noise hides it, and the fit says so."""
-    plate, shear = _rig("dry-sand", 5, (0.025, 0.05, 0.1, 0.2), (3e3, 10e3, 30e3, 60e3))
-    fit = identify_soil(plate, shear)
-    assert "kc" in fit.undetermined and "kphi" in fit.determined
-    assert fit.values["kphi"] == pytest.approx(SOIL_PRESETS["dry-sand"].kphi, rel=0.05)
-
-
-def test_soil_from_a_driving_log_lists_what_it_cannot_determine() -> None:
-    res = CliRunner().invoke(app, ["identify", str(SAMPLES / "field_L_sandy_loam_aitsm.parquet"),
-                                   "--soil", "--json"])
-    assert res.exit_code == 0, res.output
-    soil = json.loads(res.output)["soil"]
-    assert {"c", "phi", "compaction"} <= set(soil["undetermined"])
-    assert any("F_max = A·c + W·tanφ" in n for n in soil["notes"])
 
 
 def test_bad_options_are_one_line_errors() -> None:

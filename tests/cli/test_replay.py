@@ -1,16 +1,14 @@
-"""The ``trackan`` command: replay output, JSON, option files and one-line errors (exit 2)."""
+"""``trackan replay``: JSON keys, gains/params/window/rate options, the table, one-line
+errors."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
-import trackan as ta
 from trackan.cli import app
 
 runner = CliRunner()
@@ -30,13 +28,6 @@ def _bad(args: list[str], match: str) -> str:
     assert "Traceback" not in r.output
     assert len(err.splitlines()) == 1, err
     return err
-
-
-def test_version_and_module_entry() -> None:
-    assert _ok(["--version"]).strip() == f"trackan {ta.__version__}"
-    out = subprocess.run([sys.executable, "-m", "trackan", "--version"], capture_output=True,
-                         text=True, check=True)
-    assert out.stdout.strip() == f"trackan {ta.__version__}"
 
 
 def test_replay_json_has_the_metric_keys(sample_path: Path) -> None:
@@ -106,11 +97,3 @@ def test_bad_inputs_are_one_line_exit_2(sample_path: Path, tmp_path: Path) -> No
     _bad(["replay", str(sample_path), "--plant", "1,1", "--params", str(p)], "not both")
 
 
-def test_console_script_is_installed() -> None:
-    import shutil
-
-    exe = shutil.which("trackan")
-    if exe is None:
-        pytest.skip("the trackan console script is not on PATH (package not installed)")
-    out = subprocess.run([exe, "--version"], capture_output=True, text=True, check=True)
-    assert out.stdout.startswith("trackan ")

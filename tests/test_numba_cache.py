@@ -1,0 +1,60 @@
+"""Compiled code goes to a user cache directory keyed by its sources, and a first compile says
+so on a terminal (and only then)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import trackan._numba as tn
+
+PKG = Path(__file__).resolve().parents[1] / "trackan"
+_CHILD = """
+import numpy as np, pandas as pd, trackan as ta
+t = np.arange(200) * 0.01
+df = pd.DataFrame({"left.omega_ref": np.sin(t)}, index=pd.Index(t, name="t"))
+run = ta.FieldRun.from_frame(df)
+ta.replay(run, controllers=["pid"], disturbance="none", sides="left")
+"""
+
+
+def _run_child(cache: Path, tty: bool) -> str:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    if not tty:
+        r = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True,
+                           text=True, timeout=300, check=True)
+        return r.stderr
+    master, slave = os.openpty()
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", _CHILD], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=slave)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # the child closed its end
+                break
+            if not data:
+                break
+            chunks.append(data)
+        assert proc.wait(timeout=300) == 0
+    finally:
+        os.close(master)
+    return b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_cache_lives_outside_the_package_and_is_keyed_by_the_sources() -> None:
+    cache = Path(tn.CACHE_DIR).resolve()
+    assert PKG.resolve() not in cache.parents
+    assert tn._sources_tag() in cache.name
+    assert not list(PKG.rglob("*.nbi")) and not list(PKG.rglob("*.nbc"))
+
+
+def test_first_compile_is_announced_on_a_terminal_once(tmp_path: Path) -> None:
+    first = _run_child(tmp_path, tty=True)
+    assert "compiling replay kernels (once)" in first
+    assert "compiling" not in _run_child(tmp_path, tty=True)  # loaded from the cache
+    assert "compiling" not in _run_child(tmp_path / "other", tty=False)  # not a terminal

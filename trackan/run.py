@@ -162,27 +162,106 @@ class RunMeta:
 
     @classmethod
     def from_json(cls, text: str) -> RunMeta:
-        """Inverse of `to_json`. Raises ``ValueError``/``KeyError``/``TypeError`` if malformed."""
-        d = json.loads(text)
+        """Inverse of `to_json`. Raises ``ValueError`` (saying which key) if malformed: every
+        value is checked for its type, so nothing malformed reaches a printer."""
+        try:
+            d = json.loads(text)
+        except RecursionError as err:
+            raise ValueError("run metadata nests too deep") from err
         if not isinstance(d, dict):
-            raise TypeError("run metadata is not a JSON object")
+            raise ValueError("run metadata is not a JSON object")
         st = d.get("start_time")
         rep = d.get("import_report") or {}
+        if not isinstance(rep, dict):
+            raise ValueError("import_report is not an object")
+        veh = d.get("vehicle", {})
+        if not isinstance(veh, dict) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in veh.values()):
+            raise ValueError("vehicle is not an object of numbers")
+        try:
+            vehicle = VehicleGeometry(**veh)
+        except TypeError as err:
+            raise ValueError(f"vehicle: {err}") from err
+        dt = d.get("dt")
+        if isinstance(dt, bool) or not isinstance(dt, int | float):
+            raise ValueError(f"dt is not a number: {str(dt)[:40]!r}")
+        if st is not None and not isinstance(st, str):
+            raise ValueError("start_time is not a string")
         return cls(
-            source=str(d.get("source", "memory")),
-            format=str(d.get("format", "memory")),
+            source=_text(d.get("source", "memory"), "source"),
+            format=_text(d.get("format", "memory"), "format"),
             start_time=datetime.fromisoformat(st) if st else None,
-            dt=float(d["dt"]),
-            vehicle=VehicleGeometry(**d.get("vehicle", {})),
-            signal_map=tuple((str(k), str(v)) for k, v in d.get("signal_map", ())),
+            dt=float(dt),
+            vehicle=vehicle,
+            signal_map=tuple((_text(k, "signal_map"), _text(v, "signal_map"))
+                             for k, v in _pairs(d.get("signal_map", ()), "signal_map")),
             import_report=ImportReport(
-                sources=tuple(SourceReport(**s) for s in rep.get("sources", ())),
-                gaps=tuple((str(g[0]), float(g[1]), float(g[2])) for g in rep.get("gaps", ())),
-                derived=tuple(rep.get("derived", ())),
-                missing=tuple(rep.get("missing", ())),
-                warnings=tuple(rep.get("warnings", ())),
+                sources=tuple(_source(s) for s in _list(rep.get("sources", ()), "sources")),
+                gaps=tuple(_gap(g) for g in _list(rep.get("gaps", ()), "gaps")),
+                derived=tuple(_text(x, "derived") for x in _list(rep.get("derived", ()),
+                                                                 "derived")),
+                missing=tuple(_text(x, "missing") for x in _list(rep.get("missing", ()),
+                                                                 "missing")),
+                warnings=tuple(_text(x, "warnings") for x in _list(rep.get("warnings", ()),
+                                                                   "warnings")),
             ),
         )
+
+
+def _text(v: object, key: str) -> str:
+    if not isinstance(v, str):
+        raise ValueError(f"{key}: expected text, got {type(v).__name__}")
+    return v
+
+
+def _list(v: object, key: str) -> list[object]:
+    if not isinstance(v, list | tuple):
+        raise ValueError(f"{key}: expected a list, got {type(v).__name__}")
+    return list(v)
+
+
+def _num(v: object, key: str, *, none: bool = False, whole: bool = False) -> float | None:
+    if v is None and none:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int | float) or (whole and not
+                                                                   isinstance(v, int)):
+        raise ValueError(f"{key}: expected a number, got {str(v)[:40]!r}")
+    return v
+
+
+def _pairs(v: object, key: str) -> list[tuple[object, object]]:
+    out = []
+    for p in _list(v, key):
+        if not isinstance(p, list | tuple) or len(p) != 2:
+            raise ValueError(f"{key}: expected [name, text] pairs")
+        out.append((p[0], p[1]))
+    return out
+
+
+def _gap(g: object) -> tuple[str, float, float]:
+    if not isinstance(g, list | tuple) or len(g) != 3:
+        raise ValueError("gaps: expected [signal, start, end] triples")
+    return _text(g[0], "gaps"), float(_num(g[1], "gaps") or 0.0), float(_num(g[2], "gaps") or 0.0)
+
+
+def _source(s: object) -> SourceReport:
+    if not isinstance(s, dict):
+        raise ValueError("sources: expected objects")
+    bad = set(s) - {f.name for f in dataclasses.fields(SourceReport)}
+    if bad:
+        raise ValueError(f"sources: unknown key(s) {', '.join(sorted(map(str, bad)))[:80]}")
+    ints = {k: _num(s.get(k, 0), f"sources.{k}", whole=True) for k in ("seen", "decoded",
+                                                                       "failed")}
+    if any(v is not None and v < 0 for v in ints.values()):
+        raise ValueError("sources: negative counts")
+    return SourceReport(
+        name=_text(s.get("name", ""), "sources.name"), type=_text(s.get("type", ""),
+                                                                  "sources.type"),
+        seen=int(ints["seen"] or 0), decoded=int(ints["decoded"] or 0),
+        failed=int(ints["failed"] or 0),
+        first_t=_num(s.get("first_t"), "sources.first_t", none=True),
+        last_t=_num(s.get("last_t"), "sources.last_t", none=True),
+        rate_hz=_num(s.get("rate_hz"), "sources.rate_hz", none=True))
 
 
 def _fmt_t(t: float) -> str:
@@ -373,39 +452,90 @@ class FieldRun:
         return p
 
     @classmethod
-    def read_parquet(cls, path: str | Path) -> FieldRun:
+    def read_parquet(cls, path: str | Path, *, max_memory: int = 1 << 30) -> FieldRun:
         """Read a FieldRun written by `to_parquet`, or any Parquet table with a ``t`` column.
 
-        Raises `LogReadError` naming the file when it is missing, not Parquet, or malformed.
+        The footer is checked first: a table whose rows × columns as float64 exceed
+        ``max_memory`` [bytes] is refused before anything is read. A datetime index (or ``t``
+        column) becomes seconds from its first row (its start the run's start time), and an
+        index out of order is sorted; both are said in the import report's warnings. Raises
+        `LogReadError` naming the file when it is missing, not Parquet, or malformed.
         """
+        import os
+        import stat as stat_mod
+
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         p = Path(path)
-        if not p.is_file():
-            raise LogReadError(p, "no such file" if not p.exists() else "not a regular file")
-        if p.stat().st_size == 0:
+        try:
+            st = os.stat(p)
+        except OSError as err:
+            raise LogReadError(p, "no such file") from err
+        if not stat_mod.S_ISREG(st.st_mode):
+            raise LogReadError(p, "not a regular file")
+        if st.st_size == 0:
             raise LogReadError(p, "empty file (0 bytes)")
         try:
-            table = pq.read_table(p)
+            pf = pq.ParquetFile(p)
+            rows, ncol = pf.metadata.num_rows, pf.metadata.num_columns
+            raw = (pf.schema_arrow.metadata or {}).get(_META_KEY)
         except (pa.ArrowException, OSError) as err:
-            raise LogReadError(p, f"not a readable Parquet file ({err})") from err
-        raw = (table.schema.metadata or {}).get(_META_KEY)
-        try:
-            df = table.to_pandas()
-        except (pa.ArrowException, ValueError, TypeError, KeyError, IndexError) as err:
-            raise LogReadError(p, f"Parquet table cannot be converted: {err}") from err
-        if df.index.name != "t" and "t" not in df.columns:
-            raise LogReadError(p, "no time column 't' in the Parquet table")
+            raise LogReadError(p, f"not a readable Parquet file ({str(err)[:200]})",
+                               detail=str(err)) from err
+        need = 2 * rows * max(ncol, 1) * 8
+        if need > max_memory:
+            raise LogReadError(p, f"the table holds {rows} rows × {ncol} columns ({need / 1e9:.3g}"
+                                  f" GB as float64), beyond the reading budget of "
+                                  f"{max_memory / 1e9:.3g} GB (max_memory); not read")
+        if raw is not None and len(raw) > 16 << 20:
+            raise LogReadError(p, f"trackan metadata is {len(raw)} bytes, more than a run's "
+                                  "metadata can be")
         meta: RunMeta | None = None
         if raw is not None:
             try:
                 meta = RunMeta.from_json(raw.decode())
-            except (ValueError, KeyError, TypeError, UnicodeDecodeError) as err:
-                raise LogReadError(p, f"trackan metadata is malformed ({err})") from err
+            except (ValueError, UnicodeDecodeError, ModelError) as err:
+                raise LogReadError(p, f"trackan metadata is malformed ({str(err)[:200]})",
+                                   detail=str(err)) from err
             meta = dataclasses.replace(meta, source=str(p), format="parquet")
         try:
-            return cls.from_frame(df, dt=meta.dt if meta else None, source=str(p), meta=meta)
+            table = pf.read()
+            df = table.to_pandas()
+        except (pa.ArrowException, OSError, ValueError, TypeError) as err:
+            raise LogReadError(p, f"Parquet table cannot be converted: {str(err)[:200]}",
+                               detail=str(err)) from err
+        if df.index.name != "t":
+            if "t" not in df.columns:
+                raise LogReadError(p, "no time column 't' in the Parquet table")
+            df = df.set_index("t")
+        notes: list[str] = []
+        idx = df.index
+        if isinstance(idx, pd.DatetimeIndex):
+            t0 = idx[0] if len(idx) else None
+            secs = (idx - idx.min()).total_seconds() if len(idx) else []
+            df.index = pd.Index(np.asarray(secs, dtype=np.float64), name="t")
+            notes.append(f"the time index was datetimes; converted to seconds from "
+                         f"{idx.min()}")
+            if meta is not None and meta.start_time is None and t0 is not None:
+                start = idx.min().to_pydatetime()
+                meta = dataclasses.replace(meta, start_time=start)
+        elif not (pd.api.types.is_numeric_dtype(idx.dtype) or idx.dtype == object):
+            raise LogReadError(p, f"the time column 't' is {idx.dtype}, not seconds")
+        if len(df) > 1 and not df.index.is_monotonic_increasing:
+            try:
+                df = df.sort_index(kind="stable")
+            except TypeError as err:
+                raise LogReadError(p, f"the time column 't' cannot be ordered ({err})") from err
+            notes.append("the time index was out of order; rows sorted by t")
+        if notes:
+            base = meta or RunMeta(source=str(p), format="parquet")
+            rep = dataclasses.replace(base.import_report,
+                                      warnings=base.import_report.warnings + tuple(notes))
+            meta = dataclasses.replace(base, import_report=rep)
+        try:
+            return cls.from_frame(df, dt=meta.dt if meta and raw is not None else None,
+                                  source=str(p), meta=meta)
         except FieldRunError as err:
             raise LogReadError(p, str(err).removeprefix(f"{p}: ")) from err
 

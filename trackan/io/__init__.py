@@ -9,6 +9,7 @@ FMT record), MAVLink tlog (8-byte timestamp then a MAVLink 1/2 frame, twice in a
 from __future__ import annotations
 
 import dataclasses
+import stat
 from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from trackan.errors import ConfigError, FieldRunError, LogReadError
+from trackan.io._limits import MAX_MEMORY, Budget, check_regular_file, clean_text, cut_error
 from trackan.io.align import GAP_PERIODS, Series, align
 from trackan.io.mapping import (
     PARAM_PRESETS,
@@ -31,8 +33,8 @@ from trackan.io.mapping import (
 )
 from trackan.run import DRIVE_SIGNALS, SIDES, FieldRun, ImportReport, RunMeta, SourceReport
 
-__all__ = ["FAMILY", "FORMATS", "PRESETS", "PRESET_NAMES", "log_info", "open_run",
-           "sniff_format"]
+__all__ = ["FAMILY", "FORMATS", "MAX_MEMORY", "PRESETS", "PRESET_NAMES", "check_regular_file",
+           "library_errors", "log_info", "open_run", "sniff_format"]
 
 #: format → family of signal maps.
 FAMILY: Mapping[str, str] = {"mcap": "ros", "bag": "ros", "ros2": "ros", "tlog": "mavlink",
@@ -42,6 +44,36 @@ FORMATS = ("parquet", *FAMILY)
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_MAGIC = b"#ROSBAG V2.0\n"
 _SQLITE = b"SQLite format 3\x00"
+
+
+def library_errors() -> tuple[type[BaseException], ...]:
+    """The error types the reading libraries raise on bad input (mcap, rosbags, struct,
+    zstd, lz4, bz2, sqlite3, YAML, pyarrow, OS errors), for the importer boundary: anything
+    else escaping an importer is a bug and stays a traceback."""
+    import sqlite3
+    import struct
+
+    import zstandard
+    from mcap.exceptions import McapError
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Bag1Error
+    from rosbags.rosbag2 import ReaderError as Bag2Error
+    from rosbags.serde import SerdeError
+    from rosbags.typesys.base import TypesysError
+
+    out: list[type[BaseException]] = [OSError, EOFError, struct.error, zstandard.ZstdError,
+                                      sqlite3.DatabaseError, McapError, AnyReaderError,
+                                      Bag1Error, Bag2Error, SerdeError, TypesysError]
+    try:
+        import yaml
+
+        out.append(yaml.YAMLError)
+    except ImportError:  # pragma: no cover - PyYAML comes with rosbags' dependencies
+        pass
+    import pyarrow as pa
+
+    out.append(pa.ArrowException)
+    return tuple(out)
 
 
 def _looks_tlog(head: bytes) -> bool:
@@ -74,13 +106,14 @@ def _looks_tlog(head: bytes) -> bool:
 def sniff_format(path: str | Path) -> str:
     """The format of ``path`` by its content; raises `LogReadError` saying why not."""
     p = Path(path)
-    if not p.exists():
-        raise LogReadError(p, "no such file or folder")
-    if p.is_dir():
-        if (p / "metadata.yaml").is_file():
+    st = check_regular_file(p)
+    if stat.S_ISDIR(st.st_mode):
+        meta = p / "metadata.yaml"
+        if meta.exists():
+            check_regular_file(meta, allow_dir=False)
             return "ros2"
         raise LogReadError(p, "a folder without metadata.yaml is not a ROS2 bag")
-    size = p.stat().st_size
+    size = st.st_size
     if size == 0:
         raise LogReadError(p, "empty file (0 bytes)")
     with p.open("rb") as fh:
@@ -132,83 +165,44 @@ def _leaves(smap: SignalMap) -> dict[str, SourcePath]:
     return out
 
 
-def _collect_ros(path: Path, fmt: str, smap: SignalMap) -> _Collected:
-    from trackan.io._extract import FieldMissingError, make_getter
-    from trackan.io.ros import RESET, RosStats, iter_ros
+def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> _Collected:
+    """The mapped topics of a ROS-family log, read in bulk (`trackan.io._rosbulk`)."""
+    from trackan.io._rosbulk import RosSink
 
-    topics = smap.sources()
-    stats = RosStats()
     leaves = _leaves(smap)
     for sp in leaves.values():
         if sp.where is not None:
             raise ConfigError(f"{sp}: row filters [FIELD=VALUE] apply to MAVLink and DataFlash "
                               "sources; ROS sources pick array elements by index or name")
-    by_topic: dict[str, list[str]] = {}
-    for key, sp in leaves.items():
-        by_topic.setdefault(sp.source, []).append(key)
-    acc: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in leaves}
-    # per topic: (leaf key, getter, the bound appends of its time and value lists)
-    by_topic_leaves = {tp: [(k, make_getter(leaves[k]), acc[k][0].append, acc[k][1].append)
-                            for k in keys]
-                       for tp, keys in by_topic.items()}
-    use_header = smap.time == "header"
-    first: dict[str, float] = {}
-    last: dict[str, float] = {}
-    missing_field: dict[str, str] = {}
-    base_ns: int | None = None
-    for rm in iter_ros(path, fmt, topics, stats):
-        if rm is RESET:  # the bag is being re-read another way: start over
-            for lst in acc.values():
-                lst[0].clear()
-                lst[1].clear()
-            first.clear()
-            last.clear()
-            base_ns = None
-            continue
-        ns = rm.log_ns
-        msg = rm.msg
-        if use_header:
-            hdr = getattr(msg, "header", None)
-            st = getattr(hdr, "stamp", None) if hdr is not None else None
-            if st is not None:
-                stamp = int(st.sec) * 10**9 + int(st.nanosec)
-                ns = stamp if stamp > 0 else ns
-        if base_ns is None:
-            base_ns = ns
-        t = (ns - base_ns) * 1e-9  # relative, so float64 keeps ns precision
-        topic = rm.topic
-        if topic not in first:
-            first[topic] = t
-        last[topic] = t
-        for key, getter, add_t, add_v in by_topic_leaves.get(topic, ()):
-            try:
-                val = getter(msg)
-            except FieldMissingError as err:
-                missing_field.setdefault(key, str(err))
-                continue
-            except (TypeError, ValueError):
-                continue
-            if val is not None:
-                add_t(t)
-                add_v(val)
-    warnings = list(stats.warnings)
-    for key, f in missing_field.items():
-        if not acc[key][0]:
+    sink = RosSink(leaves, smap.time == "header")
+    if fmt == "mcap":
+        from trackan.io._mcap import read_mcap
+
+        read_mcap(path, sink, budget)
+    elif fmt == "bag":
+        from trackan.io._bag import read_bag
+
+        read_bag(path, sink, budget)
+    else:
+        from trackan.io._ros2 import read_ros2
+
+        read_ros2(path, sink, budget)
+    series, per_topic, base_ns = sink.finish()
+    warnings = list(sink.warnings)
+    for key, f in sink.missing.items():
+        if not len(series[key][0]):
             warnings.append(f"{key.split('@')[0]}: messages on {leaves[key].source} have no "
                             f"field {f!r} ({leaves[key]})")
     sources = []
-    for tp in sorted(topics):
-        seen = stats.seen.get(tp, 0)
-        failed = stats.failed.get(tp, 0)
-        exp = stats.expected.get(tp)
+    for tp in sorted(sink.topics):
+        seen, failed, f0, f1 = per_topic.get(tp, (0, 0, None, None))
+        exp = sink.expected.get(tp)
         if exp is not None and seen < exp:
             warnings.append(f"{tp}: the file lists {exp} message(s), {seen} could be read")
-        f0, f1 = first.get(tp), last.get(tp)
         rate = (seen - failed - 1) / (f1 - f0) if f0 is not None and f1 and f1 > f0 else None
         sources.append(SourceReport(tp, "", exp if exp is not None else seen, seen - failed,
                                     failed, f0, f1, rate))
-    return _Collected(acc, sources, warnings, absolute=True,
-                      base=(base_ns or 0) * 1e-9)
+    return _Collected(dict(series), sources, warnings, absolute=True, base=base_ns * 1e-9)
 
 
 _OPS: dict[str, Callable[[Any, float], Any]] = {
@@ -347,10 +341,10 @@ def _collect_dataflash(path: Path, smap: SignalMap) -> _Collected:
     return _Collected(acc, sources, warnings, absolute=False)
 
 
-_COLLECT: dict[str, Callable[[Path, str, SignalMap], _Collected]] = {
+_COLLECT: dict[str, Callable[[Path, str, SignalMap, Budget], _Collected]] = {
     "ros": _collect_ros,
-    "mavlink": lambda p, f, m: _collect_tlog(p, m),
-    "dataflash": lambda p, f, m: _collect_dataflash(p, m),
+    "mavlink": lambda p, f, m, b: _collect_tlog(p, m),
+    "dataflash": lambda p, f, m, b: _collect_dataflash(p, m),
 }
 
 
@@ -417,27 +411,32 @@ def open_run(
     vehicle: str | Path | None = None,
     rate_hz: float = 100.0,
     gap_periods: int = GAP_PERIODS,
+    max_memory: int = MAX_MEMORY,
 ) -> FieldRun:
     """Read any supported log into a FieldRun on a ``rate_hz`` control clock.
 
     The format is sniffed from the content. ``signal_map`` (a TOML path or `SignalMap`) or
     ``preset`` (default ``"trackan"``) says which sources become which signals; ``vehicle`` is
-    a TOML file with the geometry used by derivations. Raises `LogReadError` naming the file and
-    the problem; damage that leaves data is reported in ``meta.import_report``.
+    a TOML file with the geometry used by derivations. ``max_memory`` [bytes] bounds the
+    decoded data in flight (`trackan.io._limits`): a chunk or file that would inflate beyond it,
+    or like a decompression bomb, stops the import with one line. Raises `LogReadError` naming
+    the file and the problem; damage that leaves data is reported in ``meta.import_report``.
     """
     p = Path(path)
+    budget = Budget(max_memory)
     fmt = sniff_format(p)
     if fmt == "parquet":
-        return FieldRun.read_parquet(p)
+        return FieldRun.read_parquet(p, max_memory=max_memory)
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
     try:
         smap = _resolve_map(p, fmt, signal_map, preset, vehicle)
-        col = _COLLECT[FAMILY[fmt]](p, fmt, smap)
+        col = _COLLECT[FAMILY[fmt]](p, fmt, smap, budget)
     except (LogReadError, ConfigError):
         raise
-    except (OSError, ValueError, KeyError, IndexError, TypeError, EOFError) as err:
-        raise LogReadError(p, f"cannot be read as {fmt} ({type(err).__name__}: {err})") from err
+    except library_errors() as err:
+        line, full = cut_error(err)
+        raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
     series: dict[str, Series] = {}
     missing: list[str] = []
     derived: list[str] = []
@@ -497,7 +496,7 @@ def open_run(
         raise LogReadError(p, f"no data for any mapped signal; the map ({smap.name}) needs "
                               f"{', '.join(sorted(smap.sources()))}{why}")
     try:
-        al = align(series, rate_hz, gap_periods)
+        al = align(series, rate_hz, gap_periods, max_bytes=max_memory)
     except ValueError as err:
         raise LogReadError(p, str(err)) from err
     missing += [sig for sig in series if sig not in al.frame.columns]  # left out by align

@@ -30,6 +30,8 @@ GAP_PERIODS = 5
 JUMP_S = 3600.0
 #: The most control-clock samples one import makes (10 days at 100 Hz).
 MAX_SAMPLES = 86_400_000
+#: Default memory budget of the aligned frame [B] (`trackan.io._limits.MAX_MEMORY`).
+MAX_BYTES = 1 << 30
 
 
 @dataclass
@@ -74,13 +76,20 @@ def _clean_time(name: str, t: np.ndarray, warnings: list[str]) -> np.ndarray | N
         pos = steps[steps > 0]
         med = float(np.median(pos)) if pos.size else 0.0
         jumps = np.flatnonzero(steps > max(1e3 * med, JUMP_S))
+        big = steps > max(1e3 * med, 10.0)
+        lost = float(steps[big].sum()) if big.any() else 0.0
+        if not jumps.size and lost > max(JUMP_S, 10.0 * (float(tt[-1] - tt[0]) - lost)):
+            # many jumps each under JUMP_S: together they are the clock, not the data
+            jumps = np.flatnonzero(big)
         if jumps.size:
             # corrupted or reset clocks: keep the longest stretch without a jump
             edges = np.concatenate([[0], jumps + 1, [tt.size]])
             k = int(np.argmax(np.diff(edges)))
             lo, hi = int(edges[k]), int(edges[k + 1])
-            warnings.append(f"{name}: {jumps.size} time jump(s) of more than {JUMP_S:g} s; kept "
-                            f"the longest continuous stretch ({hi - lo} of {tt.size} samples)")
+            warnings.append(f"{name}: {jumps.size} time jump(s) of more than "
+                            f"{min(JUMP_S, float(steps[jumps].min())):.4g} s (together "
+                            f"{float(steps[jumps].sum()):.4g} s); kept the longest continuous "
+                            f"stretch ({hi - lo} of {tt.size} samples)")
             idx, tt = idx[lo:hi], tt[lo:hi]
             steps = np.diff(tt)
         rep = np.flatnonzero(steps == 0)
@@ -116,11 +125,11 @@ def _clean(name: str, s: Series, idx: np.ndarray | None, warnings: list[str]) ->
     return Series(t, v, s.kind)
 
 
-def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERIODS
-          ) -> Aligned:
+def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERIODS,
+          max_bytes: int = MAX_BYTES) -> Aligned:
     """Resample ``series`` onto a uniform clock (module docstring). A signal with fewer than 2
-    usable samples is left out with a warning; raises ValueError when none is left or the
-    signals share no time span."""
+    usable samples is left out with a warning; raises ValueError when none is left, the
+    signals share no time span, or the frame would take more than ``max_bytes``."""
     warnings: list[str] = []
     clean: dict[str, Series] = {}
     cleaned_t: dict[int, np.ndarray | None] = {}  # series sharing one time array: cleaned once
@@ -155,6 +164,11 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
     if n > MAX_SAMPLES:
         raise ValueError(f"the mapped signals span {end - start:.6g} s, {n} control periods: "
                          "more than trackan aligns in one run (corrupted timestamps?)")
+    if 2 * n * len(clean) * 8 > max_bytes:
+        raise ValueError(f"the mapped signals span {end - start:.6g} s: {n} control periods × "
+                         f"{len(clean)} signal(s) would take {2 * n * len(clean) * 8 / 1e9:.3g} "
+                         f"GB, beyond the reading budget of {max_bytes / 1e9:.3g} GB "
+                         "(max_memory; corrupted timestamps?)")
     grid = start + dt * np.arange(n)
     names = list(clean)
     block = np.empty((n, len(names)), order="F")  # one block, columns contiguous: no copy

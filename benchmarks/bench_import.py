@@ -3,12 +3,18 @@
     python benchmarks/bench_import.py [--messages 1000000] [--dir /tmp/trackan-bench]
 
 For each format: trackan's whole import (`trackan.open_run`: frame/decode, map, align onto
-100 Hz) against the underlying library's bare loop over the same messages:
+100 Hz) against the underlying library's bare loop over the same messages ("bare", the
+"rosbags raw + deserialize" way for ROS logs):
 
 * MCAP (ros2): ``mcap`` reader ``iter_messages`` + rosbags ``deserialize_cdr``;
 * ROS1 bag, ROS2 bag (sqlite3): rosbags ``AnyReader.messages`` + ``deserialize``;
 * tlog: pymavlink ``mavlogfile.recv_match(type=[...])`` over the kept type;
-* DataFlash: pymavlink ``DFReader_binary.recv_match(type=[...])`` over the kept type.
+* DataFlash: pymavlink ``DFReader_binary.recv_match(type=[...])`` over the kept type;
+
+and, for ROS logs, the raw record loop alone ("raw": ``mcap`` ``iter_messages`` for MCAP
+("mcap raw iterate"), rosbags ``AnyReader.messages`` for bags ("rosbags raw"), nothing
+decoded), the floor any per-message Python reader stands on. MB/s is the file size over
+trackan's time.
 
 Messages/s count the messages of the file that the import decodes. Files are not committed.
 
@@ -98,6 +104,29 @@ def bare_bin(p: Path) -> int:
     return n
 
 
+def raw_mcap(p: Path) -> int:
+    from mcap.reader import make_reader
+
+    n = 0
+    with p.open("rb") as fh:
+        for _ in make_reader(fh).iter_messages(
+                topics=["/joint_states", "/wheel_cmd", "/motor_voltage", "/odom", "/sinkage"]):
+            n += 1
+    return n
+
+
+def raw_bag(p: Path) -> int:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    n = 0
+    with AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
+        for _ in r.messages():
+            n += 1
+    return n
+
+
+RAW = {"mcap": raw_mcap, "bag": raw_bag, "ros2": raw_bag}
 BARE = {"mcap": bare_mcap, "bag": bare_bag, "ros2": bare_bag, "tlog": bare_tlog,
         "bin": bare_bin}
 
@@ -112,7 +141,7 @@ def child(which: str, fmt: str, path: str) -> None:
         print(json.dumps([0, time.perf_counter() - t0]))
         return
     t0 = time.perf_counter()
-    n = BARE[fmt](p)
+    n = (RAW if which == "raw" else BARE)[fmt](p)
     print(json.dumps([n, time.perf_counter() - t0]))
 
 
@@ -144,8 +173,8 @@ def main() -> None:
     }
     print(f"{n:.0e} messages per file; each call in its own process, bare and trackan "
           f"alternating; medians of {args.repeat} (ratio: median of the per-pair ratios)")
-    print(f"{'format':<6} {'MB':>7} {'bare msg/s':>12} {'trackan msg/s':>14} {'MB/s':>8} "
-          f"{'trackan/bare time':>18}")
+    print(f"{'format':<6} {'MB':>7} {'raw msg/s':>11} {'bare msg/s':>12} {'trackan msg/s':>14} "
+          f"{'MB/s':>8} {'bare/trackan':>13}")
     for fmt, (samples, name) in plans.items():
         if fmt not in args.formats.split(","):
             continue
@@ -153,17 +182,20 @@ def main() -> None:
         if not p.exists():
             write_run(_run(samples), p, fmt)
         mb = _size(p) / 1e6
-        bare_t, ours_t, ratios = [], [], []
+        bare_t, ours_t, raw_t, ratios = [], [], [], []
         count = 0
         for _ in range(args.repeat):
+            if fmt in RAW:
+                raw_t.append(_timed_child("raw", fmt, p)[1])
             count, tb = _timed_child("bare", fmt, p)
             _, to = _timed_child("trackan", fmt, p)
             bare_t.append(tb)
             ours_t.append(to)
-            ratios.append(to / tb)
+            ratios.append(tb / to)
         t_bare, t_ours = statistics.median(bare_t), statistics.median(ours_t)
-        print(f"{fmt:<6} {mb:7.1f} {count / t_bare:12.3e} {count / t_ours:14.3e} "
-              f"{mb / t_ours:8.1f} {statistics.median(ratios):18.3f}")
+        raw = f"{count / statistics.median(raw_t):11.3e}" if raw_t else f"{'–':>11}"
+        print(f"{fmt:<6} {mb:7.1f} {raw} {count / t_bare:12.3e} {count / t_ours:14.3e} "
+              f"{mb / t_ours:8.1f} {statistics.median(ratios):12.1f}×", flush=True)
 
 
 if __name__ == "__main__":

@@ -480,7 +480,7 @@ class FieldRun:
             pf = pq.ParquetFile(p)
             rows, ncol = pf.metadata.num_rows, pf.metadata.num_columns
             raw = (pf.schema_arrow.metadata or {}).get(_META_KEY)
-        except (pa.ArrowException, OSError) as err:
+        except (pa.ArrowException, OSError, UnicodeDecodeError) as err:  # a damaged footer
             raise LogReadError(p, f"not a readable Parquet file ({str(err)[:200]})",
                                detail=str(err)) from err
         need = 2 * rows * max(ncol, 1) * 8
@@ -502,7 +502,7 @@ class FieldRun:
         try:
             table = pf.read()
             df = table.to_pandas()
-        except (pa.ArrowException, OSError, ValueError, TypeError) as err:
+        except (pa.ArrowException, OSError, ValueError) as err:
             raise LogReadError(p, f"Parquet table cannot be converted: {str(err)[:200]}",
                                detail=str(err)) from err
         if df.index.name != "t":

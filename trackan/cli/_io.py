@@ -7,8 +7,8 @@ from typing import Any
 
 import typer
 
-from trackan.cli._common import cli_errors, load_run, print_json
-from trackan.errors import ConfigError
+from trackan.cli._common import cli_errors, print_json
+from trackan.errors import ConfigError, LogReadError
 
 __all__ = ["import_cmd", "info_cmd", "simulate_cmd"]
 
@@ -17,15 +17,51 @@ def _fmt_rate(r: Any) -> str:
     return "–" if r is None else f"{r:.4g}"
 
 
+_UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
+
+
+def parse_bytes(text: str | None) -> int:
+    """``--max-memory``: bytes, or a number with K, M, G or T (binary units); default 1G."""
+    from trackan.io import MAX_MEMORY
+
+    if text is None:
+        return MAX_MEMORY
+    t = text.strip().upper().removesuffix("B").removesuffix("I")
+    unit = t[-1:] if t[-1:] in _UNITS and t[-1:] else ""
+    try:
+        val = float(t[:-1] if unit else t)
+    except ValueError:
+        val = float("nan")
+    if not (val == val and 1 <= val * _UNITS[unit] <= 1 << 50):  # noqa: PLR0124 - NaN test
+        raise ConfigError(f"--max-memory expects a size such as 512M or 2G, got {text!r}")
+    return int(val * _UNITS[unit])
+
+
+def _verbose(err: LogReadError, verbose: bool) -> None:
+    if verbose and err.detail:
+        typer.echo(err.detail, err=True)
+
+
+_VERBOSE = typer.Option(False, "--verbose", help="On an error, print the library's full text.")
+_MAXMEM = typer.Option(None, "--max-memory",
+                       help="Reading budget: decoded bytes in flight (e.g. 512M, 2G; default 1G).")
+
+
 @cli_errors
 def info_cmd(
     log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    verbose: bool = _VERBOSE,
+    max_memory: str | None = _MAXMEM,
 ) -> None:
     """List a log's topics or message types with counts and rates, and what each preset finds."""
     from trackan.io import log_info
 
-    doc = log_info(log)
+    try:
+        doc = log_info(log, max_memory=parse_bytes(max_memory))
+    except LogReadError as err:
+        _verbose(err, verbose)
+        raise
     if as_json:
         print_json(doc)
         return
@@ -34,21 +70,35 @@ def info_cmd(
     from rich.table import Table
 
     con = Console(highlight=False, width=140)
-    t = Table(title=escape(f"{log}: {doc['format']}, {doc['duration_s']:.3f} s"))
+    from trackan.io._limits import clean_text
+
+    dur = doc["duration_s"]
+    t = Table(title=escape(clean_text(f"{log}: {doc['format']}, "
+                                      + (f"{dur:.3f} s" if dur is not None else
+                                         "duration unknown"), 400)))
     for h in ("source", "type", "count", "rate_hz"):
         t.add_column(h)
     for s in doc["sources"]:
-        t.add_row(escape(str(s["name"])), escape(str(s["type"])), str(s["count"]),
-                  _fmt_rate(s["rate_hz"]))
+        t.add_row(escape(str(s["name"])), escape(str(s["type"]) + (" (skipped)" if
+                                                                   s.get("skipped") else "")),
+                  "?" if s["count"] is None else str(s["count"]), _fmt_rate(s["rate_hz"]))
     con.print(t)
+    for w in doc.get("warnings", ()):
+        con.print(f"warning: {w}", markup=False, soft_wrap=True)
     for name, pr in doc["presets"].items():
         con.print(f"preset {name}: finds {len(pr['found'])} signal(s)"
                   + (f"; missing {', '.join(pr['missing'])}" if pr["missing"] else ""),
-                  markup=False)
+                  markup=False, soft_wrap=True)
 
 
 def report_lines(run: Any) -> list[str]:
-    """The import report as lines."""
+    """The import report as lines (log text in it made safe: one line each)."""
+    from trackan.io._limits import clean_text
+
+    return [clean_text(x, 2000) for x in _report_lines(run)]
+
+
+def _report_lines(run: Any) -> list[str]:
     rep = run.meta.import_report
     out = [f"{run.meta.source}: {run.meta.format}, {len(run.data)} samples at "
            f"{1 / run.dt:g} Hz, {run.duration:.3f} s"]
@@ -72,11 +122,20 @@ def import_cmd(
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     rate_hz: float = typer.Option(100.0, "--rate-hz", help="Control clock [Hz]."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
+    verbose: bool = _VERBOSE,
+    max_memory: str | None = _MAXMEM,
 ) -> None:
     """Read LOG into a FieldRun (Parquet) and print the import report."""
     import dataclasses
 
-    run = load_run(log, preset=preset, signal_map=map_path, vehicle=vehicle, rate_hz=rate_hz)
+    from trackan.io import open_run
+
+    try:
+        run = open_run(log, preset=preset, signal_map=map_path, vehicle=vehicle,
+                       rate_hz=rate_hz, max_memory=parse_bytes(max_memory))
+    except LogReadError as err:
+        _verbose(err, verbose)
+        raise
     run.to_parquet(out)
     if as_json:
         print_json({"output": str(out), "samples": len(run.data), "duration_s": run.duration,

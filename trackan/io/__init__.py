@@ -502,7 +502,7 @@ def open_run(
     missing += [sig for sig in series if sig not in al.frame.columns]  # left out by align
     drive_missing = [f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS
                      if f"{s}.{g}" not in al.frame.columns]
-    warnings = list(smap.warnings) + col.warnings + al.warnings
+    warnings = [clean_text(w, 1000) for w in (*smap.warnings, *col.warnings, *al.warnings)]
     if missing:
         warnings.append(f"no data for {', '.join(missing)}")
     t_abs = col.base + al.t0
@@ -521,34 +521,88 @@ def open_run(
         raise LogReadError(p, str(err).removeprefix(f"{p}: ")) from err
 
 
-def log_info(path: str | Path) -> dict[str, Any]:
-    """Format, duration, sources (name, type, count, rate) and what each preset would find."""
+def _parquet_info(p: Path, max_memory: int) -> tuple[list[dict[str, Any]], float | None,
+                                                     list[str]]:
+    """Columns, row count and duration of a Parquet run from its footer alone (row-group
+    statistics of ``t``): nothing of the table is read."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        pf = pq.ParquetFile(p)
+        md = pf.metadata
+        names = [n for n in pf.schema_arrow.names if not n.startswith("__index_level")]
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as err:  # a damaged footer
+        line, full = cut_error(err)
+        raise LogReadError(p, f"not a readable Parquet file ({line})", detail=full) from err
+    meta_raw = (pf.schema_arrow.metadata or {}).get(b"trackan.meta")
+    warnings: list[str] = []
+    dt = None
+    if meta_raw is not None:
+        try:
+            dt = RunMeta.from_json(meta_raw.decode()).dt
+        except (ValueError, UnicodeDecodeError) as err:
+            raise LogReadError(p, f"trackan metadata is malformed ({clean_text(err)})",
+                               detail=str(err)) from err
+    rows = md.num_rows
+    lo = hi = None
+    if "t" in pf.schema_arrow.names:
+        j = pf.schema_arrow.names.index("t")
+        for rg in range(md.num_row_groups):
+            col = md.row_group(rg).column(j)
+            stt = col.statistics
+            if stt is None or not stt.has_min_max:
+                lo = hi = None
+                break
+            a, b = stt.min, stt.max
+            if hasattr(a, "timestamp"):
+                a, b = a.timestamp(), b.timestamp()
+            lo = a if lo is None else min(lo, a)
+            hi = b if hi is None else max(hi, b)
+    duration = float(hi - lo) if lo is not None and hi is not None else None
+    if duration is None:
+        warnings.append("the footer holds no statistics of t; duration not given (the table "
+                        "is not read for info)")
+    rate = 1.0 / dt if dt else (rows - 1) / duration if duration else None
+    cols = [n for n in names if n != "t"]
+    return ([{"name": clean_text(c), "type": "column", "count": rows, "rate_hz": rate}
+             for c in cols], duration, warnings)
+
+
+def log_info(path: str | Path, *, max_memory: int = MAX_MEMORY) -> dict[str, Any]:
+    """Format, duration, sources (name, type, count, rate), what each preset would find, and
+    warnings (channels that would be skipped, counts or times that are not plausible). Read
+    from the files' summaries, indexes and footers wherever they have them."""
     p = Path(path)
     fmt = sniff_format(p)
+    budget = Budget(max_memory)
     sources: list[dict[str, Any]] = []
-    duration = 0.0
-    if fmt == "parquet":
-        run = FieldRun.read_parquet(p)
-        sources = [{"name": c, "type": "column", "count": len(run.data),
-                    "rate_hz": 1.0 / run.dt} for c in run.data.columns]
-        duration = run.duration
-    elif FAMILY[fmt] == "ros":
-        from trackan.io.ros import ros_topics
+    warnings: list[str] = []
+    duration: float | None = 0.0
+    try:
+        if fmt == "parquet":
+            sources, duration, warnings = _parquet_info(p, max_memory)
+        elif FAMILY[fmt] == "ros":
+            from trackan.io._rosinfo import ros_info
 
-        tops = ros_topics(p, fmt)
-        lo = min((t.first_ns for t in tops if t.first_ns), default=None)
-        hi = max((t.last_ns for t in tops if t.last_ns), default=None)
-        duration = (hi - lo) * 1e-9 if lo is not None and hi is not None else 0.0
-        for t in tops:
-            rate = t.count / duration if duration > 0 else None
-            sources.append({"name": t.name, "type": t.type, "count": t.count, "rate_hz": rate})
-    else:
-        from trackan.io.mavlink import dataflash_types, tlog_types
+            sources, duration, warnings = ros_info(p, fmt, budget)
+        else:
+            from trackan.io.mavlink import dataflash_types, tlog_types
 
-        counts, duration = tlog_types(p) if fmt == "tlog" else dataflash_types(p)
-        sources = [{"name": k, "type": "MAVLink" if fmt == "tlog" else "DataFlash", "count": v,
-                    "rate_hz": v / duration if duration > 0 else None}
-                   for k, v in sorted(counts.items())]
+            if fmt == "tlog":
+                counts, duration = tlog_types(p, warnings)
+            else:
+                counts, duration = dataflash_types(p)
+            duration = duration if duration or not warnings else None
+            sources = [{"name": clean_text(k), "type": "MAVLink" if fmt == "tlog" else
+                        "DataFlash", "count": v,
+                        "rate_hz": v / duration if duration else None}
+                       for k, v in sorted(counts.items())]
+    except (LogReadError, ConfigError):
+        raise
+    except library_errors() as err:
+        line, full = cut_error(err)
+        raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
     names = {s["name"] for s in sources}
     presets: dict[str, Any] = {}
     if fmt != "parquet":
@@ -563,4 +617,5 @@ def log_info(path: str | Path) -> dict[str, Any]:
             presets[pr] = {"found": found, "missing": sorted(set(m.signals) - set(found))}
             if m.warnings:
                 presets[pr]["warnings"] = list(m.warnings)
-    return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets}
+    return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets,
+            "warnings": [clean_text(w, 400) for w in warnings]}

@@ -65,10 +65,7 @@ class Program:
     slots: dict[str, int] = field(default_factory=dict)
     missing: dict[str, str] = field(default_factory=dict)
     header: tuple[int, int] | None = None
-
-    @property
-    def nslots(self) -> int:
-        return len(self.slots) + (2 if self.header else 0)
+    nslots: int = 0
 
 
 class _Emitter:
@@ -147,7 +144,8 @@ class _Emitter:
 
 
 def compile_program(typename: str, lookup: Lookup, ros1: bool,
-                    leaves: Mapping[str, Any], header: bool) -> Program:
+                    leaves: Mapping[str, Any], header: bool,
+                    constants: Callable[[str], Sequence[str]] | None = None) -> Program:
     """Compile ``typename`` with captures for ``leaves`` (key → `SourcePath`) and, with
     ``header``, the header stamp. Raises `Unsupported` for a layout or a leaf the walk does
     not express the way rosbags' attribute access would (then rosbags decodes the topic)."""
@@ -167,6 +165,8 @@ def compile_program(typename: str, lookup: Lookup, ros1: bool,
                 raise Unsupported("attribute of a non-message field")
             if any(p[:len(fl)] == fl for p in em.paths):
                 raise Unsupported("a message-valued leaf")
+            if constants is not None and _names_constant(typename, fl, lookup, constants):
+                raise Unsupported("a constant of the type")
             missing[key] = ".".join(fl)  # rosbags' attribute access raises on every message
             continue
         r = em.paths[tuple(sp.fields)]
@@ -189,14 +189,19 @@ def compile_program(typename: str, lookup: Lookup, ros1: bool,
             raise Unsupported("index into a non-array field")
         slots[key] = slot
     hdr: tuple[int, int] | None = None
+    nslots = len(slots)
     if header:
         sec, nsec = em.paths.get(("header", "stamp", "sec")), em.paths.get(
             ("header", "stamp", "nanosec"))
         if sec is not None and nsec is not None and rows[sec][0] == rows[nsec][0] == OP_PRIM \
-                and rows[sec][1] in _INT_KINDS and rows[nsec][1] in _INT_KINDS \
-                and rows[sec][3] < 0 and rows[nsec][3] < 0:
-            hdr = (len(slots), len(slots) + 1)
-            rows[sec][3], rows[nsec][3] = hdr
+                and rows[sec][1] in _INT_KINDS and rows[nsec][1] in _INT_KINDS:
+            pair = []
+            for r in (sec, nsec):  # a leaf may already read the stamp: share its slot
+                if rows[r][3] < 0:
+                    rows[r][3] = nslots
+                    nslots += 1
+                pair.append(rows[r][3])
+            hdr = (pair[0], pair[1])
     # captures grouped by row
     cap_rows: list[list[int]] = []
     by_row: dict[int, list[list[int]]] = {}
@@ -220,7 +225,21 @@ def compile_program(typename: str, lookup: Lookup, ros1: bool,
         caps=np.asarray(cap_rows, dtype=np.int64).reshape(-1, 3),
         matches=np.asarray(match_rows, dtype=np.int64).reshape(-1, 3),
         names=np.frombuffer(name_bytes or b"\x00", dtype=np.uint8).copy(),
-        nregs=len(matches), ros1=ros1, slots=slots, missing=missing, header=hdr)
+        nregs=len(matches), ros1=ros1, slots=slots, missing=missing, header=hdr,
+        nslots=nslots)
+
+
+def _names_constant(typename: str, fl: tuple[str, ...], lookup: Lookup,
+                    constants: Callable[[str], Sequence[str]]) -> bool:
+    """Whether ``fl`` ends at a constant of a (nested) message type."""
+    typ = typename
+    for f in fl[:-1]:
+        fields = dict(lookup(typ) or ())
+        desc = fields.get(f)
+        if desc is None or desc[0] != _NAME:
+            return False
+        typ = desc[1]
+    return fl[-1] in constants(typ)
 
 
 # -- the compiled walk -------------------------------------------------------------------------

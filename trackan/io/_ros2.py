@@ -4,8 +4,8 @@ sqlite3 storage in a few queries, MCAP storage through `trackan.io._mcap`.
 * ``metadata.yaml``: at most `MAX_METADATA` bytes, no YAML aliases or anchors (rosbag2 never
   writes them), at most `MAX_TOPICS` topics; counts that are not whole numbers ≥ 0 are flagged
   and not used.
-* Storage files: exactly those in ``relative_file_paths``; a path or link that leaves the
-  folder is refused; other ``.db3``/``.mcap`` files in the folder are named in a warning and
+* Storage files: exactly those in ``relative_file_paths`` (by file name, in the folder itself,
+  as rosbags reads them); a link that leaves the folder is refused; other ``.db3``/``.mcap`` files in the folder are named in a warning and
   left alone.
 * sqlite3: opened read-only and immutable (no journal, no lock); the messages of the mapped
   topics come in windows of rows, each window one query whose aggregates hand back the
@@ -106,7 +106,9 @@ def read_metadata(folder: Path) -> BagMeta:
     root = folder.resolve()
     files: list[Path] = []
     for r in rel:
-        p = folder / r
+        # old rosbag2 versions prefixed the bag's name; the file is read from the folder itself
+        # (as rosbags does), so a listed path cannot point elsewhere; a link still can
+        p = folder / Path(r).name
         try:
             real = p.resolve()
             real.relative_to(root)
@@ -118,7 +120,7 @@ def read_metadata(folder: Path) -> BagMeta:
             continue
         check_regular_file(p, allow_dir=False)
         files.append(p)
-    listed = {f.name for f in files} | {Path(r).name for r in rel}
+    listed = {Path(r).name for r in rel}
     stray = sorted(f.name for f in folder.iterdir()
                    if f.name not in listed and f.suffix in (".db3", ".mcap", ".zstd"))
     if stray:
@@ -235,8 +237,9 @@ def _read_sqlite(folder: Path, db: Path, fi: int, sink: Any, budget: Budget,
     except sqlite3.DatabaseError as err:
         sink.warn(f"{clean_text(db.name)}: sqlite storage unreadable ({clean_text(err)})")
         return
+    mapped = np.memmap(db, dtype=np.uint8, mode="r") if db.stat().st_size else None
     if unlink:
-        db.unlink()  # the open handle keeps it readable; nothing is left behind on any exit
+        db.unlink()  # the open handles keep it readable; nothing is left behind on any exit
     try:
         tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         cols = [r[1] for r in con.execute("PRAGMA table_info(topics)")]
@@ -259,15 +262,52 @@ def _read_sqlite(folder: Path, db: Path, fi: int, sink: Any, budget: Budget,
             ids.append(int(tid))
             _qos_check(sink, name, qos, q)
         if ids:
-            _read_messages(con, db, fi, ids, sink, budget, per_message)
+            _read_messages(con, db, mapped, fi, ids, sink, budget, per_message)
     except sqlite3.DatabaseError as err:
         sink.warn(f"{clean_text(db.name)}: sqlite storage unreadable ({clean_text(err)})")
     finally:
         con.close()
 
 
-def _read_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], sink: Any,
-                   budget: Budget, per_message: bool) -> None:
+def _read_messages(con: sqlite3.Connection, db: Path, mapped: np.ndarray | None, fi: int,
+                   ids: list[int], sink: Any, budget: Budget, per_message: bool) -> None:
+    """The wanted topics' rows: by the compiled B-tree walk where it reads the file exactly
+    (`trackan.io._sqlite`), else by windowed aggregate queries."""
+    from trackan.io._sqlite import NotExact, table_rows
+
+    row = con.execute("SELECT rootpage, sql FROM sqlite_master WHERE type='table' AND "
+                      "name='messages'").fetchone()
+    cols = [r[1] for r in con.execute("PRAGMA table_info(messages)")]
+    enc = con.execute("PRAGMA encoding").fetchone()
+    wal = db.with_name(db.name + "-wal")
+    exact = (row is not None and cols == ["id", "topic_id", "timestamp", "data"]
+             and "WITHOUT ROWID" not in str(row[1]).upper() and enc == ("UTF-8",)
+             and (not wal.exists() or wal.stat().st_size == 0) and max(ids) < 1 << 20
+             and mapped is not None)
+    if exact:
+        want = np.zeros(max(ids) + 1, dtype=np.uint8)
+        want[ids] = 1
+        cap = max(1 << 20, min(_WINDOW_BYTES, budget.max_memory // 4))
+        try:
+            for data, starts, lens, ns, tids in table_rows(mapped, int(row[0]), want, cap):
+                for tid in np.unique(tids):
+                    sel = tids == tid
+                    d, s, ln = data, starts[sel], lens[sel]
+                    if per_message:
+                        d, s, ln = _inflate_messages(db, data.tobytes(), s, ln, budget)
+                        d = np.frombuffer(d, dtype=np.uint8)
+                    sink.batch((fi, int(tid)), d, s, ln, ns[sel])
+            return
+        except NotExact:
+            pass
+        except ValueError as err:
+            sink.warn(f"{clean_text(db.name)}: stopped at {err}; kept the rows before it")
+            return
+    _query_messages(con, db, fi, ids, sink, budget, per_message)
+
+
+def _query_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], sink: Any,
+                    budget: Budget, per_message: bool) -> None:
     marks = ",".join("?" * len(ids))
     big = con.execute(f"SELECT count(*), max(length(data)) FROM messages "  # noqa: S608
                       f"WHERE topic_id IN ({marks})", ids).fetchone()
@@ -278,27 +318,30 @@ def _read_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], s
         raise LogReadError(db, f"a message of {longest} bytes, beyond the reading budget of "
                                f"{budget.max_memory} bytes")
     rows = max(1, min(1_000_000, _WINDOW_BYTES // max(longest, 1)))
-    q = (f"SELECT topic_id, max(id), group_concat(timestamp), group_concat(length(data)), "  # noqa: S608
-         f"CAST(group_concat(data, '') AS BLOB) FROM (SELECT id, topic_id, timestamp, data "
-         f"FROM messages WHERE topic_id IN ({marks}) AND id > ? ORDER BY id LIMIT ?) "
-         "GROUP BY topic_id")
+    q = (f"SELECT max(id), group_concat(topic_id), group_concat(timestamp), "  # noqa: S608
+         "group_concat(length(data)), CAST(group_concat(data, '') AS BLOB) FROM (SELECT id, "
+         f"topic_id, timestamp, data FROM messages WHERE topic_id IN ({marks}) AND id > ? "
+         "ORDER BY id LIMIT ?)")
     last = -(2**63)
     while True:
-        got = con.execute(q, [*ids, last, rows]).fetchall()
-        if not got:
+        mx, tids_s, stamps, lens_s, blob = con.execute(q, [*ids, last, rows]).fetchone()
+        if mx is None:
             return
-        for tid, mx, stamps, lens_s, blob in got:
-            last = max(last, int(mx))
-            ns = np.array(stamps.split(","), dtype=np.int64)
-            lens = np.array(lens_s.split(","), dtype=np.int64)
-            data = bytes(blob or b"")
-            if int(lens.sum()) != len(data):
-                raise LogReadError(db, "the sqlite storage hands back message data that does "
-                                       "not add up (not a UTF-8 database?)")
-            starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        last = int(mx)
+        tids = np.array(str(tids_s).split(","), dtype=np.int64)
+        ns = np.array(str(stamps).split(","), dtype=np.int64)
+        lens = np.array(str(lens_s).split(","), dtype=np.int64)
+        data = bytes(blob or b"")
+        if int(lens.sum()) != len(data) or not tids.size == ns.size == lens.size:
+            raise LogReadError(db, "the sqlite storage hands back message data that does "
+                                   "not add up (not a UTF-8 database?)")
+        starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        for tid in np.unique(tids):
+            sel = tids == tid
+            d, s, ln = data, starts[sel], lens[sel]
             if per_message:
-                data, starts, lens = _inflate_messages(db, data, starts, lens, budget)
-            sink.batch((fi, tid), np.frombuffer(data, dtype=np.uint8), starts, lens, ns)
+                d, s, ln = _inflate_messages(db, data, s, ln, budget)
+            sink.batch((fi, int(tid)), np.frombuffer(d, dtype=np.uint8), s, ln, ns[sel])
 
 
 def _inflate_messages(db: Path, data: bytes, starts: np.ndarray, lens: np.ndarray,

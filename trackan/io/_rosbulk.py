@@ -203,11 +203,14 @@ class RosSink:
                  ) -> Any:
         from trackan.io._cdr import Unsupported, compile_program
 
+        defs = ts.fielddefs  # the parsed field lists (get_msgdef would generate code)
+
         def lookup(n: str) -> Any:
-            return ts.get_msgdef(n).fields if n in ts.types else None
+            return defs[n][1] if n in defs else None
 
         try:
-            prog = compile_program(ch.msgtype, lookup, kind == "ros1", leaves, self.use_header)
+            prog = compile_program(ch.msgtype, lookup, kind == "ros1", leaves, self.use_header,
+                                   lambda n: [c[0] for c in defs[n][0]] if n in defs else [])
         except Unsupported:
             name = ch.msgtype
             if kind == "ros1":

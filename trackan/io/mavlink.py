@@ -33,6 +33,7 @@ __all__ = ["DFType", "dataflash_types", "mavlink_dtype", "read_dataflash", "read
            "tlog_types"]
 
 _MAX_LOG = 16 << 30  # refuse absurd sizes rather than allocate
+_LATEST_US = 10_413_792_000 * 10**6  # 2300-01-01 [µs since the epoch]
 
 
 def _mav2() -> Any:
@@ -89,8 +90,10 @@ def mavlink_dtype(cls: Any) -> np.dtype[Any]:
     return dt
 
 
-def tlog_types(path: Path) -> tuple[dict[str, int], float]:
-    """(message type → count, duration [s]) of a tlog (frames walked, nothing decoded)."""
+def tlog_types(path: Path, warnings: list[str] | None = None) -> tuple[dict[str, int], float]:
+    """(message type → count, duration [s]) of a tlog (frames walked, nothing decoded).
+    Timestamps that are not times (negative as int64, i.e. ≥ 2^63 µs, or beyond the year
+    2300) give a duration of 0 and a line in ``warnings``."""
     from trackan.io._bulk import tlog_scan
 
     mav = _mav2()
@@ -100,6 +103,13 @@ def tlog_types(path: Path) -> tuple[dict[str, int], float]:
         cls = mav.mavlink_map.get(int(msgid))
         out[cls.msgname if cls else f"ID{msgid}"] = int(counts[msgid])
     dur = (last - first) * 1e-6 if first >= 0 and last >= first else 0.0
+    if warnings is not None and out:
+        if first < 0 or last < 0 or max(first, last) > _LATEST_US:
+            warnings.append(f"the tlog's timestamps are not times (first {first}, last {last} "
+                            "µs as int64); no duration given")
+            dur = 0.0
+        elif last < first:
+            warnings.append("the tlog's last timestamp precedes its first; no duration given")
     return out, float(dur)
 
 

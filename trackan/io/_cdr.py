@@ -297,10 +297,19 @@ def walk(buf, starts, lens, prog, caps, matches, names, nslots, nregs, ros1):  #
     that is not there), 2 = the index or name points past the array (rosbags' access raises).
     """
     m = starts.shape[0]
-    nprog = prog.shape[0]
     ok = np.zeros(m, dtype=np.bool_)
     vals = np.zeros((m, max(nslots, 1)), dtype=np.float64)
     status = np.zeros((m, max(nslots, 1)), dtype=np.int8)
+    _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, 0, m, ok, vals,
+                status)
+    return ok, vals, status
+
+
+@njit(cache=True, inline="always")
+def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, hi, ok, vals,
+                status):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """`walk` over messages ``lo``..``hi`` (its own scratch, registers and loop stack)."""
+    nprog = prog.shape[0]
     sc = np.zeros(8, dtype=np.uint8)
     i1, u1, i2, u2 = sc.view(np.int8), sc.view(np.uint8), sc.view(np.int16), sc.view(np.uint16)
     i4, u4, i8, u8 = sc.view(np.int32), sc.view(np.uint32), sc.view(np.int64), sc.view(np.uint64)
@@ -309,7 +318,7 @@ def walk(buf, starts, lens, prog, caps, matches, names, nslots, nregs, ros1):  #
     stk_pc = np.zeros(_MAX_DEPTH + 2, dtype=np.int64)
     stk_n = np.zeros(_MAX_DEPTH + 2, dtype=np.int64)
     smin = 4 if ros1 else 5
-    for i in range(m):
+    for i in range(lo, hi):
         s = starts[i]
         end = s + lens[i]
         le = True
@@ -452,4 +461,3 @@ def walk(buf, starts, lens, prog, caps, matches, names, nslots, nregs, ros1):  #
             ok[i] = True
         else:
             status[i, :] = 0
-    return ok, vals, status

@@ -289,21 +289,39 @@ def _read_messages(con: sqlite3.Connection, db: Path, mapped: np.ndarray | None,
         want[ids] = 1
         cap = max(1 << 20, min(_WINDOW_BYTES, budget.max_memory // 4))
         try:
-            for data, starts, lens, ns, tids in table_rows(mapped, int(row[0]), want, cap):
-                for tid in np.unique(tids):
-                    sel = tids == tid
-                    d, s, ln = data, starts[sel], lens[sel]
-                    if per_message:
-                        d, s, ln = _inflate_messages(db, data.tobytes(), s, ln, budget)
-                        d = np.frombuffer(d, dtype=np.uint8)
-                    sink.batch((fi, int(tid)), d, s, ln, ns[sel])
+            for fbuf, data, starts, lens, ns, tids, src in table_rows(
+                    mapped, int(row[0]), want, cap, budget.max_memory):
+                for tid, sel in _groups(tids):
+                    for where, d in ((0, fbuf), (1, data)):
+                        part = sel[src[sel] == where] if src.any() else sel
+                        if not part.size or (where and not src.any()):
+                            continue
+                        s, ln = starts[part], lens[part]
+                        if per_message:
+                            d, s, ln = _inflate_messages(db, d, s, ln, budget)
+                            d = np.frombuffer(d, dtype=np.uint8)
+                        sink.batch((fi, tid), d, s, ln, ns[part])
             return
         except NotExact:
             pass
+        except MemoryError as err:
+            raise LogReadError(db, str(err)) from err
         except ValueError as err:
             sink.warn(f"{clean_text(db.name)}: stopped at {err}; kept the rows before it")
             return
     _query_messages(con, db, fi, ids, sink, budget, per_message)
+
+
+def _groups(tids: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(topic id, row indices in order) per topic of a window."""
+    if not tids.size:
+        return []
+    small = tids.astype(np.uint16) if tids.max() < 1 << 16 else tids
+    order = np.argsort(small, kind="stable")  # a radix sort for small ints
+    srt = small[order]
+    cuts = np.flatnonzero(srt[1:] != srt[:-1]) + 1
+    return [(int(srt[a]), order[a:b]) for a, b in zip(np.r_[0, cuts], np.r_[cuts, srt.size],
+                                                      strict=True)]
 
 
 def _query_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], sink: Any,
@@ -336,15 +354,14 @@ def _query_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], 
             raise LogReadError(db, "the sqlite storage hands back message data that does "
                                    "not add up (not a UTF-8 database?)")
         starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
-        for tid in np.unique(tids):
-            sel = tids == tid
+        for tid, sel in _groups(tids):
             d, s, ln = data, starts[sel], lens[sel]
             if per_message:
                 d, s, ln = _inflate_messages(db, data, s, ln, budget)
-            sink.batch((fi, int(tid)), np.frombuffer(d, dtype=np.uint8), s, ln, ns[sel])
+            sink.batch((fi, tid), np.frombuffer(d, dtype=np.uint8), s, ln, ns[sel])
 
 
-def _inflate_messages(db: Path, data: bytes, starts: np.ndarray, lens: np.ndarray,
+def _inflate_messages(db: Path, data: bytes | np.ndarray, starts: np.ndarray, lens: np.ndarray,
                       budget: Budget) -> tuple[bytes, np.ndarray, np.ndarray]:
     """Message-mode compression: each message a zstd frame, inflated within the budget."""
     import zstandard
@@ -353,7 +370,7 @@ def _inflate_messages(db: Path, data: bytes, starts: np.ndarray, lens: np.ndarra
     total = 0
     new_lens = np.zeros(lens.size, dtype=np.int64)
     for i, (s, n) in enumerate(zip(starts.tolist(), lens.tolist(), strict=True)):
-        raw = data[s:s + n]
+        raw = bytes(data[s:s + n])
         try:
             declared = zstandard.frame_content_size(raw)
         except zstandard.ZstdError:

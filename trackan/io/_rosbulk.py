@@ -273,15 +273,17 @@ class RosSink:
         """(leaf → (t [s from base], values), per topic (seen, failed, first_t, last_t),
         base [ns]). Messages are put in log-time order per topic (stable), as the libraries
         yield them; the base is the time of the earliest decoded message."""
-        merged: dict[str, dict[str, np.ndarray]] = {}
+        merged: dict[str, dict[str, Any]] = {}
         for tp, td in self.data.items():
             if not td.log_ns:
                 continue
             log = np.concatenate(td.log_ns)
-            order = np.argsort(log, kind="stable")
-            ok = np.concatenate(td.ok)[order]
-            hdr = np.concatenate(td.hdr_ns)[order]
-            log = log[order]
+            ok = np.concatenate(td.ok)
+            hdr = np.concatenate(td.hdr_ns)
+            order: np.ndarray | None = None
+            if log.size > 1 and bool(np.any(log[1:] < log[:-1])):
+                order = np.argsort(log, kind="stable")
+                ok, hdr, log = ok[order], hdr[order], log[order]
             ns = np.where(hdr > 0, hdr, log) if self.use_header else log
             merged[tp] = {"log": log, "ok": ok, "ns": ns, "order": order}
         base = 0
@@ -302,10 +304,12 @@ class RosSink:
                              float(t[good[-1]]) if good.size else None)
             td = self.data[tp]
             for k in self.by_topic[tp]:
-                vals = np.concatenate(td.vals[k])[d["order"]]
-                st = np.concatenate(td.status[k])[d["order"]]
+                vals = np.concatenate(td.vals[k])
+                st = np.concatenate(td.status[k])
+                if d["order"] is not None:
+                    vals, st = vals[d["order"]], st[d["order"]]
                 keep = ok & (st == 1)
-                series[k] = (t[keep], vals[keep])
+                series[k] = (t, vals) if keep.all() else (t[keep], vals[keep])
         for k in self.leaves:
             series.setdefault(k, (np.zeros(0), np.zeros(0)))
         return series, per_topic, base

@@ -22,7 +22,7 @@ from numba import njit
 
 __all__ = ["NotExact", "table_rows", "walk_table"]
 
-_OK, _BAD = 0, 1
+_OK, _BAD, _WIDEN = 0, 1, 2
 
 
 @njit(cache=True, inline="always")
@@ -80,13 +80,15 @@ def _size(st):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     return np.int64(0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start, m_len, m_ts,
-               m_topic, fill):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+               m_topic, m_src, fill):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """Walk the rowid table at page ``root``; rows (id, topic_id, timestamp, data) whose
-    topic has ``want[topic] != 0`` and rowid ≥ ``from_rowid`` have their data copied into
-    ``out`` (when ``fill``) until ``cap`` bytes. Returns (rows, bytes, next rowid or -1 when
-    done, status 0 ok / 1 a page or record the walk does not expect)."""
+    topic has ``want[topic] != 0`` and rowid ≥ ``from_rowid`` are listed (when ``fill``): data
+    that lies whole in its page by its offset in ``buf`` (``m_src`` 0), data that continues on
+    overflow pages copied into ``out`` (``m_src`` 1) until ``cap`` bytes. Returns (rows, bytes
+    copied, next rowid or -1 when done, status 0 ok / 1 a page or record the walk does not
+    expect)."""
     n = buf.shape[0]
     npages = n // page_size
     stack = np.zeros(64, dtype=np.int64)
@@ -142,21 +144,32 @@ def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start
                 local = k if k <= x else mm
             if p + local > pend or (local < size and p + local + 4 > pend):
                 return km, used, -1, _BAD
-            # record header: 4 serial types (id, topic_id, timestamp, data)
-            hs, q = _varint(buf, p, p + local)
-            if q < 0 or hs > local:
-                return km, used, -1, _BAD
-            hend = p + hs
-            st0, q = _varint(buf, q, hend)
-            if q < 0:
-                return km, used, -1, _BAD
-            st1, q = _varint(buf, q, hend)
-            if q < 0:
-                return km, used, -1, _BAD
-            st2, q = _varint(buf, q, hend)
-            if q < 0:
-                return km, used, -1, _BAD
-            st3, q = _varint(buf, q, hend)
+            # record header: 4 serial types (id, topic_id, timestamp, data); the common case
+            # (header size and the first three types one byte each) without the varint loop
+            if local >= 5 and buf[p] < 0x80 and buf[p + 1] < 0x80 and buf[p + 2] < 0x80 \
+                    and buf[p + 3] < 0x80:
+                hs = np.int64(buf[p])
+                st0 = np.int64(buf[p + 1])
+                st1 = np.int64(buf[p + 2])
+                st2 = np.int64(buf[p + 3])
+                if hs > local or hs < 5:
+                    return km, used, -1, _BAD
+                st3, q = _varint(buf, p + 4, p + hs)
+            else:
+                hs, q = _varint(buf, p, p + local)
+                if q < 0 or hs > local:
+                    return km, used, -1, _BAD
+                hend = p + hs
+                st0, q = _varint(buf, q, hend)
+                if q < 0:
+                    return km, used, -1, _BAD
+                st1, q = _varint(buf, q, hend)
+                if q < 0:
+                    return km, used, -1, _BAD
+                st2, q = _varint(buf, q, hend)
+                if q < 0:
+                    return km, used, -1, _BAD
+                st3, q = _varint(buf, q, hend)
             if q < 0 or st1 > 9 or st2 > 9 or st1 == 7 or st2 == 7 or st3 < 12 \
                     or st3 % 2 == 1 or st0 > 9 or st0 == 7:
                 return km, used, -1, _BAD
@@ -172,15 +185,23 @@ def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start
                 return km, used, -1, _BAD
             if rowid < from_rowid or topic < 0 or topic >= nw or want[topic] == 0:
                 continue
-            if used + dlen > cap:
+            spill = local < size
+            if (spill and used + dlen > cap) or km >= m_len.shape[0]:
                 if km == 0:  # one row larger than the window: the caller must widen it
-                    return km, used, rowid, _BAD
+                    return km, dlen, rowid, _WIDEN
                 return km, used, rowid, _OK
-            if fill:
+            if fill and not spill:
+                m_start[km] = v
+                m_len[km] = dlen
+                m_ts[km] = ts
+                m_topic[km] = topic
+                m_src[km] = 0
+            elif fill:
                 m_start[km] = used
                 m_len[km] = dlen
                 m_ts[km] = ts
                 m_topic[km] = topic
+                m_src[km] = 1
                 # the data: its local part, then the overflow chain
                 here = p + local - v if local < size else dlen
                 here = min(here, dlen)
@@ -197,15 +218,16 @@ def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start
                     out[used + got:used + got + take] = buf[ob + 4:ob + 4 + take]
                     got += take
                     nxt = _be(buf, ob, 4)
+                used += dlen
             km += 1
-            used += dlen
     return km, used, -1, _OK
 
 
-def table_rows(buf: np.ndarray, root: int, want: np.ndarray, cap: int
-               ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """Windows of (data, starts, lengths, timestamps, topic ids) of the wanted rows, each at
-    most ``cap`` bytes of data. Raises `NotExact` before the first window when the file is not
+def table_rows(buf: np.ndarray, root: int, want: np.ndarray, cap: int, limit: int = 1 << 30
+               ) -> Iterator[tuple[np.ndarray, ...]]:
+    """Windows of (file, copied data, starts, lengths, timestamps, topic ids, where: 0 = in
+    the file, 1 = in the copied data) of the wanted rows, each with at most ``cap`` bytes of
+    copied data. Raises `NotExact` before the first window when the file is not
     one the walk reads exactly (the caller then asks SQLite), ValueError at a damaged page
     after it."""
     if buf.size < 100 or bytes(buf[:16]) != b"SQLite format 3\x00":
@@ -219,20 +241,27 @@ def table_rows(buf: np.ndarray, root: int, want: np.ndarray, cap: int
     # one pass: room for the most rows and bytes a window can hold (np.empty: only what the
     # walk writes becomes resident)
     cap = min(cap, buf.size)
-    rows = max(1, buf.size // 6)
+    rows = max(1, min(buf.size // 6, cap // 8))
     start = -(2**62)
     first = True
     while True:
         data = np.empty(cap, dtype=np.uint8)
         ms, ml, mt, mc = (np.empty(rows, dtype=np.int64) for _ in range(4))
+        src = np.empty(rows, dtype=np.uint8)
         km, used, nxt, status = walk_table(buf, ps, usable, root, want, start, cap, data, ms,
-                                           ml, mt, mc, True)
+                                           ml, mt, mc, src, True)
+        if status == _WIDEN:
+            if used > limit:
+                raise MemoryError(f"a message of {used} bytes, beyond the reading budget of "
+                                  f"{limit} bytes")
+            cap = int(used)
+            continue
         if status != _OK:
             if first:
                 raise NotExact("a page or record the walk does not expect")
             raise ValueError(f"a damaged page after rowid {start}")
         first = False
-        yield data[:used], ms[:km], ml[:km], mt[:km], mc[:km]
+        yield buf, data[:used], ms[:km], ml[:km], mt[:km], mc[:km], src[:km]
         if nxt < 0:
             return
         start = nxt

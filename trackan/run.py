@@ -461,7 +461,6 @@ class FieldRun:
         index out of order is sorted; both are said in the import report's warnings. Raises
         `LogReadError` naming the file when it is missing, not Parquet, or malformed.
         """
-        import os
         import stat as stat_mod
 
         import pyarrow as pa
@@ -469,7 +468,7 @@ class FieldRun:
 
         p = Path(path)
         try:
-            st = os.stat(p)
+            st = p.stat()
         except OSError as err:
             raise LogReadError(p, "no such file") from err
         if not stat_mod.S_ISREG(st.st_mode):
@@ -513,7 +512,7 @@ class FieldRun:
         idx = df.index
         if isinstance(idx, pd.DatetimeIndex):
             t0 = idx[0] if len(idx) else None
-            secs = (idx - idx.min()).total_seconds() if len(idx) else []
+            secs: object = (idx - idx.min()).total_seconds() if len(idx) else []
             df.index = pd.Index(np.asarray(secs, dtype=np.float64), name="t")
             notes.append(f"the time index was datetimes; converted to seconds from "
                          f"{idx.min()}")

@@ -84,7 +84,7 @@ def _bounded(args: list[str], tmp: Path, *, ok: bool | None = None) -> tuple[int
     return rc, out, err
 
 
-# -- writing MCAP by hand -------------------------------------------------------------------------
+# -- writing MCAP by hand --------------------------------------------------------------------------
 
 
 def _rec(op: int, body: bytes) -> bytes:
@@ -153,21 +153,21 @@ def float_map(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return p
 
 
-# -- D1: decompression bombs ------------------------------------------------------------------------
+# -- D1: decompression bombs -----------------------------------------------------------------------
 
 
 def test_mcap_chunk_that_declares_3gb_is_refused_before_inflating(tmp_path: Path,
                                                                   float_map: Path) -> None:
-    head, msg = _float64_schema()
+    head, _msg = _float64_schema()
     p = _mcap(tmp_path / "declares.mcap", head,
               _chunk(b"", declared=3 << 30, comp=_zeros_zstd(1 << 20)))
-    rc, _, err = _bounded(["import", str(p), "--map", str(float_map), "-o",
+    _rc, _, err = _bounded(["import", str(p), "--map", str(float_map), "-o",
                            str(tmp_path / "o.parquet")], tmp_path, ok=False)
     assert p.name in err and "chunk at byte" in err and "ratio" in err, err
 
 
 def test_mcap_chunk_with_a_bomb_ratio_is_refused(tmp_path: Path, float_map: Path) -> None:
-    head, msg = _float64_schema()
+    head, _msg = _float64_schema()
     p = _mcap(tmp_path / "ratio.mcap", head,
               _chunk(b"", declared=900 << 20, comp=_zeros_zstd(1 << 20)))
     _, _, err = _bounded(["import", str(p), "--map", str(float_map), "-o",
@@ -182,7 +182,7 @@ def test_mcap_chunk_that_inflates_beyond_its_declared_size_is_cut_and_skipped(
     lying = _chunk(good, declared=len(good), comp=zstandard.ZstdCompressor().compress(
         good + b"\x00" * (256 << 20)))
     p = _mcap(tmp_path / "lying.mcap", head, _chunk(good), lying)
-    rc, out, err = _bounded(["import", str(p), "--map", str(float_map), "-o",
+    _rc, out, _err = _bounded(["import", str(p), "--map", str(float_map), "-o",
                              str(tmp_path / "o.parquet")], tmp_path, ok=True)
     assert "inflates beyond its declared" in out, out
     assert "seen 200, decoded 200" in out, out
@@ -199,7 +199,7 @@ def test_mcap_of_six_million_tiny_messages(tmp_path: Path, float_map: Path, mapp
     p = _mcap(tmp_path / "tiny.mcap", head, extra, _chunk(_messages(10, 10**18, 10**7, msg)),
               *chunks)
     assert p.stat().st_size < 1 << 20
-    rc, out, err = _bounded(["import", str(p), "--map", str(float_map), "-o",
+    _rc, out, _err = _bounded(["import", str(p), "--map", str(float_map), "-o",
                              str(tmp_path / "o.parquet")], tmp_path, ok=True)
     assert f"seen {250 * per + 10 if mapped else 10}" in out, out
 
@@ -256,7 +256,7 @@ def test_ros2_message_compression_bombs(tmp_path: Path) -> None:
                 ts.types["std_msgs/msg/Float64"](data=float(k)), "std_msgs/msg/Float64"))
     m = tmp_path / "m.toml"
     m.write_text('[signals]\n"sinkage" = { source = "/sinkage:data" }\n')
-    rc, out, _ = _bounded(["import", str(bag), "--map", str(m), "-o", str(tmp_path / "o.pq")],
+    _rc, out, _ = _bounded(["import", str(bag), "--map", str(m), "-o", str(tmp_path / "o.pq")],
                           tmp_path, ok=True)
     assert "seen 50, decoded 50" in out
     db = next(bag.glob("*.db3"))
@@ -281,7 +281,7 @@ def test_ros2_mcap_storage_with_a_chunk_bomb(tmp_path: Path, float_map: Path) ->
     assert "bomb" in err, err
 
 
-# -- D2: file-compressed ROS 2 storage --------------------------------------------------------------
+# -- D2: file-compressed ROS 2 storage -------------------------------------------------------------
 
 
 def test_db3_zstd_bomb_is_size_checked_and_leaves_no_temp_files(tmp_path: Path) -> None:
@@ -289,7 +289,7 @@ def test_db3_zstd_bomb_is_size_checked_and_leaves_no_temp_files(tmp_path: Path) 
     bag = write_run(run, tmp_path / "cbag", "ros2", compress=True)
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    rc, out, _ = _bounded(["import", str(bag), "-o", str(tmp_path / "o.pq")], tmp, ok=True)
+    _, out, _ = _bounded(["import", str(bag), "-o", str(tmp_path / "o.pq")], tmp, ok=True)
     assert "seen 100, decoded 100" in out
     assert list(tmp.iterdir()) == []
     f = next(bag.glob("*.zstd"))
@@ -297,12 +297,12 @@ def test_db3_zstd_bomb_is_size_checked_and_leaves_no_temp_files(tmp_path: Path) 
     _, _, err = _bounded(["import", str(bag), "-o", str(tmp_path / "o.pq")], tmp, ok=False)
     assert "bomb" in err, err
     assert list(tmp.iterdir()) == []  # cleaned on the error path too
-    rc, out, _ = _bounded(["info", str(bag)], tmp, ok=True)  # info never inflates
+    _rc, out, _ = _bounded(["info", str(bag)], tmp, ok=True)  # info never inflates
     assert "/joint_states" in out
     assert list(tmp.iterdir()) == []
 
 
-# -- D3: only what metadata.yaml lists --------------------------------------------------------------
+# -- D3: only what metadata.yaml lists -------------------------------------------------------------
 
 
 def test_ros2_reads_only_listed_files_and_refuses_links_out(tmp_path: Path) -> None:
@@ -323,7 +323,7 @@ def test_ros2_reads_only_listed_files_and_refuses_links_out(tmp_path: Path) -> N
         open_run(bag)
 
 
-# -- D4: metadata.yaml limits ---------------------------------------------------------------------
+# -- D4: metadata.yaml limits ----------------------------------------------------------------------
 
 
 def _meta(bag: Path, text: str) -> None:
@@ -339,7 +339,7 @@ def test_metadata_yaml_size_topics_and_aliases_are_limited(tmp_path: Path) -> No
     head = good.split("  topics_with_message_count:")[0]
     _meta(bag, head + "  topics_with_message_count:\n" + topics)
     t0 = time.perf_counter()
-    with pytest.raises(ta.LogReadError, match="metadata.yaml is .* bytes, more than"):
+    with pytest.raises(ta.LogReadError, match=r"metadata.yaml is .* bytes, more than"):
         log_info(bag)
     assert time.perf_counter() - t0 < 5
     _meta(bag, head + "  topics_with_message_count:\n" + "".join(lines[:12_000]))
@@ -348,7 +348,7 @@ def test_metadata_yaml_size_topics_and_aliases_are_limited(tmp_path: Path) -> No
     aliases = "a: &x [1, 2]\n" + "".join(f"b{i}: *x\n" for i in range(200_000))
     _meta(bag, aliases[:3_000_000])
     t0 = time.perf_counter()
-    with pytest.raises(ta.LogReadError, match="(aliases|anchors) are not allowed"):
+    with pytest.raises(ta.LogReadError, match=r"(aliases|anchors) are not allowed"):
         log_info(bag)
     assert time.perf_counter() - t0 < 5
     _meta(bag, good.replace("nanoseconds_since_epoch", "nanoseconds_since_epoch", 1))
@@ -384,11 +384,11 @@ def test_fifos_devices_and_sockets_are_refused_up_front(tmp_path: Path) -> None:
     finally:
         s.close()
     assert check_regular_file(tmp_path).st_size >= 0  # a folder passes
-    with pytest.raises(ta.LogReadError, match="not a regular file|folder"):
+    with pytest.raises(ta.LogReadError, match=r"not a regular file|folder"):
         check_regular_file(tmp_path, allow_dir=False)
 
 
-# -- D11/D12/D19: Parquet ---------------------------------------------------------------------------
+# -- D11/D12/D19: Parquet --------------------------------------------------------------------------
 
 
 def _pq_with_meta(tmp_path: Path, meta: bytes) -> Path:
@@ -432,7 +432,7 @@ def test_a_parquet_of_1e8_rows_is_not_read_for_info(tmp_path: Path) -> None:
         for k in range(100):
             w.write_table(pa.table({"t": np.full(n, float(k)), "left.omega": np.zeros(n)}))
     assert p.stat().st_size < 8 << 20
-    rc, out, err = _bounded(["info", str(p), "--json"], tmp_path, ok=True)
+    _rc, out, err = _bounded(["info", str(p), "--json"], tmp_path, ok=True)
     doc = json.loads(out)
     assert doc["sources"][0]["count"] == 100 * n and doc["duration_s"] == 99.0
     _, _, err = _bounded(["import", str(p), "-o", str(tmp_path / "o.pq")], tmp_path, ok=False)
@@ -462,7 +462,7 @@ def test_datetime_and_shuffled_parquet_indexes(tmp_path: Path) -> None:
     assert any("out of order" in w for w in run.meta.import_report.warnings)
 
 
-# -- D16: clock jumps bounded in total span ---------------------------------------------------------
+# -- D16: clock jumps bounded in total span --------------------------------------------------------
 
 
 def test_many_clock_jumps_under_the_limit_are_bounded_in_total(tmp_path: Path) -> None:
@@ -479,7 +479,7 @@ def test_many_clock_jumps_under_the_limit_are_bounded_in_total(tmp_path: Path) -
     assert rc == 2 or "time jump" in out, (out, err)
 
 
-# -- D18: log text is untrusted text ----------------------------------------------------------------
+# -- D18: log text is untrusted text ---------------------------------------------------------------
 
 
 def test_control_characters_and_huge_names_are_cut_and_escaped(tmp_path: Path) -> None:
@@ -498,13 +498,13 @@ def test_control_characters_and_huge_names_are_cut_and_escaped(tmp_path: Path) -
                 w.add_message(c, log_time=10**18 + k * 10**7, publish_time=0,
                               data=b"\x00\x01\x00\x00" + struct.pack("<d", k))
         w.finish()  # type: ignore[no-untyped-call]
-    rc, out, err = _bounded(["info", str(p)], tmp_path, ok=True)
+    _, out, _ = _bounded(["info", str(p)], tmp_path, ok=True)
     assert max(len(x) for x in out.splitlines()) < 2000
     assert "\\x1b[31mred" in out
     m = tmp_path / "m.toml"
     m.write_text('[signals]\n"sinkage" = { source = "/sinkage:data" }\n'
                  '"v" = { source = "/\\u001b[31mred\\u001b[0m:data" }\n')
-    rc, out, err = _bounded(["import", str(p), "--map", str(m), "-o", str(tmp_path / "o.pq")],
+    _rc, out, err = _bounded(["import", str(p), "--map", str(m), "-o", str(tmp_path / "o.pq")],
                             tmp_path)
     assert max(len(x) for x in (out + err).splitlines()) < 2000
 

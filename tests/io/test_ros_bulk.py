@@ -131,7 +131,7 @@ def _first_messages(path: Path, fmt: str) -> dict[str, Any]:
 
     try:
         topics = {t.name for t in ros_topics(path, fmt)}
-    except Exception:  # noqa: BLE001 - the library refuses the file: nothing to compare
+    except Exception:
         return {}
     first: dict[str, Any] = {}
     for rm in iter_ros(path, fmt, topics, RosStats()):

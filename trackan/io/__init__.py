@@ -65,7 +65,7 @@ def library_errors() -> tuple[type[BaseException], ...]:
                                       sqlite3.DatabaseError, McapError, AnyReaderError,
                                       Bag1Error, Bag2Error, SerdeError, TypesysError]
     try:
-        import yaml
+        import yaml  # type: ignore[import-untyped]
 
         out.append(yaml.YAMLError)
     except ImportError:  # pragma: no cover - PyYAML comes with rosbags' dependencies

@@ -103,11 +103,10 @@ def walk_chunk(buf, want, fill, m_start, m_len, m_ns, m_conn, o_start, o_len):  
                     and buf[f + 3] == 110 and buf[f + 4] == 61:
                 if fl >= 9:
                     conn = _u32(buf, f + 5)
-            elif fl >= 5 and buf[f] == 116 and buf[f + 1] == 105 and buf[f + 2] == 109 \
+            elif fl >= 13 and buf[f] == 116 and buf[f + 1] == 105 and buf[f + 2] == 109 \
                     and buf[f + 3] == 101 and buf[f + 4] == 61:
-                if fl >= 13:
-                    sec = _u32(buf, f + 5)
-                    nsec = _u32(buf, f + 9)
+                sec = _u32(buf, f + 5)
+                nsec = _u32(buf, f + 9)
             p = f + fl
         if bad:
             break
@@ -324,10 +323,10 @@ def _partial(data: bytes, compression: str, declared: int) -> bytes:
         if compression == "bz2":
             return bz2.BZ2Decompressor().decompress(data, max_length=declared)
         if compression == "lz4":
-            import lz4.frame
+            import lz4.frame  # type: ignore[import-untyped]
 
-            return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=declared)
-    except Exception:  # noqa: BLE001 - a cut stream ends in the codec's own error
+            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=declared))
+    except Exception:
         return b""
     return data[:declared]
 

@@ -15,7 +15,8 @@ the 4-byte encapsulation header (none in ROS 1), string lengths that include the
 must end in it, sequence counts checked against the bytes left before anything is read, and the
 message's size checked at the end (CDR: at most 3 bytes of padding left; ROS 1: none). Strings
 are compared as bytes, not decoded (rosbags also rejects a string that is not UTF-8; the walk
-does not look inside strings it does not match).
+does not look inside strings it does not match). Comparisons in the compiled loops are
+written out (``op == A or op == B``): no containers in nopython hot loops.
 """
 
 from __future__ import annotations
@@ -94,12 +95,12 @@ class _Emitter:
             raise Unsupported("types nest too deep")
         node, arg = desc
         if node == _BASE:
-            return 4 if arg[0] in ("string", "wstring") else KINDS[arg[0]][1] if arg[0] in KINDS \
-                else 0
+            return 4 if arg[0] in ("string", "wstring") else int(KINDS[arg[0]][1]) \
+                if arg[0] in KINDS else 0
         if node == _NAME:
             return sum(self.minsize(d, depth + 1) for _, d in self.fields(arg))
         if node == _ARRAY:
-            return arg[1] * self.minsize(arg[0], depth + 1)
+            return int(arg[1]) * self.minsize(arg[0], depth + 1)
         return 4
 
     def emit(self, desc: Any, path: tuple[str, ...] | None, depth: int) -> None:
@@ -306,8 +307,8 @@ def walk(buf, starts, lens, prog, caps, matches, names, nslots, nregs, ros1):  #
 
 
 @njit(cache=True, inline="always")
-def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, hi, ok, vals,
-                status):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, hi, ok, vals,  # type: ignore[no-untyped-def]
+                status):  # pragma: no cover - compiled
     """`walk` over messages ``lo``..``hi`` (its own scratch, registers and loop stack)."""
     nprog = prog.shape[0]
     sc = np.zeros(8, dtype=np.uint8)
@@ -347,7 +348,7 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                                          i4, u4, i8, u8, f4, f8)
                     status[i, slot] = 1
                 pos += size
-            elif op == OP_STR or op == OP_ARRS or op == OP_SEQS:
+            elif op == OP_STR or op == OP_ARRS or op == OP_SEQS:  # noqa: PLR1714, SIM109
                 if op == OP_STR:
                     count = 1
                 elif op == OP_ARRS:
@@ -389,7 +390,7 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                     pos = stop
                 if not good:
                     break
-            elif op == OP_SEQP or op == OP_ARRP:
+            elif op == OP_SEQP or op == OP_ARRP:  # noqa: PLR1714, SIM109
                 size = prog[pc, 2]
                 if op == OP_SEQP:
                     pos = _align(pos, origin, 4, ros1)
@@ -426,7 +427,7 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                     else:
                         status[i, slot] = 2
                 pos += count * size
-            elif op == OP_LOOPS or op == OP_LOOPA:
+            elif op == OP_LOOPS or op == OP_LOOPA:  # noqa: PLR1714, SIM109
                 if op == OP_LOOPS:
                     pos = _align(pos, origin, 4, ros1)
                     if pos + 4 > end:

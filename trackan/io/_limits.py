@@ -126,7 +126,7 @@ def inflate(path: Path, what: str, data: bytes | memoryview, compression: str, d
             if compression == "zstd":
                 out = _zstd_capped(data, declared)
             elif compression == "lz4":
-                import lz4.frame
+                import lz4.frame  # type: ignore[import-untyped]
 
                 out = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data),
                                                                   max_length=declared + 1)

@@ -77,7 +77,7 @@ def records(buf, pos, hi, want, fill, m_start, m_len, m_log, m_ch, o_op, o_start
                     m_log[km] = _u64(buf, body + 6)
                     m_ch[km] = cid
                 km += 1
-        elif op == 3 or op == 4 or op == 6 or op == 15:
+        elif op == 3 or op == 4 or op == 6 or op == 15:  # noqa: PLR1714 - compiled
             if fill:
                 o_op[ko] = op
                 o_start[ko] = body
@@ -430,7 +430,7 @@ class _Counter:
     """A sink that wants every topic and only counts."""
 
     def __init__(self) -> None:
-        self.channels: dict[Hashable, Channel] = {}
+        self.channels: dict[Any, Channel] = {}
         self.count: dict[int, int] = {}
         self.lo: int | None = None
         self.hi: int | None = None

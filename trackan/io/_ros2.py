@@ -5,11 +5,13 @@ sqlite3 storage in a few queries, MCAP storage through `trackan.io._mcap`.
   writes them), at most `MAX_TOPICS` topics; counts that are not whole numbers ≥ 0 are flagged
   and not used.
 * Storage files: exactly those in ``relative_file_paths`` (by file name, in the folder itself,
-  as rosbags reads them); a link that leaves the folder is refused; other ``.db3``/``.mcap`` files in the folder are named in a warning and
-  left alone.
-* sqlite3: opened read-only and immutable (no journal, no lock); the messages of the mapped
-  topics come in windows of rows, each window one query whose aggregates hand back the
-  timestamps, the lengths and the concatenated data (no Python object per message).
+  as rosbags reads them); a link that leaves the folder is refused; other ``.db3``/``.mcap``
+  files in the folder are named in a warning and left alone.
+* sqlite3: opened read-only and immutable (no journal, no lock); the rows of the mapped topics
+  are read by a compiled walk over the ``messages`` table's B-tree (`trackan.io._sqlite`)
+  where it reads the file exactly as SQLite would, otherwise in windows of rows, each window
+  one query whose aggregates hand back the topic ids, timestamps, lengths and concatenated
+  data (no Python object per message).
 * File compression (``.db3.zstd``/``.mcap.zstd``): inflated to a temporary file in a private
   temporary folder, size-checked against the free space and `MAX_TEMP` while it streams; an
   sqlite file is unlinked as soon as it is open, and the folder is removed on any exit. `info`
@@ -58,7 +60,7 @@ class BagMeta:
 
 
 def _safe_yaml(text: str, path: Path) -> Any:
-    import yaml
+    import yaml  # type: ignore[import-untyped]
 
     class _NoAliases(yaml.SafeLoader):  # type: ignore[misc]
         def compose_node(self, parent: Any, index: Any) -> Any:
@@ -284,7 +286,7 @@ def _read_messages(con: sqlite3.Connection, db: Path, mapped: np.ndarray | None,
              and "WITHOUT ROWID" not in str(row[1]).upper() and enc == ("UTF-8",)
              and (not wal.exists() or wal.stat().st_size == 0) and max(ids) < 1 << 20
              and mapped is not None)
-    if exact:
+    if exact and mapped is not None:
         want = np.zeros(max(ids) + 1, dtype=np.uint8)
         want[ids] = 1
         cap = max(1 << 20, min(_WINDOW_BYTES, budget.max_memory // 4))
@@ -292,14 +294,14 @@ def _read_messages(con: sqlite3.Connection, db: Path, mapped: np.ndarray | None,
             for fbuf, data, starts, lens, ns, tids, src in table_rows(
                     mapped, int(row[0]), want, cap, budget.max_memory):
                 for tid, sel in _groups(tids):
-                    for where, d in ((0, fbuf), (1, data)):
+                    for where, whole in ((0, fbuf), (1, data)):
                         part = sel[src[sel] == where] if src.any() else sel
                         if not part.size or (where and not src.any()):
                             continue
-                        s, ln = starts[part], lens[part]
+                        d, s, ln = whole, starts[part], lens[part]
                         if per_message:
-                            d, s, ln = _inflate_messages(db, d, s, ln, budget)
-                            d = np.frombuffer(d, dtype=np.uint8)
+                            raw, s, ln = _inflate_messages(db, d, s, ln, budget)
+                            d = np.frombuffer(raw, dtype=np.uint8)
                         sink.batch((fi, tid), d, s, ln, ns[part])
             return
         except NotExact:

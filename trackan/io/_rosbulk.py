@@ -69,12 +69,12 @@ class _Fallback:
         hdr = np.full(m, -1, dtype=np.int64)
         vals = {k: np.zeros(m) for k in self.getters}
         status = {k: np.zeros(m, dtype=np.int8) for k in self.getters}
-        mv = memoryview(buf)
+        mv = buf.data
         for i in range(m):
             s = int(starts[i])
             try:
                 msg = self.decode(mv[s:s + int(lens[i])])
-            except Exception:  # noqa: BLE001 - rosbags/json raise many types on a bad message
+            except Exception:  # noqa: S112 - a bad message: counted as failed (ok False)
                 continue
             ok[i] = True
             if self.header:
@@ -188,7 +188,7 @@ class RosSink:
                             sub = sub.replace("/", "/msg/")
                         types.update(get_types_from_msg(body, sub))
                 ts.register(types)
-            except Exception as err:  # noqa: BLE001 - rosbags' parser raises several types
+            except Exception as err:
                 line, _ = cut_error(err, 80)
                 self.bad_defs[sig] = (f"schema {clean_text(name, 80)} cannot be parsed "
                                       f"({line.split(':')[0]})")

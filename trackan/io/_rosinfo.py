@@ -20,7 +20,7 @@ def _skipped(sink: RosSink, ch: Channel) -> str | None:
     if ch.encoding not in ("cdr", "ros1"):
         return f"message encoding {clean_text(ch.encoding, 40)!r} is not supported"
     kind = "ros1" if ch.encoding == "ros1" else "ros2"
-    return sink._register(sink._store(kind), kind, ch)  # noqa: SLF001 - same package
+    return sink._register(sink._store(kind), kind, ch)
 
 
 def ros_info(path: Path, fmt: str, budget: Budget
@@ -121,5 +121,5 @@ def _bag_scan(path: Path, budget: Budget) -> tuple[dict[int, Channel], dict[int,
 
     sink = _BagCounter()
     read_bag(path, sink, budget)
-    conns = {k[1]: ch for k, ch in sink.channels.items()}  # type: ignore[index]
+    conns = {k[1]: ch for k, ch in sink.channels.items()}
     return conns, dict(sink.count), sink.lo, sink.hi

@@ -56,7 +56,7 @@ def _be(buf, p, n):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
 @njit(cache=True, inline="always")
 def _int(buf, p, st):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """Value of an integer serial type at ``p`` (signed big-endian)."""
-    if st == 8 or st == 0:
+    if st == 8 or st == 0:  # noqa: PLR1714 - compiled
         return np.int64(0)
     if st == 9:
         return np.int64(1)
@@ -81,8 +81,8 @@ def _size(st):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start, m_len, m_ts,
-               m_topic, m_src, fill):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start, m_len, m_ts,  # type: ignore[no-untyped-def]
+               m_topic, m_src, fill):  # pragma: no cover - compiled
     """Walk the rowid table at page ``root``; rows (id, topic_id, timestamp, data) whose
     topic has ``want[topic] != 0`` and rowid ≥ ``from_rowid`` are listed (when ``fill``): data
     that lies whole in its page by its offset in ``buf`` (``m_src`` 0), data that continues on

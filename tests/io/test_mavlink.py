@@ -1,5 +1,5 @@
-"""Every third-party log in ../shared/logs either imports with a correct report or fails with a
-LogReadError naming the file and the reason (skipped where the folder is absent)."""
+"""MAVLink tlogs and DataFlash logs: framing, bulk decode equal to pymavlink's, windows,
+nothing run."""
 
 from __future__ import annotations
 
@@ -9,99 +9,30 @@ import numpy as np
 import pytest
 
 import trackan as ta
+from tests.io.conftest import LOGS, SAMPLES, needs_logs
 from trackan.io import log_info, open_run
-
-#: shared/ sits beside the repository, in the work tree and in CI's clone alike
-LOGS = Path(__file__).resolve().parents[2] / "shared" / "logs"
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
-pytestmark = pytest.mark.skipif(not LOGS.is_dir(), reason=f"real logs not found at {LOGS}")
+from trackan.io.write import write_run
 
 
-def _all_logs() -> list[Path]:
-    if not LOGS.is_dir():
-        return []
-    out = []
-    for sub in ("ardupilot", "ros1", "mcap"):
-        out += sorted((LOGS / sub).iterdir())
-    out += sorted(p for p in (LOGS / "ros2").iterdir() if p.is_dir())
-    return out
+def test_a_log_under_a_bin_folder_is_read_not_run(field_run: ta.FieldRun, tmp_path: Path) -> None:
+    """pymavlink's mavlink_connection would execute this file; trackan only reads it."""
+    folder = tmp_path / "bin"
+    folder.mkdir()
+    p = write_run(field_run, folder / "run.tlog", "tlog")
+    p.chmod(0o755)
+    marker = tmp_path / "ran"
+    run = open_run(p)
+    assert len(run.data) == len(field_run.data) and not marker.exists()
 
 
-@pytest.mark.parametrize("path", _all_logs(), ids=lambda p: p.name)
-@pytest.mark.parametrize("preset", ["trackan", "ros-diff-drive"])
-def test_imports_or_fails_cleanly(path: Path, preset: str) -> None:
-    try:
-        info = log_info(path)
-    except ta.LogReadError as err:
-        assert str(path) in str(err)
-        return
-    assert info["format"] in ("mcap", "bag", "ros2", "tlog", "bin")
-    try:
-        run = open_run(path, preset=preset)
-    except (ta.LogReadError, ta.ConfigError) as err:
-        assert str(path) in str(err) or "preset" in str(err)
-        return
-    assert len(run.data) > 1 and list(run.data.columns)
-    assert all(np.isfinite(run.data[c]).any() for c in run.data.columns)
+def test_log_info_on_dataflash_and_tlog(field_run: ta.FieldRun, tmp_path: Path) -> None:
+    b = log_info(write_run(field_run, tmp_path / "r.bin", "bin"))
+    assert {s["name"]: s["count"] for s in b["sources"]}["TRK"] == 800
+    t = log_info(write_run(field_run, tmp_path / "r.tlog", "tlog"))
+    assert {s["name"]: s["count"] for s in t["sources"]}["DEBUG_FLOAT_ARRAY"] == 800
 
 
-def test_zero_byte_and_zero_message_files_say_so() -> None:
-    with pytest.raises(ta.LogReadError, match="empty file"):
-        open_run(LOGS / "ros1" / "rosbagjs_empty-file.bag")
-    with pytest.raises(ta.LogReadError, match="no messages on them"):
-        open_run(LOGS / "ros1" / "rosbagjs_no-messages.bag", preset="ros-diff-drive")
-    with pytest.raises(ta.LogReadError, match="no messages on them"):
-        open_run(LOGS / "ros2" / "rosbag2_empty_bag_sqlite3", preset="ros-diff-drive")
-
-
-@pytest.mark.parametrize("bag", ["rosbag2_talker_mcap", "rosbag2_talker_sqlite3"])
-def test_talker_bags_do_not_come_back_empty(bag: str, tmp_path: Path) -> None:
-    """rosbags yields 0 of the 20 messages; trackan reads the storage directly and says so."""
-    from trackan.io.ros import RESET, RosStats, iter_ros
-
-    stats = RosStats()
-    msgs = list(iter_ros(LOGS / "ros2" / bag, "ros2", {"/topic", "/rosout"}, stats))
-    assert msgs[0] is RESET and len(msgs) == 21
-    assert any("fewer messages than metadata.yaml lists" in w for w in stats.warnings)
-    m = tmp_path / "m.toml"
-    m.write_text('[signals]\n"left.u" = { source = "/rosout:level" }\n')
-    run = open_run(LOGS / "ros2" / bag, signal_map=m)
-    assert run.data["left.u"].iloc[0] == 20.0  # INFO
-    assert any("storage files directly" in w for w in run.meta.import_report.warnings)
-
-
-def test_husky_odometry_with_ros_diff_drive() -> None:
-    run = open_run(LOGS / "ros1" / "robot_localization_test1.bag", preset="ros-diff-drive")
-    d = run.data
-    vmax = d["v"].max()
-    assert vmax > 1.0 and vmax < 1.03 and d["yaw_rate"].abs().max() < 0.6
-    rep = run.meta.import_report
-    assert "left.omega_ref" in rep.missing and "left.u" in rep.missing
-    assert any("derived from a body speed and yaw rate" in x for x in rep.derived)
-    # the derived track speeds are the body twist through the stated kinematics
-    np.testing.assert_allclose(d["left.omega"] * 0.12 + d["yaw_rate"] * 0.55 / 2, d["v"],
-                               atol=1e-9)
-    src = {s.name: s for s in rep.sources}
-    assert src["/husky_velocity_controller/odom"].decoded == 3952
-
-
-def test_tlog_named_log_and_tiny_tlog_are_read_as_tlogs() -> None:
-    assert ta.sniff_format(LOGS / "ardupilot" / "dronekit-la-testdata_fs-batt.log") == "tlog"
-    tiny = LOGS / "ardupilot" / "pymavlink_js_capture.mav2.battery_status.tlog"
-    assert ta.sniff_format(tiny) == "tlog"
-    assert log_info(tiny)["sources"][0]["name"] == "BATTERY_STATUS"
-
-
-def test_service_event_channels_are_skipped_with_a_warning() -> None:
-    from trackan.io.ros import RosStats, iter_mcap
-
-    stats = RosStats()
-    path = LOGS / "mcap" / "rosbag2_cpp_topics_and_services.mcap"
-    msgs = list(iter_mcap(path, {"/add_two_ints/_service_event", "/parameter_events"}, stats))
-    assert len(msgs) == 7 and stats.failed == {"/add_two_ints/_service_event": 6}
-    assert any("cannot be parsed" in w and "skipped" in w for w in stats.warnings)
-
-
+@needs_logs
 def test_dataflash_bulk_decode_equals_pymavlink_on_real_logs() -> None:
     from pymavlink import DFReader
 
@@ -125,6 +56,7 @@ def test_dataflash_bulk_decode_equals_pymavlink_on_real_logs() -> None:
                                        err_msg=f"{name} {typ}.{f}")
 
 
+@needs_logs
 @pytest.mark.parametrize("name", ["solar_vehicle_sitl_rover_mav.tlog", "mobile_crawler_mav.tlog",
                                   "dronekit-la-testdata_fs-batt.log"])
 def test_tlog_bulk_decode_equals_pymavlink_on_real_logs(name: str) -> None:

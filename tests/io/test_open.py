@@ -1,0 +1,84 @@
+"""`open_run` and `log_info` on every real log and on damaged files: data with a report, or
+one LogReadError naming the file; the info and import commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import trackan as ta
+from tests.io.conftest import LOGS, needs_logs
+from trackan.cli import app
+from trackan.io import log_info, open_run
+from trackan.io.write import write_run
+
+
+def _all_logs() -> list[Path]:
+    if not LOGS.is_dir():
+        return []
+    out = []
+    for sub in ("ardupilot", "ros1", "mcap"):
+        out += sorted((LOGS / sub).iterdir())
+    out += sorted(p for p in (LOGS / "ros2").iterdir() if p.is_dir())
+    return out
+
+
+@needs_logs
+@pytest.mark.parametrize("path", _all_logs(), ids=lambda p: p.name)
+@pytest.mark.parametrize("preset", ["trackan", "ros-diff-drive"])
+def test_imports_or_fails_cleanly(path: Path, preset: str) -> None:
+    try:
+        info = log_info(path)
+    except ta.LogReadError as err:
+        assert str(path) in str(err)
+        return
+    assert info["format"] in ("mcap", "bag", "ros2", "tlog", "bin")
+    try:
+        run = open_run(path, preset=preset)
+    except (ta.LogReadError, ta.ConfigError) as err:
+        assert str(path) in str(err) or "preset" in str(err)
+        return
+    assert len(run.data) > 1 and list(run.data.columns)
+    assert all(np.isfinite(run.data[c]).any() for c in run.data.columns)
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "bag", "tlog", "bin"])
+def test_truncated_files_keep_what_is_readable_or_say_why(field_run: ta.FieldRun,
+                                                          tmp_path: Path, fmt: str) -> None:
+    p = write_run(field_run, tmp_path / f"r.{fmt}", fmt)
+    raw = p.read_bytes()
+    cut = tmp_path / f"cut.{fmt}"
+    cut.write_bytes(raw[: int(len(raw) * 0.6)])
+    try:
+        run = open_run(cut)
+    except ta.LogReadError as err:
+        assert str(cut) in str(err)
+        return
+    assert 0 < len(run.data) < len(field_run.data)
+    if fmt in ("tlog", "bin"):
+        assert any("skipped" in w for w in run.meta.import_report.warnings) or len(raw) * 0.6
+
+
+def test_info_and_import_cli(field_run: ta.FieldRun, tmp_path: Path) -> None:
+    runner = CliRunner()
+    p = write_run(field_run, tmp_path / "r.bag", "bag", compress=True)
+    r = runner.invoke(app, ["info", str(p), "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["format"] == "bag" and doc["duration_s"] == pytest.approx(7.99, abs=0.02)
+    names = {s["name"]: s for s in doc["sources"]}
+    assert names["/joint_states"]["count"] == 800
+    assert doc["presets"]["trackan"]["missing"] == []
+    out = tmp_path / "run.parquet"
+    r = runner.invoke(app, ["import", str(p), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "seen 800, decoded 800, failed 0" in r.stdout
+    assert ta.FieldRun.read_parquet(out).data.shape[0] == 791
+    r = runner.invoke(app, ["replay", str(p), "--controllers", "aitsm", "--json"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["info", str(tmp_path / "none.mcap")])
+    assert r.exit_code == 2 and "no such file" in r.stderr

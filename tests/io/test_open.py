@@ -82,3 +82,61 @@ def test_info_and_import_cli(field_run: ta.FieldRun, tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     r = runner.invoke(app, ["info", str(tmp_path / "none.mcap")])
     assert r.exit_code == 2 and "no such file" in r.stderr
+
+
+def test_a_bug_in_an_importer_is_a_traceback_not_a_read_error(field_run: ta.FieldRun,
+                                                               tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch
+                                                               ) -> None:
+    """The importer boundary turns the libraries' errors into LogReadError, never Python's
+    built-in ones: a KeyError from trackan's own code surfaces as itself."""
+    from trackan.io import _rosbulk
+
+    p = write_run(field_run, tmp_path / "r.mcap", "mcap")
+
+    def broken(self: object) -> None:
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(_rosbulk.RosSink, "finish", broken)
+    with pytest.raises(KeyError, match="a bug"):
+        open_run(p)
+
+
+def test_library_errors_are_one_line_and_verbose_prints_the_full_text(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: [1,\n  x: {")
+    runner = CliRunner()
+    r = runner.invoke(app, ["info", str(bag)])
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "metadata.yaml is not readable YAML" in lines[0]
+    r = runner.invoke(app, ["info", str(bag), "--verbose"])
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) > 2 and lines[-1].startswith("trackan: error:")
+    r = runner.invoke(app, ["import", str(bag), "-o", str(tmp_path / "o.pq"), "--max-memory",
+                            "lots"])
+    assert r.exit_code == 2 and "--max-memory expects a size" in r.stderr
+
+
+def test_topics_and_service_events_bag_imports_its_topics(tmp_path: Path) -> None:
+    """rosbag2's bag_with_topics_and_service_events: the service-event channels are skipped
+    with one warning each, the topic channels import (issue 16)."""
+    path = LOGS / "mcap" / "rosbag2_cpp_topics_and_services.mcap"
+    if not path.exists():
+        pytest.skip("real logs not found")
+    info = log_info(path)
+    skipped = {s["name"] for s in info["sources"] if s.get("skipped")}
+    assert skipped == {"/add_two_ints/_service_event", "/add_two_ints2/_service_event"}
+    m = tmp_path / "m.toml"
+    m.write_text('[signals]\n"left.u" = { source = "/parameter_events:stamp.nanosec" }\n'
+                 '"right.u" = { source = "/add_two_ints/_service_event:info.sequence_number" }\n')
+    run = open_run(path, signal_map=m)
+    rep = run.meta.import_report
+    src = {s.name: s for s in rep.sources}
+    assert src["/parameter_events"].decoded == 7
+    assert src["/add_two_ints/_service_event"].decoded == 0
+    assert any("_service_event: schema" in w and "cannot be parsed" in w and "skipped" in w
+               for w in rep.warnings)
+    assert all("\n" not in w and len(w) < 300 for w in rep.warnings)

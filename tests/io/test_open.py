@@ -130,9 +130,10 @@ def test_topics_and_service_events_bag_imports_its_topics(tmp_path: Path) -> Non
     skipped = {s["name"] for s in info["sources"] if s.get("skipped")}
     assert skipped == {"/add_two_ints/_service_event", "/add_two_ints2/_service_event"}
     m = tmp_path / "m.toml"
-    m.write_text('[signals]\n"left.u" = { source = "/parameter_events:stamp.nanosec" }\n'
+    m.write_text('[signals]\n"left.u" = { source = "/parameter_events:stamp.nanosec", '
+                 'scale = 1e-9 }\n'
                  '"right.u" = { source = "/add_two_ints/_service_event:info.sequence_number" }\n')
-    run = open_run(path, signal_map=m)
+    run = open_run(path, signal_map=m, rate_hz=1000.0)  # its 7 events span 6.6 ms
     rep = run.meta.import_report
     src = {s.name: s for s in rep.sources}
     assert src["/parameter_events"].decoded == 7

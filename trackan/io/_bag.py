@@ -349,7 +349,12 @@ def read_bag(path: Path, sink: Any, budget: Budget) -> None:
             rd.add(cid, ch)
         for cid, ch in conns.items():
             if sink.wants(ch.topic):
-                sink.expect(ch.topic, sum(per.get(cid, 0) for _, per, _, _ in chunks))
+                n = sum(per.get(cid, 0) for _, per, _, _ in chunks)
+                if n > size // 30:  # a Message Data record takes 30 bytes at least
+                    sink.warn(f"{clean_text(ch.topic)}: the index lists {n} messages, more than "
+                              f"a file of {size} bytes can hold; not used")
+                    continue
+                sink.expect(ch.topic, n)
         for cpos, per, _, _ in sorted(chunks):
             if per and not any(c < rd.want.size and rd.want[c] == 1 for c in per):
                 continue

@@ -327,9 +327,16 @@ def read_mcap(path: Path, sink: Any, budget: Budget, fkey: Hashable = 0) -> Mcap
             for cid, v2 in summ.channels.items():
                 st.add_channel(cid, v2)
             if summ.counts is not None:
+                most = size // 31  # the shortest Message record is 31 bytes
                 for cid, n in summ.counts.items():
-                    if cid in summ.channels:
-                        sink.expect(summ.channels[cid][0], n)
+                    if cid not in summ.channels:
+                        continue
+                    topic = summ.channels[cid][0]
+                    if n > most:
+                        sink.warn(f"{clean_text(topic)}: the summary lists {n} messages, more "
+                                  f"than a file of {size} bytes can hold; not used")
+                        continue
+                    sink.expect(topic, n)
         if summ is not None and summ.chunks:
             for off, length, ids in sorted(summ.chunks):
                 if ids and not any(st.want[i] == 1 for i in ids):

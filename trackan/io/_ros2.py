@@ -24,6 +24,7 @@ sqlite3 storage in a few queries, MCAP storage through `trackan.io._mcap`.
 from __future__ import annotations
 
 import shutil
+import signal
 import sqlite3
 import tempfile
 from dataclasses import dataclass, field
@@ -192,6 +193,7 @@ def read_ros2(folder: Path, sink: Any, budget: Budget) -> BagMeta:
         raise LogReadError(folder, f"compression {clean_text(meta.compression)!r} is not "
                                    "supported (zstd)")
     tmp = Path(tempfile.mkdtemp(prefix="trackan-bag-")) if meta.mode == "FILE" else None
+    old = _on_term() if tmp is not None else None
     try:
         for fi, f in enumerate(meta.files):
             src = f
@@ -209,7 +211,26 @@ def read_ros2(folder: Path, sink: Any, budget: Budget) -> BagMeta:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
     return meta
+
+
+def _on_term() -> Any:
+    """While a temporary file exists, SIGTERM exits through the ``finally`` that removes it
+    (the main thread only; elsewhere the handler cannot be set and nothing changes)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def stop(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    try:
+        return signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # pragma: no cover - not the main interpreter
+        return None
 
 
 def _qos_check(sink: Any, topic: str, qos: dict[str, Any], stored: str) -> None:

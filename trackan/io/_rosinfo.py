@@ -12,6 +12,13 @@ from trackan.io._rosbulk import Channel, RosSink
 
 __all__ = ["ros_info"]
 
+_MAX_SPAN_S = 10 * 365.25 * 86400
+
+
+def _size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.iterdir() if f.is_file()) if path.is_dir() \
+        else path.stat().st_size
+
 
 def _skipped(sink: RosSink, ch: Channel) -> str | None:
     """Why a channel would be skipped on import (None: it decodes)."""
@@ -74,13 +81,26 @@ def ros_info(path: Path, fmt: str, budget: Budget
         for t in topics:
             ch = Channel(t["name"], t["type"], t["serialization_format"])
             rows.append((t["name"], t["type"], t["count"], ch))
-        dur_s = dur
+        dur_s = dur if dur is None or dur <= _MAX_SPAN_S else None
+        if dur is not None and dur_s is None:
+            warnings.append(f"metadata.yaml gives a duration of {dur:.4g} s (more than ten "
+                            "years): not a log's duration; not given")
         merged = _merge(rows, judge, dur_s)
         return merged[0], dur_s, warnings + merged[1]
     duration = (hi - lo) * 1e-9 if lo is not None and hi is not None and hi >= lo else None
     if lo is not None and hi is not None and hi < lo:
         warnings.append("the file's first and last message times are out of order; no "
                         "duration given")
+    if duration is not None and duration > _MAX_SPAN_S:
+        warnings.append(f"the file's message times span {duration:.4g} s (more than ten "
+                        "years): not a log's duration; not given")
+        duration = None
+    size = _size(path)
+    for i, row in enumerate(rows):
+        if row[2] is not None and row[2] > size // 30:
+            warnings.append(f"{clean_text(row[0])}: the file lists {row[2]} messages, more "
+                            f"than {size} bytes can hold; not given")
+            rows[i] = (row[0], row[1], None, row[3])
     merged = _merge(rows, judge, duration)
     return merged[0], duration, warnings + merged[1]
 

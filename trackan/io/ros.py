@@ -1,4 +1,7 @@
-"""ROS logs: MCAP files (ros2/CDR, ros1, JSON channels), ROS1 bags and ROS2 bag folders.
+"""ROS logs through the libraries, message by message: the reference the bulk readers are
+checked against (``tests/io/test_ros_bulk.py``) and the "library way" of the benchmarks.
+`trackan.open_run` reads ROS logs in bulk (`trackan.io._mcap`, `_bag`, `_ros2`, `_cdr`) and
+does not call this module.
 
 MCAP is read with the ``mcap`` library and CDR decoded with rosbags' typestore (about twice as
 fast as mcap-ros2-support's decoder, ../shared/design/PERFORMANCE.md); ROS1-encoded MCAP

@@ -154,7 +154,7 @@ class RosSink:
         topic = clean_text(ch.topic)
         dec: Any = None
         if ch.encoding == "json":
-            dec = _Fallback(json.loads, leaves, self.use_header)
+            dec = _Fallback(lambda d: json.loads(bytes(d)), leaves, self.use_header)
         elif ch.encoding not in ("cdr", "ros1"):
             self.warn(f"{topic}: message encoding {clean_text(ch.encoding)!r} is not "
                       "supported; skipped")

@@ -49,6 +49,11 @@ class TopicData:
     status: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
 
+def _cat(parts: list[np.ndarray]) -> np.ndarray:
+    """The parts as one array (no copy for one part)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 class _Fallback:
     """rosbags (or json) message by message, with the accessors of `trackan.io._extract`."""
 
@@ -243,7 +248,8 @@ class RosSink:
         else:
             from trackan.io._cdr import walk
 
-            ok, v, st = walk(buf, starts.astype(np.int64), lens.astype(np.int64), dec.prog,
+            ok, v, st = walk(buf, np.ascontiguousarray(starts, dtype=np.int64),
+                             np.ascontiguousarray(lens, dtype=np.int64), dec.prog,
                              dec.caps, dec.matches, dec.names, dec.nslots, dec.nregs, dec.ros1)
             vals = {k: v[:, s] for k, s in dec.slots.items()}
             status = {k: st[:, s] for k, s in dec.slots.items()}
@@ -277,9 +283,7 @@ class RosSink:
         for tp, td in self.data.items():
             if not td.log_ns:
                 continue
-            log = np.concatenate(td.log_ns)
-            ok = np.concatenate(td.ok)
-            hdr = np.concatenate(td.hdr_ns)
+            log, ok, hdr = _cat(td.log_ns), _cat(td.ok), _cat(td.hdr_ns)
             order: np.ndarray | None = None
             if log.size > 1 and bool(np.any(log[1:] < log[:-1])):
                 order = np.argsort(log, kind="stable")
@@ -304,8 +308,7 @@ class RosSink:
                              float(t[good[-1]]) if good.size else None)
             td = self.data[tp]
             for k in self.by_topic[tp]:
-                vals = np.concatenate(td.vals[k])
-                st = np.concatenate(td.status[k])
+                vals, st = _cat(td.vals[k]), _cat(td.status[k])
                 if d["order"] is not None:
                     vals, st = vals[d["order"]], st[d["order"]]
                 keep = ok & (st == 1)

@@ -28,10 +28,17 @@ _OK, _BAD, _WIDEN = 0, 1, 2
 @njit(cache=True, inline="always")
 def _varint(buf, p, end):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """(value, next position); next = -1 when the varint runs past ``end``."""
-    if p < end and buf[p] < 0x80:  # the common case: one byte
-        return np.int64(buf[p]), p + 1
-    if p + 1 < end and buf[p + 1] < 0x80:
-        return ((np.int64(buf[p]) & 0x7F) << 7) | np.int64(buf[p + 1]), p + 2
+    if p + 9 <= end:  # all nine bytes a varint can take are there: no bounds checks
+        b = np.int64(buf[p])
+        if b < 0x80:
+            return b, p + 1
+        v = b & 0x7F
+        for k in range(1, 8):
+            b = np.int64(buf[p + k])
+            v = (v << 7) | (b & 0x7F)
+            if b < 0x80:
+                return v, p + k + 1
+        return (v << 8) | np.int64(buf[p + 8]), p + 9
     v = np.int64(0)
     for k in range(9):
         if p + k >= end:

@@ -348,7 +348,7 @@ def test_metadata_yaml_size_topics_and_aliases_are_limited(tmp_path: Path) -> No
     aliases = "a: &x [1, 2]\n" + "".join(f"b{i}: *x\n" for i in range(200_000))
     _meta(bag, aliases[:3_000_000])
     t0 = time.perf_counter()
-    with pytest.raises(ta.LogReadError, match=r"(aliases|anchors) are not allowed"):
+    with pytest.raises(ta.LogReadError, match=r"anchors and aliases are not allowed"):
         log_info(bag)
     assert time.perf_counter() - t0 < 5
     _meta(bag, good.replace("nanoseconds_since_epoch", "nanoseconds_since_epoch", 1))

@@ -73,14 +73,16 @@ def info_cmd(
     from trackan.io._limits import clean_text
 
     dur = doc["duration_s"]
-    t = Table(title=escape(clean_text(f"{log}: {doc['format']}, "
-                                      + (f"{dur:.3f} s" if dur is not None else
-                                         "duration unknown"), 400)))
+    con.print(clean_text(f"{log}: {doc['format']}, " + (f"{dur:.3f} s" if dur is not None else
+                                                         "duration unknown"), 400),
+              markup=False, soft_wrap=True)
+    t = Table()
     for h in ("source", "type", "count", "rate_hz"):
-        t.add_column(h)
+        t.add_column(h, no_wrap=True, overflow="ellipsis")
     for s in doc["sources"]:
-        t.add_row(escape(str(s["name"])), escape(str(s["type"]) + (" (skipped)" if
-                                                                   s.get("skipped") else "")),
+        t.add_row(escape(clean_text(str(s["name"]))),
+                  escape(clean_text(str(s["type"])) + (" (skipped)" if s.get("skipped")
+                                                       else "")),
                   "?" if s["count"] is None else str(s["count"]), _fmt_rate(s["rate_hz"]))
     con.print(t)
     for w in doc.get("warnings", ()):

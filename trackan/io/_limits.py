@@ -143,8 +143,7 @@ def inflate(path: Path, what: str, data: bytes | memoryview, compression: str, d
                                ) from err
     if len(out) > declared:
         raise LogReadError(path, f"{what} inflates beyond its declared {declared} bytes "
-                                 f"(from {len(data)}, ratio > {declared / max(len(data), 1):.0f}"
-                                 ":1); not read further")
+                                 f"(from {len(data)} compressed); not read further")
     if len(out) < declared and exact:
         raise LogReadError(path, f"{what} inflates to {len(out)} bytes, not the {declared} it "
                                  "declares (damaged)")

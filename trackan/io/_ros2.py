@@ -61,19 +61,17 @@ class BagMeta:
 
 
 def _safe_yaml(text: str, path: Path) -> Any:
+    """YAML without anchors or aliases: the event stream is checked first (libyaml's parser
+    where it is installed), then the document loaded with the safe loader."""
     import yaml  # type: ignore[import-untyped]
 
-    class _NoAliases(yaml.SafeLoader):  # type: ignore[misc]
-        def compose_node(self, parent: Any, index: Any) -> Any:
-            if self.check_event(yaml.AliasEvent):
-                raise yaml.YAMLError("YAML aliases are not allowed in a bag's metadata")
-            ev = self.peek_event()
-            if getattr(ev, "anchor", None):
-                raise yaml.YAMLError("YAML anchors are not allowed in a bag's metadata")
-            return super().compose_node(parent, index)
-
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     try:
-        return yaml.load(text, Loader=_NoAliases)  # noqa: S506 - a SafeLoader subclass
+        for ev in yaml.parse(text, Loader=loader):
+            if isinstance(ev, yaml.AliasEvent) or getattr(ev, "anchor", None):
+                raise yaml.YAMLError("YAML anchors and aliases are not allowed in a bag's "
+                                     "metadata")
+        return yaml.load(text, Loader=loader)  # noqa: S506 - a safe loader
     except yaml.YAMLError as err:
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise LogReadError(path, f"metadata.yaml is not readable YAML ({clean_text(first)})",

@@ -110,7 +110,7 @@ def _merge(rows: list[tuple[str, str, int | None, Channel | None]], judge: RosSi
     out: dict[str, dict[str, Any]] = {}
     notes: list[str] = []
     for topic, typ, count, ch in rows:
-        d = out.setdefault(topic, {"name": clean_text(topic), "type": clean_text(typ),
+        d = out.setdefault(topic, {"name": clean_text(topic, 120), "type": clean_text(typ, 60),
                                    "count": 0, "rate_hz": None})
         if count is None or d["count"] is None:
             d["count"] = None

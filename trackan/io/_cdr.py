@@ -257,6 +257,12 @@ def _u32(buf, pos, le):  # type: ignore[no-untyped-def]  # pragma: no cover - co
 
 @njit(cache=True, inline="always")
 def _val(buf, pos, kind, size, le, sc, i1, u1, i2, u2, i4, u4, i8, u8, f4, f8):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    if kind == 10 and le:  # float64, little endian: assembled by shifts, no byte copies
+        v = np.int64(0)
+        for k in range(7, -1, -1):
+            v = (v << 8) | np.int64(buf[pos + k])
+        i8[0] = v
+        return f8[0]
     for k in range(size):
         sc[k] = buf[pos + k] if le else buf[pos + size - 1 - k]
     if kind == 0:

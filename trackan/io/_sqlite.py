@@ -23,6 +23,9 @@ from numba import njit
 __all__ = ["NotExact", "table_rows", "walk_table"]
 
 _OK, _BAD, _WIDEN = 0, 1, 2
+#: Rows a window holds at most: a window's rows are decoded while its pages are in the cache
+#: (windows resume by descending the tree to the next rowid, not by walking past the others).
+_WINDOW_ROWS = 1 << 16
 
 
 @njit(cache=True, inline="always")
@@ -128,6 +131,11 @@ def walk_table(buf, page_size, usable, root, want, from_rowid, cap, out, m_start
                 off = _be(buf, h + 12 + 2 * c, 2)
                 if off + 4 > page_size:
                     return km, used, -1, _BAD
+                key, q = _varint(buf, base + off + 4, base + page_size)
+                if q < 0:
+                    return km, used, -1, _BAD
+                if key < from_rowid:  # every row under this child comes before the window
+                    break
                 stack[sp] = _be(buf, base + off, 4)
                 sp += 1
             continue
@@ -248,7 +256,7 @@ def table_rows(buf: np.ndarray, root: int, want: np.ndarray, cap: int, limit: in
     # one pass: room for the most rows and bytes a window can hold (np.empty: only what the
     # walk writes becomes resident)
     cap = min(cap, buf.size)
-    rows = max(1, min(buf.size // 6, cap // 8))
+    rows = max(1, min(buf.size // 6, cap // 8, _WINDOW_ROWS))
     start = -(2**62)
     first = True
     while True:

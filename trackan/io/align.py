@@ -53,14 +53,19 @@ class Aligned:
     warnings: list[str]
 
 
-def _clean_time(name: str, t: np.ndarray, warnings: list[str]) -> np.ndarray | None:
+def _clean_time(name: str, t: np.ndarray, warnings: list[str],
+                medians: dict[int, float] | None = None) -> np.ndarray | None:
     """Indices into ``t`` that keep finite, increasing, unique times of the longest stretch
     without a clock jump (module docstring), or None when ``t`` is already clean; warnings
-    say what was done."""
+    say what was done. ``medians``: where the median step of a clean ``t`` is kept (by id)."""
     if t.size > 1 and np.isfinite(t[0]) and np.isfinite(t[-1]):
         steps = np.diff(t)
-        if steps.size and steps.min() > 0 and steps.max() <= max(1e3 * np.median(steps), JUMP_S):
-            return None  # the common case: nothing to repair
+        if steps.size and steps.min() > 0:
+            med = float(np.median(steps))
+            if steps.max() <= max(1e3 * med, JUMP_S):
+                if medians is not None:
+                    medians[id(t)] = med
+                return None  # the common case: nothing to repair
     idx = np.flatnonzero(np.isfinite(t))
     if idx.size < t.size:
         warnings.append(f"{name}: dropped {t.size - idx.size} sample(s) with non-finite time")
@@ -133,11 +138,12 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
     warnings: list[str] = []
     clean: dict[str, Series] = {}
     cleaned_t: dict[int, np.ndarray | None] = {}  # series sharing one time array: cleaned once
+    medians: dict[int, float] = {}  # median step of a time array that needed no repair
     for name, s in series.items():
         t_arr = np.asarray(s.t, dtype=np.float64)
         key = id(s.t)
         if key not in cleaned_t:
-            cleaned_t[key] = _clean_time(name, t_arr, warnings)
+            cleaned_t[key] = _clean_time(name, t_arr, warnings, medians)
         c = _clean(name, s, cleaned_t[key], warnings)
         if c.t.size < 2:
             warnings.append(f"{name}: {c.t.size} usable sample(s) after cleaning; left out "
@@ -193,7 +199,9 @@ def align(series: dict[str, Series], rate_hz: float, gap_periods: int = GAP_PERI
             out = np.interp(grid, c.t, c.v)
         if key not in gap_steps:
             steps = np.diff(c.t)
-            limit = max(gap_periods * dt, 3.0 * float(np.median(steps)))
+            med = medians.get(key)
+            limit = max(gap_periods * dt, 3.0 * (med if med is not None else
+                                                 float(np.median(steps))))
             gap_steps[key] = np.flatnonzero(steps > limit)
         for k in gap_steps[key]:  # gaps: few, so the loop is cheap
             a, b = float(c.t[k]), float(c.t[k + 1])

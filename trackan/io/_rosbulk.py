@@ -24,9 +24,6 @@ from trackan.io.mapping import SourcePath
 
 __all__ = ["Channel", "RosSink", "TopicData"]
 
-_DEF_SEP = "\n" + "=" * 80 + "\n"
-
-
 @dataclass
 class Channel:
     """One channel (MCAP), connection (ROS 1 bag) or topic (ROS 2 storage)."""
@@ -180,19 +177,10 @@ class RosSink:
         if sig in self.bad_defs:
             return self.bad_defs[sig]
         if ch.definition and name not in ts.types:
-            from rosbags.typesys import get_types_from_msg
+            from trackan.io.ros import _register  # the one way a log's definition is parsed
 
             try:
-                parts = ch.definition.split(_DEF_SEP)
-                types: dict[str, Any] = dict(get_types_from_msg(parts[0], name))
-                for part in parts[1:]:
-                    head, _, body = part.partition("\n")
-                    if head.startswith("MSG: "):
-                        sub = head[5:].strip()
-                        if "/msg/" not in sub and sub.count("/") == 1:
-                            sub = sub.replace("/", "/msg/")
-                        types.update(get_types_from_msg(body, sub))
-                ts.register(types)
+                _register(ts, name, ch.definition)
             except Exception as err:
                 line, _ = cut_error(err, 80)
                 self.bad_defs[sig] = (f"schema {clean_text(name, 80)} cannot be parsed "

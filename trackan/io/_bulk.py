@@ -63,6 +63,7 @@ def tlog_scan(buf):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
     skipped = 0
     first = -1
     last = -1
+    seen = False  # (a stamp may be negative as int64: -1 is no sentinel)
     while pos + 16 <= n:
         flen, msgid, _, _ = _frame(buf, pos)
         if flen < 0:
@@ -73,8 +74,9 @@ def tlog_scan(buf):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
             skipped += n - pos
             break
         ts = _ts(buf, pos)
-        if first < 0:
+        if not seen:
             first = ts
+            seen = True
         last = ts
         idx = msgid if msgid < N_IDS else N_IDS - 1
         counts[idx] += 1

@@ -48,11 +48,13 @@ __all__ = [
     "BENCH_GAINS",
     "BENCH_PLANT",
     "SensorModel",
+    "SoilPatches",
     "bench_load",
     "bench_noise",
     "drive_bench_run",
     "reference_profile",
     "simulate_field_run",
+    "wave_reference",
 ]
 
 #: Corrected-AITSM gains that track well at 100 Hz on the nominal plant (Table 1 otherwise).
@@ -210,6 +212,52 @@ class SensorModel:
         return cls(0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+@dataclass(frozen=True, slots=True)
+class SoilPatches:
+    """Soil that changes along the way: patch i (of ``length`` metres, by distance travelled,
+    cycling) scales the soil's thrust limit F_max = A·c + W·tanφ by ``fmax[i]`` (through c and
+    tanφ) and its shear modulus K by ``k[i]``."""
+
+    length: float = 3.0
+    fmax: tuple[float, ...] = (1.0, 0.7, 1.25, 0.85, 1.15, 0.75)
+    k: tuple[float, ...] = (1.0, 1.6, 0.7, 1.3, 0.8, 1.2)
+
+    def __post_init__(self) -> None:
+        if not (self.length > 0 and self.fmax and len(self.fmax) == len(self.k)
+                and all(x > 0 for x in (*self.fmax, *self.k))):
+            raise SimulationError("SoilPatches: a length > 0 and equal-length positive scales")
+
+    def soil_at(self, base: SoilParams, distance: float) -> SoilParams:
+        """The soil under the vehicle after ``distance`` metres."""
+        i = int(distance // self.length) % len(self.fmax)
+        f = self.fmax[i]
+        return base.with_(c=base.c * f, phi=math.atan(math.tan(base.phi) * f), K=base.K * self.k[i])
+
+
+def wave_reference(duration: float = 60.0, dt: float = 0.01, *, speed: float = 0.6,
+                   sprocket_radius: float = 0.12, track_gauge: float = 0.55
+                   ) -> dict[str, np.ndarray]:
+    """Fixed per-side wheel-speed references [rad/s]: straights, turns and speed waves.
+
+    Every 20 s: a ramp up to ``speed`` (4 s), a straight with a slow speed wave (±25 %, 0.2 Hz),
+    a left turn of 1.5 m radius (4 s, stepped into), a faster wave (±15 %, 0.7 Hz), a right
+    turn of 2.5 m radius, then a ramp down to a short stop.
+    """
+    t = np.arange(round(duration / dt)) * dt
+    ph = np.mod(t, 20.0)
+    v = np.where(ph < 4.0, speed * ph / 4.0, speed)
+    v = np.where((ph >= 4.0) & (ph < 8.0),
+                 speed * (1 + 0.25 * np.sin(2 * np.pi * 0.2 * (ph - 4))), v)
+    v = np.where((ph >= 12.0) & (ph < 15.0),
+                 speed * (1 + 0.15 * np.sin(2 * np.pi * 0.7 * (ph - 12))), v)
+    v = np.where(ph >= 17.0, speed * np.clip((19.0 - ph) / 2.0, 0.0, 1.0), v)
+    kappa = np.where((ph >= 8.0) & (ph < 12.0), 1 / 1.5, 0.0)
+    kappa = np.where((ph >= 15.0) & (ph < 17.0), -1 / 2.5, kappa)
+    half = track_gauge / 2
+    return {"left": v * (1 - kappa * half) / sprocket_radius,
+            "right": v * (1 + kappa * half) / sprocket_radius}
+
+
 #: Armature model for the logged current: i = (u − k_w·ω)/R [A] (TR400-like assumption).
 ARMATURE_R = 0.5
 BACK_EMF = 0.9
@@ -231,6 +279,9 @@ def simulate_field_run(
     u_max: float = 24.0,
     max_duration: float = 300.0,
     substeps: int = 10,
+    reference: Mapping[str, np.ndarray] | None = None,
+    motor_lag: float = 0.0,
+    patches: SoilPatches | None = None,
 ) -> FieldRun:
     """A closed-loop field run at 1/dt Hz (module docstring), deterministic for a seed.
 
@@ -248,13 +299,31 @@ def simulate_field_run(
             (the command is held over the period). The terrain load is stiff near standstill —
             ∂d/∂ω reaches several V per rad/s against the drive's n ≈ 1 — so one explicit step
             per 10 ms period would be unstable; 10 substeps of 1 ms are not.
+        reference: side → wheel-speed reference [rad/s] per period, fixed in advance (e.g.
+            `wave_reference`, or the references logged in another run: the same references
+            driven by another controller); ``path`` and the follower are then not used. The
+            controllers get dω_d/dt as the central difference of the reference (known in
+            advance, as in the replay); under pure pursuit, as the backward difference.
+        motor_lag: first-order lag [s] between the commanded voltage and the armature's (the
+            motor's electrical time constant, L/R); 0 for none.
+        patches: soil that changes along the way (`SoilPatches`), by distance travelled.
     """
     from trackan.control import CONTROLLERS, make_step
 
     if controller not in CONTROLLERS:
         raise SimulationError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
-    if path not in ("L", "U"):
+    if reference is None and path not in ("L", "U"):
         raise SimulationError(f"path must be 'L' or 'U', got {path!r}")
+    if not (math.isfinite(motor_lag) and motor_lag >= 0):
+        raise SimulationError(f"motor_lag must be finite and >= 0, got {motor_lag!r}")
+    fixed: dict[str, np.ndarray] | None = None
+    fixed_d: dict[str, np.ndarray] | None = None
+    if reference is not None:
+        fixed = {sd: np.asarray(reference[sd], dtype=np.float64) for sd in SIDES}
+        if len({a.size for a in fixed.values()}) != 1 or fixed["left"].size < 2:
+            raise SimulationError("reference needs equal-length arrays of >= 2 samples per side")
+        fixed_d = {sd: np.gradient(a, dt) for sd, a in fixed.items()}
+        duration = fixed["left"].size * dt
     sp = terrain_soil(soil)
     vp = vehicle or VehicleParams()
     sensors = noise if noise is not None else SensorModel()
@@ -272,11 +341,15 @@ def simulate_field_run(
         raise SimulationError(f"substeps must be >= 1, got {substeps}")
     h = dt / substeps
     zoh = {sd: plants[sd].zoh(h) for sd in SIDES}
-    pp = follower or PurePursuit(path_l() if path == "L" else path_u())
+    pp = follower or PurePursuit(path_l() if path == "L" else path_u() if path == "U" else
+                                 path_l())
+    lag = -math.expm1(-h / motor_lag) if motor_lag > 0 else 1.0
     rng = np.random.default_rng(seed)
     ctl = {sd: make_step(g, dt, u_max) for sd in SIDES}
     st = VehicleState()
     w = {"left": 0.0, "right": 0.0}
+    ue = {"left": 0.0, "right": 0.0}  # the armature voltage behind the motor lag
+    dist = 0.0  # distance travelled [m], for the soil patches
     prev_ref = {"left": 0.0, "right": 0.0}
     half = vp.track_gauge / 2
     q = 2 * math.pi / (sensors.omega_counts * dt) if sensors.omega_counts else 0.0
@@ -285,18 +358,24 @@ def simulate_field_run(
     rows: list[tuple[float, ...]] = []
     for k in range(n_max):
         t = k * dt
-        v_cmd, kappa, done = pp.command(st, t)
-        if duration is None and done:
-            break
-        refs = {"left": v_cmd * (1 - kappa * half) / vp.sprocket_radius,
-                "right": v_cmd * (1 + kappa * half) / vp.sprocket_radius}
+        if fixed is not None:
+            refs = {sd: float(fixed[sd][k]) for sd in SIDES}
+        else:
+            v_cmd, kappa, done = pp.command(st, t)
+            if duration is None and done:
+                break
+            refs = {"left": v_cmd * (1 - kappa * half) / vp.sprocket_radius,
+                    "right": v_cmd * (1 + kappa * half) / vp.sprocket_radius}
         row: list[float] = [t]
         u_held: dict[str, float] = {}
         for sd in SIDES:
             meas = w[sd] + sensors.omega * rng.standard_normal()
             if q:
                 meas = round(meas / q) * q
-            dref = 0.0 if k == 0 else (refs[sd] - prev_ref[sd]) / dt
+            if fixed_d is not None:
+                dref = float(fixed_d[sd][k])
+            else:
+                dref = 0.0 if k == 0 else (refs[sd] - prev_ref[sd]) / dt
             if k == 0:
                 ctl[sd].reset(meas - refs[sd])
             _, u = ctl[sd].step(meas, refs[sd], dref)
@@ -312,24 +391,36 @@ def simulate_field_run(
         rows.append(tuple(row))
         # the command is held over the period; drive, terrain and vehicle run on substeps
         for _ in range(substeps):
-            f_l, f_r, _, _ = track_forces(st, w["left"], w["right"], vp, sp)
+            here = sp if patches is None else patches.soil_at(sp, dist)
+            f_l, f_r, _, _ = track_forces(st, w["left"], w["right"], vp, here)
             for sd, f in (("left", f_l), ("right", f_r)):
                 a, b = zoh[sd]
-                w[sd] = a * w[sd] + b * (u_held[sd] - vp.load_gain * f)
-            st = vehicle_step(st, f_l, f_r, vp, sp, h)
+                ue[sd] = u_held[sd] if motor_lag == 0 else ue[sd] + lag * (u_held[sd] - ue[sd])
+                w[sd] = a * w[sd] + b * (ue[sd] - vp.load_gain * f)
+            st = vehicle_step(st, f_l, f_r, vp, here, h)
+            dist += abs(st.v) * h
     cols = ["t"] + [f"{sd}.{c}" for sd in SIDES for c in ("omega", "omega_ref", "u", "current")]
     cols += ["x", "y", "v", "yaw_rate", "sinkage"]
     df = pd.DataFrame(rows, columns=cols).set_index("t")
+    how = "fixed-reference" if fixed is not None else f"{path}-path"
+    extra = []
+    if patches is not None:
+        extra.append(f"soil patches every {patches.length:g} m: F_max × {patches.fmax}, "
+                     f"K × {patches.k}")
+    if motor_lag > 0:
+        extra.append(f"motor electrical lag {motor_lag * 1e3:g} ms")
     report = ImportReport(derived=(
-        f"simulated {path}-path field run on {sp.name} (n={sp.n:g}, kc={sp.kc:g}, "
+        f"simulated {how} field run on {sp.name} (n={sp.n:g}, kc={sp.kc:g}, "
         f"kphi={sp.kphi:g}, c={sp.c:g} Pa, phi={math.degrees(sp.phi):.3g} deg, K={sp.K:g} m)",
+        *extra,
         f"controller {controller} with gains {g.to_dict()}",
         *(f"{sd}: true plant m = {plants[sd].m:g}, n = {plants[sd].n:g}" for sd in SIDES),
         f"vehicle {vp}",
         f"sensors {sensors}; seed {seed}",
     ))
     geo = vp.geometry
-    meta = RunMeta(source=f"simulate:{path}:{sp.name}:{controller}", format="simulated", dt=dt,
+    src = f"simulate:{path if fixed is None else 'fixed-reference'}:{sp.name}:{controller}"
+    meta = RunMeta(source=src, format="simulated", dt=dt,
                    vehicle=geo, import_report=report)
     return FieldRun.from_frame(df, dt=dt, source=meta.source, meta=meta)
 

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-from numba import njit
 
+from trackan._numba import njit
 from trackan.errors import LogReadError
 from trackan.io._limits import Budget, clean_text, inflate
 from trackan.io._rosbulk import Channel

@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
+
+from trackan._numba import njit
 
 __all__ = ["Program", "compile_program", "walk"]
 

@@ -18,7 +18,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
-from numba import njit
+
+from trackan._numba import njit
 
 __all__ = ["NotExact", "table_rows", "walk_table"]
 

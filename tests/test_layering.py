@@ -20,7 +20,8 @@ PKG = Path(__file__).resolve().parents[1] / "trackan"
 
 #: top-level module or subpackage → layer (0 = the data model at the bottom)
 LAYERS: dict[str, int] = {
-    "errors": 0, "_version": 0, "_toml": 0, "_atomic": 0, "_numba": 0, "run": 0, "metrics": 0,
+    "errors": 0, "_version": 0, "_toml": 0, "_text": 0, "_atomic": 0, "_numba": 0, "run": 0,
+    "metrics": 0,
     "model": 1, "io": 1,
     "control": 2, "files": 2,
     "engine": 3, "identify": 3,

@@ -17,36 +17,65 @@ bad file.
     ``report.html`` and ``done.json``; with the report step, ``index.html`` links the reports
     above the campaign table. Folder names are sanitised and salted with a hash of the input
     path, so no input name can escape ``out``.
-  Both tables are written atomically (temporary file, then rename) after every completed file,
-  so an interrupted batch keeps everything finished so far.
+  Both tables are written atomically (temporary file, then rename) at most every
+  `FLUSH_EVERY_S` seconds while files complete, at the end, and on an interrupt; each file's
+  ``done.json`` holds its rows as soon as it is done, so an interrupted (even killed) batch
+  keeps everything finished so far, and a re-run picks it up.
 * Resumable: a file whose content hash and options match its ``done.json`` is skipped on the
   next run and its rows reused; ``force=True`` redoes it. Failed files are always retried.
+* Hostile inputs: only regular files (and ROS2 bag folders of regular files) are read; a FIFO,
+  device or socket is refused before anything opens it, and listed with what it is. Globs do
+  not descend into symlinked folders, and every input is taken once, by its real path.
+* One batch at a time per ``out``: ``out/.trackan-batch.lock`` (made with ``O_EXCL``) names
+  the holder's pid, host and start; a second batch waits up to ``lock_wait`` seconds, then
+  refuses with a line naming the holder. The lock of a local process that has died is taken
+  over, with a note.
+* ``workers`` is capped at the number of files to do and of CPUs; ``scheduler`` is parsed
+  before use, and a scheduler that cannot be reached within ``connect_timeout`` seconds is one
+  `ConfigError`.
 """
 
 from __future__ import annotations
 
 import csv
-import glob
+import fnmatch
 import hashlib
 import json
-from collections.abc import Iterable, Mapping, Sequence
+import os
+import re
+import socket
+import stat
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from trackan._atomic import atomic_write
-from trackan.errors import ConfigError, IdentificationError
+from trackan._toml import file_kind
+from trackan.errors import ConfigError, IdentificationError, OutputError
 from trackan.files import BatchLayout, Slot
 
-__all__ = ["STEPS", "BatchResult", "discover", "run_batch"]
+__all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "parse_scheduler",
+           "run_batch"]
 
 STEPS = ("import", "identify", "replay", "sweep", "report")
 #: Suffixes that mark a file in a searched folder as meant to be a log even when its content is
 #: not recognised (empty, truncated): it is kept, and fails in its task with the reason.
 LOG_SUFFIXES = {".bag", ".mcap", ".tlog", ".bin", ".parquet", ".db3", ".mav", ".log"}
 _SKIP_DIRS = {".git", "__pycache__", ".ipynb_checkpoints"}
+#: The lock file of a batch output folder.
+LOCK_NAME = ".trackan-batch.lock"
+#: Seconds between two rewrites of results.parquet and failures.csv while files complete.
+FLUSH_EVERY_S = 2.0
+#: URL schemes of `distributed` that reach a scheduler over the network.
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss")
+_GLOB_MAGIC = re.compile(r"[*?[]")
 
 
 @dataclass
@@ -59,9 +88,79 @@ class BatchResult:
     processed: list[str] = field(default_factory=list)
     out: Path = Path()
 
+    workers: int = 0
+    notes: list[str] = field(default_factory=list)
+
     @property
     def ok(self) -> bool:
         return not self.failures
+
+
+def _not_regular(path: Path) -> str | None:
+    """Why ``path`` is not read (a FIFO, a device, a socket), from its ``stat`` alone; None
+    for a regular file or a folder. Nothing is opened."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as err:
+        return f"cannot be read ({err.strerror or err})"
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    return f"is {file_kind(mode)}, not a regular file; not read"
+
+
+def _linked_folder(path: Path) -> bool:
+    return path.is_symlink() and path.is_dir()
+
+
+def _glob(pattern: str) -> list[Path]:
+    """Expand a glob pattern like `glob.glob(recursive=True)`, except that a wildcard never
+    matches a symlinked folder and ``**`` never descends into one (so ``ln -s . loop`` cannot
+    make it endless); a folder named without wildcards is followed. Names starting with a dot
+    match only a pattern part that starts with one."""
+    pat = Path(pattern)
+    parts = pat.parts
+    current = [Path(parts[0])] if pat.is_absolute() else [Path()]
+    parts = parts[1:] if pat.is_absolute() else parts
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        nxt: list[Path] = []
+        if part == "**":
+            for c in current:
+                nxt += _below(c, dirs_only=not last)
+        elif not _GLOB_MAGIC.search(part):
+            nxt = [c / part for c in current
+                   if (os.path.lexists(c / part) if last else (c / part).is_dir())]
+        else:
+            for c in current:
+                try:
+                    names = sorted(e.name for e in os.scandir(c))
+                except OSError:
+                    continue
+                for name in names:
+                    if name.startswith(".") and not part.startswith("."):
+                        continue
+                    hit = c / name
+                    if fnmatch.fnmatchcase(name, part) and not _linked_folder(hit) and (
+                            last or hit.is_dir()):
+                        nxt.append(hit)
+        current = list(dict.fromkeys(nxt))
+    return current
+
+
+def _below(folder: Path, *, dirs_only: bool) -> list[Path]:
+    """``folder`` and everything below it (folders only, or everything), in name order,
+    without following symlinked folders or hidden names (``**`` of a glob)."""
+    if not folder.is_dir():
+        return []
+    out = [folder]
+    for top, dirs, files in os.walk(folder):  # os.walk enters no symlinked folder
+        base = Path(top)
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".")
+                         and not _linked_folder(base / d))
+        names = dirs if dirs_only else sorted([*dirs, *(f for f in files
+                                                        if not f.startswith("."))])
+        out += [base / n for n in names]
+    return out
 
 
 def discover(inputs: Iterable[str | Path]) -> tuple[list[Path], list[tuple[str, str]]]:
@@ -75,53 +174,283 @@ def discover(inputs: Iterable[str | Path]) -> tuple[list[Path], list[tuple[str, 
 
     found: list[Path] = []
     problems: list[tuple[str, str]] = []
+    walked: set[tuple[int, int]] = set()
+
+    def children(folder: Path) -> Iterator[os.DirEntry[str]]:
+        try:
+            st = folder.stat()
+            if (st.st_dev, st.st_ino) in walked:  # the same folder reached twice
+                return iter(())
+            walked.add((st.st_dev, st.st_ino))
+            with os.scandir(folder) as it:
+                return iter(sorted(it, key=lambda e: e.name))
+        except OSError as err:
+            problems.append((str(folder), f"cannot be listed ({err.strerror or err})"))
+            return iter(())
 
     def walk(folder: Path) -> None:
+        """Depth first in name order, never into a symlinked folder (no recursion, so no
+        depth limit)."""
         if (folder / "metadata.yaml").is_file():
             found.append(folder)
             return
-        for child in sorted(folder.iterdir()):
+        stack = [children(folder)]
+        while stack:
+            child = next(stack[-1], None)
+            if child is None:
+                stack.pop()
+                continue
             if child.name in _SKIP_DIRS or child.is_symlink():
                 continue
-            if child.is_dir():
-                walk(child)
-            elif child.is_file():
-                if child.suffix.lower() not in LOG_SUFFIXES:
+            path = Path(child.path)
+            if child.is_dir(follow_symlinks=False):
+                if (path / "metadata.yaml").is_file():
+                    found.append(path)
+                else:
+                    stack.append(children(path))
+            elif child.is_file(follow_symlinks=False):
+                if path.suffix.lower() not in LOG_SUFFIXES:
                     try:
-                        sniff_format(child)
+                        sniff_format(path)
                     except LogReadError:
                         continue  # not a log (README, CSV, ...)
-                found.append(child)
+                found.append(path)
+            elif path.suffix.lower() in LOG_SUFFIXES:  # a FIFO, device or socket named as a log
+                problems.append((str(path), _not_regular(path) or "not a regular file"))
+
+    def take(p: Path) -> None:
+        why = _not_regular(p)
+        if why is not None:
+            problems.append((str(p), why))
+        elif p.is_dir():
+            walk(p)
+        else:
+            found.append(p)
 
     for item in inputs:
         text = str(item)
         p = Path(text)
-        if p.is_dir():
-            walk(p)
-        elif p.exists():
-            found.append(p)
-        elif any(ch in text for ch in "*?["):
-            hits = sorted(glob.glob(text, recursive=True))  # noqa: PTH207 - absolute patterns
+        if p.exists():
+            take(p)
+        elif _GLOB_MAGIC.search(text):
+            hits = _glob(text)
             if not hits:
                 problems.append((text, "the pattern matches no file"))
-            for h in hits:
-                hp = Path(h)
-                walk(hp) if hp.is_dir() else found.append(hp)
+            for hp in hits:
+                take(hp)
         else:
             problems.append((text, "no such file or folder"))
     unique = list(dict.fromkeys(x.resolve() for x in found))
-    return unique, problems
+    return unique, list(dict(problems).items())
+
+
+class _RefusedError(Exception):
+    """A file that is not read (not a regular file); the message says what it is."""
+
+
+def _open_regular(path: Path) -> int:
+    """A read descriptor of ``path``, only when it is a regular file (opened without blocking,
+    so a FIFO swapped in since the listing cannot stall the batch)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise _RefusedError(f"is {file_kind(mode)}, not a regular file; not read")
+    return fd
+
+
+def _bag_files(folder: Path) -> list[Path]:
+    """The files of a bag folder, in name order, each checked to be regular (`_RefusedError`
+    naming the first that is not); symlinked subfolders are not entered."""
+    files: list[Path] = []
+    for top, dirs, names in os.walk(folder):
+        dirs.sort()
+        for n in sorted(names):
+            f = Path(top) / n
+            why = _not_regular(f)
+            if why is not None:
+                raise _RefusedError(f"holds {f.relative_to(folder)}, which {why}")
+            files.append(f)
+    return files
 
 
 def _content_hash(path: Path) -> str:
     h = hashlib.sha256()
-    files = sorted(q for q in path.rglob("*") if q.is_file()) if path.is_dir() else [path]
+    files = _bag_files(path) if path.is_dir() else [path]
     for f in files:
         h.update(str(f.relative_to(path) if path.is_dir() else f.name).encode())
-        with f.open("rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
+        with os.fdopen(_open_regular(f), "rb") as fh:
+            while block := fh.read(1 << 20):
                 h.update(block)
     return h.hexdigest()
+
+
+def parse_scheduler(text: str) -> str:
+    """A ``--scheduler`` address checked before use: ``SCHEME://HOST:PORT`` (or ``HOST:PORT``,
+    taken as tcp) with a scheme of `SCHEDULER_SCHEMES`, a host and a port in 1–65535.
+    Returns the normalised address; a `ConfigError` says what is wrong."""
+    from urllib.parse import urlsplit
+
+    raw = text.strip()
+    addr = raw if "://" in raw else f"tcp://{raw}"
+    hint = "expected SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    try:
+        u = urlsplit(addr)
+        port = u.port
+    except ValueError as err:
+        raise ConfigError(f"--scheduler {text!r}: {err}; {hint}") from None
+    if u.scheme not in SCHEDULER_SCHEMES:
+        raise ConfigError(f"--scheduler {text!r}: scheme {u.scheme!r} is not one of "
+                          f"{', '.join(SCHEDULER_SCHEMES)}; {hint}")
+    host = u.hostname
+    if not host or any(ch.isspace() for ch in host) or u.path not in ("", "/") or u.query \
+            or u.username is not None:
+        raise ConfigError(f"--scheduler {text!r}: no valid host; {hint}")
+    if port is None or not 0 < port < 65536:
+        raise ConfigError(f"--scheduler {text!r}: missing or bad port; {hint}")
+    return f"{u.scheme}://[{host}]:{port}" if ":" in host else f"{u.scheme}://{host}:{port}"
+
+
+# -- the output folder's lock ---------------------------------------------------------------------
+
+
+def _read_lock(lock: Path) -> dict[str, Any] | None:
+    """The holder record of a lock file; None while it is being written (or unreadable)."""
+    try:
+        fd = os.open(lock, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as fh:
+            rec = json.loads(fh.read(4096).decode("utf-8"))
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+def _proc_start(pid: int) -> float | None:
+    """Start of process ``pid`` [s since the epoch], from /proc (Linux); None elsewhere."""
+    try:
+        stat_line = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+        ticks = int(stat_line.rsplit(")", 1)[1].split()[19])
+        btime = next(int(x.split()[1]) for x in
+                     Path("/proc/stat").read_text(encoding="ascii").splitlines()
+                     if x.startswith("btime "))
+        return btime + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def _holder_alive(rec: Mapping[str, Any]) -> bool | None:
+    """Is the holder of a lock alive? None when it cannot be told (another host)."""
+    if rec.get("host") != socket.gethostname():
+        return None
+    pid = rec.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, another user's
+        return True
+    start = _proc_start(pid)
+    since = rec.get("started_epoch")
+    # a pid taken by a process that started after the lock was made is not the holder
+    return not (start is not None and isinstance(since, int | float) and start > since + 2.0)
+
+
+def _holder_text(rec: Mapping[str, Any] | None) -> str:
+    if rec is None:
+        return "another batch (its lock is being written)"
+    return (f"another batch (pid {rec.get('pid')} on {rec.get('host')}, since "
+            f"{rec.get('started')})")
+
+
+@contextmanager
+def batch_lock(out: Path, *, wait: float = 10.0, on_note: Callable[[str], None] | None = None
+               ) -> Iterator[Path]:
+    """Hold ``out``'s batch lock (module docstring) for the ``with`` block. A live holder is
+    waited for up to ``wait`` seconds, then `OutputError` names it; the lock of a dead local
+    process (or one left half-written for a minute) is taken over, with ``on_note``."""
+    lock = out / LOCK_NAME
+    guard = out / (LOCK_NAME + ".takeover")
+    token = uuid.uuid4().hex
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            rec = _read_lock(lock)
+            alive = _holder_alive(rec) if rec is not None else None
+            if rec is None:
+                try:
+                    alive = None if time.time() - lock.stat().st_mtime < 60 else False
+                except FileNotFoundError:
+                    continue
+            if alive is False and _take_over(lock, guard, rec):
+                if on_note is not None:
+                    on_note(f"{out}: took over the lock of {_holder_text(rec)}, which is no "
+                            "longer running")
+                continue
+            if time.monotonic() >= deadline:
+                raise OutputError(f"{out}: in use by {_holder_text(rec)}; wait for it to "
+                                  f"finish, or remove {lock} if it is gone") from None
+            time.sleep(0.2)
+            continue
+        except OSError as err:
+            raise OutputError(f"{out}: cannot create the batch lock "
+                              f"({err.strerror or err})") from err
+        rec_new = {"pid": os.getpid(), "host": socket.gethostname(),
+                   "started": datetime.now(UTC).isoformat(timespec="seconds"),
+                   "started_epoch": time.time(), "token": token}
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(rec_new, fh)
+        break
+    try:
+        yield lock
+    finally:
+        held = _read_lock(lock)
+        if held is not None and held.get("token") == token:
+            lock.unlink(missing_ok=True)
+
+
+def _take_over(lock: Path, guard: Path, seen: Mapping[str, Any] | None) -> bool:
+    """Remove a stale lock, unless another process is at it or the lock changed since it was
+    judged stale (a guard file made with ``O_EXCL`` lets one process do it)."""
+    try:
+        os.close(os.open(guard, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except FileExistsError:
+        try:
+            if time.time() - guard.stat().st_mtime > 30:  # a taker that died at it
+                guard.unlink(missing_ok=True)
+        except FileNotFoundError:
+            pass
+        return False
+    try:
+        if _read_lock(lock) == seen:
+            lock.unlink(missing_ok=True)
+            return True
+        return False
+    finally:
+        guard.unlink(missing_ok=True)
+
+
+def _check_out_folder(out: Path) -> None:
+    """``out`` is (or can be made) a writable folder; else one `OutputError`."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"{out}: cannot make the output folder ({err.strerror or err})"
+                          ) from err
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise OutputError(f"{out}: the output folder is not writable")
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def process_file(path: str, slot: str, opts: Mapping[str, Any]
@@ -223,17 +552,55 @@ def run_batch(
     sweep_n: int = 256,
     force: bool = False,
     on_done: Any = None,
+    on_note: Callable[[str], None] | None = None,
+    lock_wait: float = 10.0,
+    connect_timeout: float = 5.0,
 ) -> BatchResult:
     """Process every log of ``inputs`` on Dask (module docstring); returns a `BatchResult`.
-    ``on_done(path, ok, message)`` is called as each file finishes (the CLI prints there)."""
+    ``on_done(path, ok, message)`` is called as each file finishes (the CLI prints there);
+    ``on_note(text)`` with what the batch decided on its own (a lock taken over, workers
+    capped); the notes are also in the result."""
     bad = [s for s in steps if s not in STEPS]
     if bad or not steps:
         raise ConfigError(f"unknown step(s) {', '.join(bad) or '(none given)'}; choose from "
                           f"{', '.join(STEPS)}")
-    if workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers must be a whole number >= 1, got {workers!r}")
+    address = parse_scheduler(scheduler) if scheduler is not None else None
+    if "sweep" in steps:
+        from trackan.tune import Space
+
+        Space.from_mapping(sweep_controller, dict(sweep_space or DEFAULT_SWEEP_SPACE)
+                           ).size("lhs", sweep_n)
+    if signal_map or vehicle:  # a bad map fails the batch here, not every file in its task
+        from trackan.io.mapping import load_map, load_vehicle
+
+        if signal_map:
+            load_map(signal_map)
+        if vehicle:
+            load_vehicle(vehicle)
     out_p = Path(out)
-    out_p.mkdir(parents=True, exist_ok=True)
+    _check_out_folder(out_p)
+    notes: list[str] = []
+
+    def note(text: str) -> None:
+        notes.append(text)
+        if on_note is not None:
+            on_note(text)
+
+    with batch_lock(out_p, wait=lock_wait, on_note=note):
+        return _run_locked(inputs, out_p, steps, address, workers, preset, signal_map, vehicle,
+                           controllers, load_model, sweep_space, sweep_controller, sweep_n,
+                           force, on_done, note, notes, connect_timeout)
+
+
+def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
+                scheduler: str | None, workers: int, preset: str | None,
+                signal_map: str | Path | None, vehicle: str | Path | None,
+                controllers: Sequence[str], load_model: str,
+                sweep_space: Mapping[str, Any] | None, sweep_controller: str, sweep_n: int,
+                force: bool, on_done: Any, note: Callable[[str], None], notes: list[str],
+                connect_timeout: float) -> BatchResult:
     paths, problems = discover(inputs)
     opts: dict[str, Any] = {
         "steps": list(steps), "preset": preset,
@@ -255,8 +622,11 @@ def run_batch(
         slot = layout.slot(p).folder
         try:
             key = f"{_content_hash(p)}:{opts_key}"
+        except _RefusedError as err:
+            failures[str(p)] = str(err)
+            continue
         except OSError as err:
-            failures[str(p)] = f"cannot be read: {err}"
+            failures[str(p)] = f"cannot be read ({err.strerror or err})"
             continue
         done = Slot(slot).done
         if not force and done.is_file():
@@ -270,8 +640,14 @@ def run_batch(
                 continue
         todo.append((p, slot, key))
     processed: list[str] = []
+    last_flush = -float("inf")
 
-    def flush() -> None:
+    def flush(force: bool = True) -> None:
+        """Rewrite both tables (``force=False``: only if `FLUSH_EVERY_S` have passed: with
+        thousands of small files a rewrite per file would dominate the batch)."""
+        nonlocal last_flush
+        if not force and time.monotonic() - last_flush < FLUSH_EVERY_S:
+            return
         rows = [r for rs in results.values() for r in rs]
         table = pd.DataFrame(rows)
         atomic_write(layout.results, lambda t: table.to_parquet(t, index=False))
@@ -284,12 +660,21 @@ def run_batch(
                     w.writerow([f, e])
 
         atomic_write(layout.failures, write_fail)
+        last_flush = time.monotonic()
 
     flush()
-    if todo:
-        _run_tasks(todo, opts, scheduler, workers, results, failures, processed, flush,
-                   on_done)
-    flush()
+    n_workers = workers
+    if todo and scheduler is None:
+        n_workers = min(workers, len(todo), _cpus())
+        if n_workers < workers:
+            note(f"--workers {workers} capped at {n_workers} ({len(todo)} file(s) to do, "
+                 f"{_cpus()} CPU(s))")
+    try:
+        if todo:
+            _run_tasks(todo, opts, scheduler, n_workers, results, failures, processed, flush,
+                       on_done, connect_timeout)
+    finally:  # an interrupt too: the tables hold every file finished so far
+        flush()
     if "report" in steps:
         from trackan.report import build_index
 
@@ -298,13 +683,39 @@ def run_batch(
         build_index(out_p, reports, pd.DataFrame([r for rs in results.values() for r in rs]),
                     sorted(failures.items()))
     return BatchResult(pd.DataFrame([r for rs in results.values() for r in rs]),
-                       sorted(failures.items()), skipped, processed, out_p)
+                       sorted(failures.items()), skipped, processed, out_p,
+                       workers=n_workers if todo else 0, notes=notes)
+
+
+#: Seconds a reached scheduler may take to show its first worker.
+WORKER_WAIT_S = 30.0
+
+
+def _connect(address: str, timeout: float) -> Any:
+    """A `distributed.Client` on the scheduler at ``address`` with at least one worker, or a
+    `ConfigError`: after ``timeout`` seconds when it cannot be reached, after `WORKER_WAIT_S`
+    when it has no worker (tasks would wait for ever)."""
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=f"{timeout}s")  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError) as err:
+        raise ConfigError(f"--scheduler {address}: cannot connect within {timeout:g} s "
+                          f"({str(err).splitlines()[0] if str(err) else type(err).__name__})"
+                          ) from None
+    try:
+        client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+    except (OSError, TimeoutError) as err:
+        client.close()  # type: ignore[no-untyped-call]
+        raise ConfigError(f"--scheduler {address}: the scheduler has no worker (none joined "
+                          f"within {WORKER_WAIT_S:g} s)") from err
+    return client
 
 
 def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                scheduler: str | None, workers: int, results: dict[str, list[dict[str, Any]]],
-               failures: dict[str, str], processed: list[str], flush: Any, on_done: Any
-               ) -> None:
+               failures: dict[str, str], processed: list[str], flush: Any, on_done: Any,
+               connect_timeout: float = 5.0) -> None:
     import logging
 
     from distributed import Client, LocalCluster, as_completed, wait
@@ -316,7 +727,8 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
             dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)  # type: ignore[no-untyped-call]
     else:
-        client = Client(scheduler, timeout="30s")  # type: ignore[no-untyped-call]
+        client = _connect(scheduler, connect_timeout)
+
     def finish(fut: Any, p: Path, slot: Path, key: str, final: bool) -> bool:
         """Record one finished task; False when its worker died and it is worth a retry."""
         out = fut.result() if fut.status == "finished" else None
@@ -341,7 +753,7 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                     msg += " (its worker process died on this file, also when run alone)"
             failures[str(p)] = msg
             results.pop(str(p), None)
-        flush()
+        flush(force=False)
         if on_done is not None:
             on_done(str(p), str(p) not in failures, msg)
         fut.release()

@@ -19,7 +19,9 @@ FieldRun, a log path, or a batch output folder of one file (``run.parquet`` with
 Self-contained and offline: plotly.js and the figure data are embedded, gzip-compressed and
 base64-encoded, and unpacked in the page with the browser's own ``DecompressionStream``; the
 page makes no request. Every text that comes from a log (topic names, metadata, warnings) is
-HTML-escaped, in the page and in the figures. Long runs are reduced for display only (minimum
+cleaned (`trackan._text.clean`: control characters escaped, long texts cut with their length)
+and HTML-escaped, in the page and in the figures; the import report shows at most
+`MAX_LISTED` sources and items per list. Long runs are reduced for display only (minimum
 and maximum per bucket, so spikes stay visible), never for the metrics.
 """
 
@@ -38,6 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from trackan._text import clean
 from trackan.errors import ConfigError
 from trackan.run import SIDES, FieldRun
 
@@ -70,7 +73,9 @@ def minmax_downsample(t: np.ndarray, y: np.ndarray, points: int = DISPLAY_POINTS
 
 
 def _esc(text: Any) -> str:
-    return html.escape(str(text), quote=True)
+    """Text for the page: cleaned (control characters escaped, long texts cut), then
+    HTML-escaped."""
+    return html.escape(clean(text), quote=True)
 
 
 def _num(v: Any, fmt: str = ".4g") -> str:
@@ -250,17 +255,31 @@ def _summary(rep: _Report, run: FieldRun) -> None:
     if ir.sources:
         df = pd.DataFrame([{"source": s.name, "type": s.type, "seen": s.seen,
                             "decoded": s.decoded, "failed": s.failed, "first [s]": s.first_t,
-                            "last [s]": s.last_t, "rate [Hz]": s.rate_hz} for s in ir.sources])
-        rep.raw(_table(df))
+                            "last [s]": s.last_t, "rate [Hz]": s.rate_hz}
+                           for s in ir.sources[:MAX_LISTED]])
+        rep.raw(_table(df) + _more(len(ir.sources), "sources"))
     for label, items, cls in (("derived", ir.derived, ""), ("gaps", ir.gaps, "warn"),
                               ("missing", ir.missing, "warn"), ("warnings", ir.warnings, "warn")):
         if items:
-            lis = "".join(f"<li>{_esc(x)}</li>" for x in items)
-            rep.raw(f'<p class="{cls}"><b>{label}</b></p><ul class="{cls}">{lis}</ul>')
+            lis = "".join(f"<li>{_esc(x)}</li>" for x in items[:MAX_LISTED])
+            rep.raw(f'<p class="{cls}"><b>{label}</b></p><ul class="{cls}">{lis}</ul>'
+                    + _more(len(items), label))
     if m.signal_map:
         rep.raw("<details><summary>signal map</summary><ul>" + "".join(
-            f"<li><code>{_esc(k)}</code>: {_esc(v)}</li>" for k, v in m.signal_map)
-                + "</ul></details>")
+            f"<li><code>{_esc(k)}</code>: {_esc(v)}</li>" for k, v in m.signal_map[:MAX_LISTED])
+                + "</ul>" + _more(len(m.signal_map), "signal map entries") + "</details>")
+
+
+#: Sources, warnings, gaps … of the import report shown at most (each list).
+MAX_LISTED = 200
+
+
+def _more(n: int, what: str) -> str:
+    """The line under a list cut at `MAX_LISTED`."""
+    if n <= MAX_LISTED:
+        return ""
+    return (f'<p class="warn">… and {n - MAX_LISTED:,} more {_esc(what)} ({n:,} in all; '
+            "the run's import report holds every one)</p>")
 
 
 def _path(rep: _Report, run: FieldRun, ref: np.ndarray | None) -> None:

@@ -99,11 +99,18 @@ class VehicleGeometry:
     track_length: float = 0.50
     track_width: float = 0.10
 
+    #: Physical range of every length [m]: a sprocket of a millimetre to a gauge of ten metres.
+    RANGE_M = (1e-3, 10.0)
+
     def __post_init__(self) -> None:
+        lo, hi = self.RANGE_M
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ModelError(f"VehicleGeometry.{f.name} must be a finite number > 0, got {v!r}")
+            if not lo <= v <= hi:
+                raise ModelError(f"VehicleGeometry.{f.name} = {v:g} m is outside the physical "
+                                 f"range {lo:g}–{hi:g} m")
 
 
 @dataclass(frozen=True, slots=True)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import re
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -50,6 +51,14 @@ _OPS: dict[str, Callable[[Any, float], Any]] = {
 NUMERIC_METRICS = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate",
                    "saturated_share", "projection_share")
 DEFAULT_GRID_COUNT = 5
+#: Most gain sets one sweep draws (grid product, ``--samples``). Each set costs about 3.3 kB
+#: (its gains, both sides' metrics in the long and the wide table, its gain object and
+#: stability reports; measured: 200,000 sets peak at 1.05 GB RSS), so this keeps a sweep near
+#: 1 GB; past it the sweep is refused before anything is allocated.
+MAX_SETS = 200_000
+#: Most optuna trials: the study keeps every trial in memory and its sampler looks at all
+#: of them for each new one.
+MAX_TRIALS = 50_000
 
 
 def _controller_cls(controller: str) -> Any:
@@ -190,12 +199,46 @@ class Space:
                 fixed[k] = v
         return cls(controller, tuple(axes), fixed)
 
+    def size(self, method: str, n: int | None) -> int:
+        """How many gain sets ``sample(method, n, …)`` (or optuna with ``n`` trials) draws,
+        checked against `MAX_SETS` / `MAX_TRIALS` before anything is allocated: a
+        `ConfigError` with the size and the budget past it."""
+        if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral)
+                              or n < 1):
+            raise ConfigError(f"the sample count (n / --samples) must be a whole number >= 1, "
+                              f"got {n!r}")
+        if method == "grid":
+            per = self._per_axis(n)
+            counts = [len(a.values) if a.values is not None else (a.count or per)
+                      for a in self.axes]
+            total = math.prod(counts)
+            if total > MAX_SETS:
+                shape = " × ".join(f"{a.name} {c:,}" for a, c in zip(self.axes, counts,
+                                                                    strict=True))
+                raise ConfigError(f"{self.controller}: the grid has {total:,} gain sets "
+                                  f"({shape}); a sweep may draw at most {MAX_SETS:,}")
+            return total
+        if n is None:
+            return 0  # refused by the method itself (it needs a count)
+        budget, what = (MAX_TRIALS, "trials") if method == "optuna" else (MAX_SETS, "gain sets")
+        if n > budget:
+            raise ConfigError(f"{self.controller}: {n:,} {what} asked for (n / --samples); "
+                              f"method {method!r} may draw at most {budget:,}")
+        return int(n)
+
+    def _per_axis(self, n: int | None) -> int:
+        """Grid points of an axis without a count: n^(1/d), at least 2."""
+        if n is None:
+            return DEFAULT_GRID_COUNT
+        return max(2, round(math.pow(n, 1 / len(self.axes))))
+
     def sample(self, method: str, n: int | None, seed: int) -> pd.DataFrame:
         """Gain columns of the drawn sets (``grid``: the full product; ``n`` sets the count of
-        axes without one, ≈ n^(1/d))."""
+        axes without one, ≈ n^(1/d)); the size is checked first (`size`)."""
         d = len(self.axes)
+        self.size(method, n)
         if method == "grid":
-            per = DEFAULT_GRID_COUNT if n is None else max(2, round(n ** (1 / d)))
+            per = self._per_axis(n)
             grids = [a.grid(per) for a in self.axes]
             mesh = np.meshgrid(*grids, indexing="ij")
             cols = {a.name: m.ravel() for a, m in zip(self.axes, mesh, strict=True)}
@@ -471,6 +514,7 @@ def _optuna_rounds(space: Space, n: int | None, seed: int, objective: str,
                           "(pip install 'trackan[optuna]')") from None
     if n is None or n < 1:
         raise ConfigError("method 'optuna' needs a trial count (n / --samples)")
+    space.size("optuna", n)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize",
                                 sampler=optuna.samplers.TPESampler(seed=seed))

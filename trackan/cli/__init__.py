@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
 
 import typer
 
 from trackan._version import __version__
 from trackan.cli import _batch, _identify, _io, _replay, _report, _sweep
+from trackan.cli._common import check_output, outputs_checked
 
 __all__ = ["app", "main"]
 
@@ -40,9 +44,30 @@ app.command("identify")(_identify.identify_cmd)
 app.command("sweep")(_sweep.sweep_cmd)
 app.command("batch")(_batch.batch_cmd)
 app.command("report")(_report.report_cmd)
+#: ROS 2 formats of ``simulate`` write a bag folder at ``-o``.
+_FOLDER_FORMATS = ("ros2", "ros2-mcap")
+
+
+def _import_outputs(opts: Mapping[str, Any]) -> None:
+    check_output(opts.get("out"), "-o")
+
+
+def _simulate_outputs(opts: Mapping[str, Any]) -> None:
+    """A bag folder is written over only when it is one (the writer replaces it whole)."""
+    out = opts.get("out")
+    folder = opts.get("fmt") in _FOLDER_FORMATS
+    check_output(out, "-o", folder=folder)
+    if folder and isinstance(out, Path) and out.is_dir() and not (out / "metadata.yaml"
+                                                                  ).is_file():
+        from trackan.errors import OutputError
+
+        raise OutputError(f"-o {out}: is a folder that is not a ROS 2 bag; not replaced")
+
+
 app.command("info")(_io.info_cmd)
-app.command("import")(_io.import_cmd)
-app.command("simulate")(_io.simulate_cmd)
+# `import` and `simulate` live in _io.py; their outputs are checked here, before they run
+app.command("import")(outputs_checked(_io.import_cmd, _import_outputs))
+app.command("simulate")(outputs_checked(_io.simulate_cmd, _simulate_outputs))
 
 
 def main() -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from trackan.cli._common import cli_errors, print_json
+from trackan.cli._common import check_count, cli_errors, echo, print_json
 
 __all__ = ["batch_cmd"]
 
@@ -26,14 +26,22 @@ def batch_cmd(
     space_path: Path | None = typer.Option(None, "--space", help="Space TOML for the sweep step."),  # noqa: B008
     samples: int = typer.Option(256, "--samples", help="Gain sets per file for the sweep step."),
     force: bool = typer.Option(False, "--force", help="Redo files already done."),
+    lock_wait: float = typer.Option(10.0, "--lock-wait", help="Seconds to wait for another batch on OUT."),  # noqa: E501
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ) -> None:
     """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.
 
     Exits 1 when any file failed (every other file is still processed)."""
-    from trackan.batch import run_batch
-    from trackan.tune import Space
+    import math
 
+    from trackan.batch import run_batch
+    from trackan.errors import ConfigError
+    from trackan.tune import MAX_SETS, Space
+
+    check_count(workers, "--workers", 1, 1024)
+    check_count(samples, "--samples", 1, MAX_SETS)
+    if not (math.isfinite(lock_wait) and 0 <= lock_wait <= 3600):
+        raise ConfigError(f"--lock-wait must be 0 to 3600 s, got {lock_wait!r}")
     sweep_space = None
     sweep_controller = "aitsm"
     if space_path is not None:
@@ -45,7 +53,7 @@ def batch_cmd(
 
     def done(path: str, ok: bool, msg: str) -> None:
         if not as_json and ok:
-            typer.echo(f"done: {path}")
+            echo(f"done: {path}")
 
     res = run_batch(inputs, out, steps=[s.strip() for s in steps.split(",") if s.strip()],
                     scheduler=scheduler, workers=workers, preset=preset, signal_map=map_path,
@@ -53,18 +61,20 @@ def batch_cmd(
                     controllers=[c.strip() for c in controllers.split(",") if c.strip()],
                     load_model=load_model, sweep_space=sweep_space,
                     sweep_controller=sweep_controller, sweep_n=samples, force=force,
-                    on_done=done)
+                    on_done=done, on_note=lambda t: echo(f"trackan: note: {t}", err=True),
+                    lock_wait=lock_wait)
     summary = {"processed": res.processed, "skipped": res.skipped,
                "failed": [{"file": f, "error": e} for f, e in res.failures],
                "results": str(res.out / "results.parquet"),
-               "failures": str(res.out / "failures.csv"), "rows": len(res.results)}
+               "failures": str(res.out / "failures.csv"), "rows": len(res.results),
+               "workers": res.workers, "notes": res.notes}
     if as_json:
         print_json(summary)
     else:
         for f, e in res.failures:
-            typer.echo(f"failed: {f}: {e}", err=True)
-        typer.echo(f"{len(res.processed)} processed, {len(res.skipped)} skipped (unchanged), "
-                   f"{len(res.failures)} failed; wrote {summary['results']} "
-                   f"({summary['rows']} rows) and {summary['failures']}")
+            echo(f"failed: {f}: {e}", err=True)
+        echo(f"{len(res.processed)} processed, {len(res.skipped)} skipped (unchanged), "
+             f"{len(res.failures)} failed; wrote {summary['results']} "
+             f"({summary['rows']} rows) and {summary['failures']}")
     if res.failures:
         raise typer.Exit(1)

@@ -5,14 +5,17 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import stat
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
-from trackan.errors import ConfigError, TrackanError
+from trackan._text import clean, cut
+from trackan.errors import ConfigError, OutputError, TrackanError
 
 if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --help)
     from trackan.model.drive import DriveParams
@@ -20,8 +23,14 @@ if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --
 
 __all__ = [
     "EXIT_BAD_INPUT",
+    "MAX_RATE_HZ",
+    "check_count",
+    "check_output",
+    "check_rate",
     "cli_errors",
+    "echo",
     "load_run",
+    "outputs_checked",
     "parse_plant",
     "parse_window",
     "print_json",
@@ -30,28 +39,108 @@ __all__ = [
 ]
 
 EXIT_BAD_INPUT = 2
+#: Highest control clock an option may ask for [Hz] (ten times a fast drive loop).
+MAX_RATE_HZ = 20_000.0
+#: Longest string of a ``--json`` document (a path of PATH_MAX still fits).
+JSON_TEXT_LIMIT = 4096
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def echo(text: str, *, err: bool = False) -> None:
+    """One line of output with text from a log in it: `trackan._text.clean` first."""
+    typer.echo(clean(text), err=err)
+
+
+def _fail(text: str) -> typer.Exit:
+    typer.echo(f"trackan: error: {clean(text)}", err=True)
+    return typer.Exit(EXIT_BAD_INPUT)
+
+
 def cli_errors(fn: F) -> F:
-    """Turn trackan's errors into one line on stderr and exit code 2."""
+    """Turn trackan's errors, and the system's refusal to write or read a file (a full
+    disk, a read-only folder), into one line on stderr and exit code 2 (never a traceback).
+    The line is cleaned (`trackan._text.clean`): a log's text in a message cannot reach the
+    terminal raw."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
         except TrackanError as err:
-            typer.echo(f"trackan: error: {err}", err=True)
-            raise typer.Exit(EXIT_BAD_INPUT) from None
+            raise _fail(str(err)) from None
+        except OSError as err:  # the system said no: a disk, a folder, a permission
+            where = f"{err.filename}: " if err.filename else ""
+            raise _fail(f"{where}{err.strerror or err}") from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def check_rate(rate_hz: float | None, option: str = "--rate-hz") -> None:
+    """A control-clock option: finite, > 0 and at most `MAX_RATE_HZ`."""
+    if rate_hz is None:
+        return
+    if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
+        raise ConfigError(f"{option} must be a finite rate in (0, {MAX_RATE_HZ:g}] Hz, got "
+                          f"{rate_hz!r}")
+
+
+def check_count(value: int | None, option: str, lo: int, hi: int) -> None:
+    """A whole-number option within ``lo``..``hi``."""
+    if value is not None and not lo <= value <= hi:
+        raise ConfigError(f"{option} must be between {lo:,} and {hi:,}, got {value:,}")
+
+
+def _kind(mode: int) -> str:
+    from trackan._toml import file_kind
+
+    return file_kind(mode)
+
+
+def check_output(path: Path | None, option: str, *, folder: bool = False) -> None:
+    """An output path a user named, checked before any work: its folder exists and is
+    writable, and the path is not a folder (or, with ``folder``, a file), a device, a FIFO
+    or a socket. A bad one is an `OutputError` naming the option; nothing is touched."""
+    if path is None:
+        return
+    try:
+        mode: int | None = path.stat().st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as err:
+        raise OutputError(f"{option} {path}: {err.strerror or err}") from None
+    if mode is not None:
+        if stat.S_ISDIR(mode) and not folder:
+            raise OutputError(f"{option} {path}: is a folder; give a file name")
+        if stat.S_ISREG(mode) and folder:
+            raise OutputError(f"{option} {path}: is a file; expected a folder")
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+            raise OutputError(f"{option} {path}: is {_kind(mode)}; not written over")
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise OutputError(f"{option} {path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {path}: the folder {parent} is not writable")
+
+
+def outputs_checked(fn: F, check: Callable[[Mapping[str, Any]], None]) -> F:
+    """``fn`` with ``check(options)`` run first (with `cli_errors`' one-line errors): the
+    output checks of a command whose module does not make them itself."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        cli_errors(check)(kwargs)
+        return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
 
 
 def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None = None,
              vehicle: Path | None = None, rate_hz: float = 100.0) -> FieldRun:
-    """Open any supported log or run file by its content (`trackan.io.open_run`)."""
+    """Open any supported log or run file by its content (`trackan.io.open_run`); the
+    control clock is checked first (`check_rate`)."""
     from trackan.io import open_run
 
+    check_rate(rate_hz)
     return open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
                     rate_hz=rate_hz)
 
@@ -108,8 +197,10 @@ def parse_window(text: str | None) -> tuple[float, float] | None:
 def _clean(o: Any) -> Any:
     if isinstance(o, float) and not math.isfinite(o):
         return None
+    if isinstance(o, str):
+        return cut(o, JSON_TEXT_LIMIT)
     if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
+        return {cut(str(k), JSON_TEXT_LIMIT): _clean(v) for k, v in o.items()}
     if isinstance(o, list | tuple):
         return [_clean(v) for v in o]
     if hasattr(o, "item"):
@@ -118,5 +209,6 @@ def _clean(o: Any) -> Any:
 
 
 def print_json(doc: dict[str, Any]) -> None:
-    """Print a JSON document on stdout (non-finite numbers as null)."""
+    """Print a JSON document on stdout (non-finite numbers as null; control characters are
+    escaped by JSON itself, and strings longer than `JSON_TEXT_LIMIT` are cut)."""
     sys.stdout.write(json.dumps(_clean(doc), indent=2) + "\n")

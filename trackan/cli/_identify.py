@@ -8,10 +8,21 @@ from typing import Any
 
 import typer
 
-from trackan.cli._common import cli_errors, load_run, parse_window, print_json
+from trackan.cli._common import (
+    check_count,
+    check_output,
+    cli_errors,
+    echo,
+    load_run,
+    parse_window,
+    print_json,
+)
 from trackan.errors import ConfigError
 
 __all__ = ["identify_cmd"]
+
+#: Most block-bootstrap refits (each is a full output-error fit).
+MAX_BOOTSTRAP = 10_000
 
 
 def _pm(v: float | None, ci: tuple[float, float] | list[float] | None) -> str:
@@ -48,6 +59,8 @@ def identify_cmd(
 
     if side not in ("left", "right", "both"):
         raise ConfigError(f"--side must be left, right or both, got {side!r}")
+    check_count(bootstrap, "--bootstrap", 0, MAX_BOOTSTRAP)
+    check_output(out, "-o")
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     fit = identify_drive(run, side=side, load_model=load_model, method=method,
                          window=parse_window(window), moving_only=moving_only, pooled=pooled,
@@ -82,11 +95,11 @@ def identify_cmd(
         if knots:
             typer.echo(f"  d(t): {len(knots)} knots, {min(knots):.3g} … {max(knots):.3g} V")
         for note in f["notes"]:
-            typer.echo(f"  note: {note}")
+            echo(f"  note: {note}")
     if soil_fit is not None:
         for line in soil_fit.describe():
-            typer.echo(line)
+            echo(line)
     if out is not None:
-        typer.echo(f"wrote {out}")
+        echo(f"wrote {out}")
     if any(not math.isfinite(f["r2"]) for k, f in doc.items() if k != "soil"):
         typer.echo("note: a side's speed does not vary at all; R² is undefined", err=True)

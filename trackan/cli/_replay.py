@@ -8,7 +8,10 @@ from typing import Any
 
 import typer
 
+from trackan._text import clean
 from trackan.cli._common import (
+    check_count,
+    check_rate,
     cli_errors,
     load_run,
     parse_plant,
@@ -19,7 +22,19 @@ from trackan.cli._common import (
 )
 from trackan.errors import ConfigError
 
-__all__ = ["replay_cmd"]
+__all__ = ["REPLAY_MEMORY_BUDGET", "replay_cmd"]
+
+#: Bytes the arrays of one replay may take: `_replay_bytes` of a ``--rate-hz`` request is
+#: checked against it once the run's length is known, before the replay allocates.
+REPLAY_MEMORY_BUDGET = 1 << 30
+
+
+def _replay_bytes(samples: int, controllers: int) -> int:
+    """Bytes of a replay's arrays at ``samples`` steps: per side, the reference, its
+    derivative, the load, the noise and the hold index, and per controller about ten trace
+    and filter arrays, float64 (measured: 0.45 kB a step for three controllers; this says
+    0.6 kB)."""
+    return samples * 2 * (8 + 10 * controllers) * 8
 
 
 @cli_errors
@@ -43,6 +58,8 @@ def replay_cmd(
     from trackan.engine import replay
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
+    check_rate(rate_hz)
+    check_count(seed, "--seed", 0, 2**63 - 1)
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
     pl: Any = None
@@ -52,6 +69,14 @@ def replay_cmd(
         pl = read_params_file(params)
     g = read_gains_file(gains) if gains is not None else None
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    if rate_hz is not None:
+        steps = math.floor(run.duration * rate_hz) + 1
+        need = _replay_bytes(steps, max(len(names), 1))
+        if need > REPLAY_MEMORY_BUDGET:
+            raise ConfigError(
+                f"--rate-hz {rate_hz:g}: {run.duration:.4g} s of run is {steps:,} steps, whose "
+                f"replay needs about {need / 2**30:.3g} GiB (budget "
+                f"{REPLAY_MEMORY_BUDGET / 2**30:g} GiB); choose a lower rate or a shorter run")
     res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
                  window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz)
     records = _records(res.metrics)
@@ -79,6 +104,15 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
+def _diverged_at(v: Any) -> float | None:
+    """The time a replay diverged [s], or None when it did not: the metrics frame holds NaN
+    (not None) in that column for the rows that did not diverge."""
+    if v is None:
+        return None
+    t = float(v)
+    return t if math.isfinite(t) else None
+
+
 def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> None:
     from rich.console import Console
     from rich.markup import escape
@@ -87,17 +121,19 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> Non
     con = Console(highlight=False)
     if not con.is_terminal:
         con = Console(highlight=False, width=160)
-    t = Table(title=escape(f"replay of {run_path} at {res.rate_hz:g} Hz, u_max = {res.u_max:g} V"))
+    t = Table(title=escape(clean(f"replay of {run_path} at {res.rate_hz:g} Hz, "
+                                 f"u_max = {res.u_max:g} V")))
     cols = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate",
             "saturated_share")
     for h in ("controller", "side", *cols, "verdict"):
         t.add_column(h, justify="left" if h in ("controller", "side", "verdict") else "right")
     for r in records:
         verdict = r["verdict"]
-        if r["diverged_at"] is not None:
-            verdict = f"diverged at t = {r['diverged_at']:.4g} s"
-        t.add_row(*(escape(str(x)) for x in (r["controller"], r["side"],
-                                             *[_fmt(r[c]) for c in cols], verdict)))
+        at = _diverged_at(r["diverged_at"])
+        if at is not None:
+            verdict = f"diverged at t = {at:.4g} s"
+        t.add_row(*(escape(clean(x)) for x in (r["controller"], r["side"],
+                                               *[_fmt(r[c]) for c in cols], verdict)))
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
               "reversal_rate [1/s]", markup=False)
@@ -105,7 +141,7 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> Non
                                     for s, p in res.plant.items()), markup=False)
     for (c, s), row in res.stability.iterrows():
         flag = "" if row["agrees"] is None or row["agrees"] else "  (replay disagrees)"
-        con.print(f"predicted {c} {s}: {row['predicted']} — {row['reason']}{flag}",
+        con.print(clean(f"predicted {c} {s}: {row['predicted']} — {row['reason']}{flag}"),
                   markup=False)
     for n in res.notes:
-        con.print(f"note: {n}", markup=False)
+        con.print(clean(f"note: {n}"), markup=False)

@@ -9,7 +9,9 @@ from typing import Any
 import typer
 
 from trackan.cli._common import (
+    check_output,
     cli_errors,
+    echo,
     parse_plant,
     read_gains_file,
     read_params_file,
@@ -41,34 +43,41 @@ def report_cmd(
 
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
+    layout = BatchLayout(source)
+    is_batch = layout.is_batch()
+    check_output(out if out is not None or is_batch else Path("report.html"), "-o")
     pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
     g = read_gains_file(gains) if gains is not None else None
     ctls = tuple(c.strip() for c in controllers.split(",") if c.strip())
     t0 = time.perf_counter()
-    layout = BatchLayout(source)
-    if layout.is_batch():
+    if is_batch:
         import csv
 
         import pandas as pd
 
+        from trackan.batch import batch_lock
+
         reports: dict[str, str] = {}
-        for slot in layout.slots():
-            build_report(slot.folder, slot.report, controllers=ctls, gains=g, plant=pl,
-                         identify=not no_identify)
-            reports[slot.folder.name] = str(slot.report.relative_to(source))
-        fails = []
-        if layout.failures.is_file():
-            with layout.failures.open(encoding="utf-8") as fh:
-                fails = [(r["file"], r["error"]) for r in csv.DictReader(fh)]
-        idx = build_index(source, reports, pd.read_parquet(layout.results), fails)
+        # the batch's own lock: no batch may rewrite OUT while its reports are made
+        with batch_lock(source, wait=10.0, on_note=lambda t: echo(f"trackan: note: {t}",
+                                                                   err=True)):
+            for slot in layout.slots():
+                build_report(slot.folder, slot.report, controllers=ctls, gains=g, plant=pl,
+                             identify=not no_identify)
+                reports[slot.folder.name] = str(slot.report.relative_to(source))
+            fails = []
+            if layout.failures.is_file():
+                with layout.failures.open(encoding="utf-8") as fh:
+                    fails = [(r["file"], r["error"]) for r in csv.DictReader(fh)]
+            idx = build_index(source, reports, pd.read_parquet(layout.results), fails)
         if out is not None and out.resolve() != idx.resolve():
             atomic_write_bytes(out, idx.read_bytes())
-        typer.echo(f"wrote {len(reports)} report(s) and {out or idx} "
-                   f"in {time.perf_counter() - t0:.1f} s")
+        echo(f"wrote {len(reports)} report(s) and {out or idx} "
+             f"in {time.perf_counter() - t0:.1f} s")
         return
     check_report_source(source)
     target = out or Path("report.html")
     build_report(source, target, controllers=ctls, gains=g, plant=pl, sweep=sweep,
                  identify=not no_identify, preset=preset, signal_map=map_path, vehicle=vehicle)
-    typer.echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
-               f"in {time.perf_counter() - t0:.1f} s")
+    echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
+         f"in {time.perf_counter() - t0:.1f} s")

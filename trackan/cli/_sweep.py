@@ -9,6 +9,8 @@ import typer
 
 from trackan._atomic import atomic_write_text
 from trackan.cli._common import (
+    check_count,
+    check_output,
     cli_errors,
     load_run,
     parse_plant,
@@ -53,11 +55,17 @@ def sweep_cmd(
         raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
+    check_count(seed, "--seed", 0, 2**63 - 1)
+    check_count(top, "--top", 1, 10_000)
+    check_output(out, "-o")
+    check_output(emit_gains, "--emit-gains")
     pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
     if space_path is not None:
         space = Space.from_toml(space_path, controller)
     else:
         space = Space(controller, tuple(parse_grid(g) for g in grid))
+    if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
+        space.size(method, samples)  # before the run is read or anything allocated
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed, plant=pl,

@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from trackan.cli._common import cli_errors, print_json
+from trackan.cli._common import check_rate, cli_errors, print_json
 from trackan.errors import ConfigError, LogReadError
 
 __all__ = ["import_cmd", "info_cmd", "simulate_cmd"]
@@ -132,6 +132,7 @@ def import_cmd(
 
     from trackan.io import open_run
 
+    check_rate(rate_hz)
     try:
         run = open_run(log, preset=preset, signal_map=map_path, vehicle=vehicle,
                        rate_hz=rate_hz, max_memory=parse_bytes(max_memory))

@@ -45,7 +45,7 @@ from trackan._numba import njit
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, zoh
 
-__all__ = ["N_PLANT", "CoupledPlant", "coupled_period", "invert", "simulate", "thrust"]
+__all__ = ["N_PLANT", "CoupledPlant", "coupled_period", "invert", "simulate", "substep", "thrust"]
 
 #: parameters of a compiled plant row (`CoupledPlant.row`)
 (P_AL, P_BL, P_AR, P_BR, P_TMAX, P_KAPPA, P_M, P_I, P_HALF, P_RS, P_VEPS, P_H, P_LAG,
@@ -129,8 +129,8 @@ class CoupledPlant:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def thrust(w: float, vs: float, tmax: float, kappa: float, rs: float, veps: float  # pragma: no cover
-           ) -> tuple[float, float, float]:
+def thrust(w: float, vs: float, tmax: float, kappa: float, rs: float,  # pragma: no cover
+           veps: float) -> tuple[float, float, float]:
     """T [V] of one track at wheel speed w and track ground speed vs, with ∂T/∂ω and ∂T/∂vs.
     Branch-free (selects) so that a loop over lanes vectorises."""
     vt = rs * w
@@ -157,13 +157,13 @@ def thrust(w: float, vs: float, tmax: float, kappa: float, rs: float, veps: floa
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _substep(wl: float, wr: float, v: float, r: float, ul: float, ur: float, dl: float,  # pragma: no cover
-             dr: float, rb: float, mz: float, P: np.ndarray
-             ) -> tuple[float, float, float, float]:
-    """One linearly implicit substep of length P[P_H] (module docstring)."""
-    al, bl, ar, br = P[P_AL], P[P_BL], P[P_AR], P[P_BR]
-    tmax, kap, rs, veps = P[P_TMAX], P[P_KAPPA], P[P_RS], P[P_VEPS]
-    half, h = P[P_HALF], P[P_H]
+def substep(wl: float, wr: float, v: float, r: float, ul: float,  # pragma: no cover
+            ur: float, dl: float, dr: float, rb: float, mz: float, al: float, bl: float,
+            ar: float, br: float, tmax: float, kap: float, mass: float, inertia: float,
+            half: float, rs: float, veps: float, h: float) -> tuple[float, float, float, float]:
+    """One linearly implicit substep of length h (module docstring): states, held commands and
+    residuals, the substep's ZOH coefficients and the plant's parameters as scalars (the
+    kernels call it in a loop over lanes, which vectorises)."""
     tl, fl, gl_ = thrust(wl, v - half * r, tmax, kap, rs, veps)
     tr, fr, gr_ = thrust(wr, v + half * r, tmax, kap, rs, veps)
     il = 1.0 / (1.0 + bl * fl)
@@ -176,9 +176,9 @@ def _substep(wl: float, wr: float, v: float, r: float, ul: float, ur: float, dl:
     pr = tr + fr * (cr - wr)
     ql = gl_ * il
     qr = gr_ * ir
-    a11 = P[P_M] / h - ql - qr
+    a11 = mass / h - ql - qr
     a12 = half * (ql - qr)
-    a22 = P[P_I] / h - half * half * (ql + qr)
+    a22 = inertia / h - half * half * (ql + qr)
     r1 = pl + pr - rb
     r2 = half * (pr - pl) - mz
     inv = 1.0 / (a11 * a22 - a12 * a12)
@@ -188,17 +188,19 @@ def _substep(wl: float, wr: float, v: float, r: float, ul: float, ur: float, dl:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def coupled_period(wl: float, wr: float, v: float, r: float, ul: float, ur: float,  # pragma: no cover
-                   upl: float, upr: float, dl: float, dr: float, rb: float, mz: float,
-                   P: np.ndarray) -> tuple[float, float, float, float]:
+def coupled_period(wl: float, wr: float, v: float, r: float,  # pragma: no cover
+                   ul: float, ur: float, upl: float, upr: float, dl: float, dr: float,
+                   rb: float, mz: float, P: np.ndarray) -> tuple[float, float, float, float]:
     """One control period: commands ``ul, ur`` held (the previous ``upl, upr`` for the first
     ``lag`` of it), residuals held; ``P`` a `CoupledPlant.row`."""
     nsub = int(P[P_NSUB])
     lag = P[P_LAG]  # in substeps
     for k in range(nsub):
         f = min(max(lag - k, 0.0), 1.0)  # share of this substep still under the previous command
-        wl, wr, v, r = _substep(wl, wr, v, r, ul - f * (ul - upl), ur - f * (ur - upr), dl, dr,
-                                rb, mz, P)
+        wl, wr, v, r = substep(wl, wr, v, r, ul - f * (ul - upl), ur - f * (ur - upr), dl, dr,
+                               rb, mz, P[P_AL], P[P_BL], P[P_AR], P[P_BR], P[P_TMAX],
+                               P[P_KAPPA], P[P_M], P[P_I], P[P_HALF], P[P_RS], P[P_VEPS],
+                               P[P_H])
     return wl, wr, v, r
 
 

@@ -53,7 +53,7 @@ def test_batch_cli_good_and_bad_files_then_resume(dataset: Path, tmp_path: Path)
     good = {Path(f).name for f in res["file"]}
     assert good == {"field_L_dry_sand_aitsm.parquet", "field_U_sandy_loam_aitsm.tlog",
                     "bag_ros2"}
-    assert len(res) == 3 * 2 * 3  # file × side × controller
+    assert len(res) == 3 * 2 * 4  # file × side × controller (logged + 3)
     assert res["m"].notna().all() and set(res["identify_verdict"]) == {"ok"}
     fails = _failures(out)
     assert {Path(f).name for f in fails} == {"corrupt.mcap", "empty.bag"}

@@ -11,7 +11,9 @@ bad file.
   runs the same code.
 * Outputs under ``out``:
   - ``results.parquet``: one row per file × side × controller with the identified m, n and the
-    replay metrics (and the swept best, controller ``<name>:swept``);
+    replay metrics (the log's own as controller ``logged``, and the swept best, controller
+    ``<name>:swept``), for every file finished into ``out``: a later batch into the same folder
+    adds its files to the earlier ones' rows (their ``done.json``) instead of replacing them;
   - ``failures.csv``: ``file,error`` for every file that failed, with the error;
   - ``files/<name>-<hash>/``: per file, ``run.parquet``, ``params.toml``, ``sweep.parquet``,
     ``report.html`` and ``done.json``; with the report step, ``index.html`` links the reports
@@ -641,6 +643,7 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
         todo.append((p, slot, key))
     processed: list[str] = []
     last_flush = -float("inf")
+    earlier = _earlier_rows(layout, {layout.slot(p).folder for p in paths})
 
     def flush(force: bool = True) -> None:
         """Rewrite both tables (``force=False``: only if `FLUSH_EVERY_S` have passed: with
@@ -648,7 +651,7 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
         nonlocal last_flush
         if not force and time.monotonic() - last_flush < FLUSH_EVERY_S:
             return
-        rows = [r for rs in results.values() for r in rs]
+        rows = [r for rs in results.values() for r in rs] + earlier
         table = pd.DataFrame(rows)
         atomic_write(layout.results, lambda t: table.to_parquet(t, index=False))
 
@@ -685,6 +688,29 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
     return BatchResult(pd.DataFrame([r for rs in results.values() for r in rs]),
                        sorted(failures.items()), skipped, processed, out_p,
                        workers=n_workers if todo else 0, notes=notes)
+
+
+def _earlier_rows(layout: BatchLayout, mine: set[Path]) -> list[dict[str, Any]]:
+    """The rows of files an earlier batch finished into the same ``out`` and this one does
+    not touch (their ``done.json``): results.parquet is the campaign's table, so a second
+    batch into one folder adds to it instead of replacing it."""
+    rows: list[dict[str, Any]] = []
+    if not layout.files.is_dir():
+        return rows
+    for d in sorted(layout.files.iterdir()):
+        if d.resolve() in mine or d.is_symlink() or not d.is_dir():
+            continue
+        done = Slot(d).done
+        try:
+            if not done.is_file() or done.stat().st_size > 64 << 20:
+                continue
+            rec = json.loads(done.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        got = rec.get("rows") if isinstance(rec, dict) else None
+        if isinstance(got, list):
+            rows += [r for r in got if isinstance(r, dict)]
+    return rows
 
 
 #: Seconds a reached scheduler may take to show its first worker.

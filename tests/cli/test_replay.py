@@ -34,7 +34,7 @@ def test_replay_json_has_the_metric_keys(sample_path: Path) -> None:
     doc = json.loads(_ok(["replay", str(sample_path), "--json"]))
     recs = doc["metrics"]
     assert {(r["controller"], r["side"]) for r in recs} == {
-        (c, s) for c in ("aitsm", "smc", "pid") for s in ("left", "right")}
+        (c, s) for c in ("logged", "aitsm", "smc", "pid") for s in ("left", "right")}
     keys = {"controller", "side", "rmse", "maxe", "iae", "energy", "tv_rate", "hf_share",
             "reversal_rate", "verdict", "diverged_at", "saturated_share"}
     assert all(set(r) == keys for r in recs)
@@ -54,7 +54,7 @@ def test_replay_with_gains_params_window_rate(sample_path: Path, tmp_path: Path)
                           "--json"]))
     by = {(r["controller"], r["side"]): r for r in doc["metrics"]}
     assert by[("aitsm", "left")]["verdict"] == "ok" and by[("aitsm", "left")]["rmse"] < 0.05
-    assert len(doc["metrics"]) == 4
+    assert len(doc["metrics"]) == 6  # logged, aitsm, smc × 2 sides
     doc2 = json.loads(_ok(["replay", str(sample_path), "--plant", "0.05,0.95", "--rate-hz",
                            "200", "--controllers", "pid", "--json"]))
     assert doc2["rate_hz"] == pytest.approx(200.0)

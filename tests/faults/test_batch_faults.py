@@ -81,7 +81,7 @@ def test_killed_worker_and_raising_step_then_rerun(logs: list[Path], tmp_path: P
     # a re-run without the sabotage finishes the two and skips the two done
     again = run_batch(logs, out, workers=2)
     assert again.ok and len(again.skipped) == 2 and len(again.processed) == 2
-    assert len(pd.read_parquet(out / "results.parquet")) == 4 * 2 * 3
+    assert len(pd.read_parquet(out / "results.parquet")) == 4 * 2 * 4  # file × side × (logged + 3)
     assert _failures(out) == {}
 
 

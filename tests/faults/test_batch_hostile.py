@@ -127,6 +127,22 @@ def test_glob_matches_the_standard_library_where_no_link_is_involved(tmp_path: P
 # -- D8: one batch per output folder ------------------------------------------------------------
 
 
+def test_a_second_batch_into_one_folder_adds_to_the_campaign_table(tmp_path: Path) -> None:
+    run = ta.FieldRun.read_parquet(SAMPLES / "bench_mixed_aitsm.parquet")
+    logs = [run.window(3.0 * i, 3.0 * i + 3.0).to_parquet(tmp_path / f"w{i}.parquet")
+            for i in range(3)]
+    out = tmp_path / "out"
+    first = run_batch(logs[:2], out, steps=("import", "replay"), workers=1)
+    second = run_batch(logs[2:], out, steps=("import", "replay"), workers=1)
+    assert first.ok and second.ok
+    table = pd.read_parquet(out / "results.parquet")
+    assert sorted(set(table["file"])) == sorted(str(p.resolve()) for p in logs)
+    assert len(table) == len(first.results) + len(second.results)
+    again = run_batch(logs[:1], out, steps=("import", "replay"), workers=1)  # a redo replaces
+    assert again.skipped == [str(logs[0].resolve())]
+    assert len(pd.read_parquet(out / "results.parquet")) == len(table)
+
+
 def _write_lock(out: Path, pid: int, host: str | None = None, age_s: float = 5.0) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / LOCK_NAME).write_text(json.dumps({
@@ -221,7 +237,7 @@ def test_tables_are_throttled_but_complete_on_interrupt_and_workers_capped(
     with pytest.raises(KeyboardInterrupt):
         run_batch([short_log, other], out, workers=8, on_done=done, on_note=notes.append)
     assert seen == [0, 0]  # throttled: not rewritten after each file...
-    assert len(pd.read_parquet(out / "results.parquet")) == 2 * 2 * 3  # ...but on the interrupt
+    assert len(pd.read_parquet(out / "results.parquet")) == 2 * 2 * 4  # ...but on the interrupt
     cpus = len(os.sched_getaffinity(0))
     assert notes == [f"--workers 8 capped at {min(2, cpus)} (2 file(s) to do, {cpus} CPU(s))"]
     again = run_batch([short_log, other], out)

@@ -179,6 +179,12 @@ def test_absurd_rates_are_refused_before_the_log_is_read(tmp_path: Path, rate: s
          "--rate-hz must be a finite rate")
 
 
+def test_a_slow_clock_measures_chattering_below_its_nyquist_rate(short_log: Path) -> None:
+    r = runner.invoke(app, ["replay", str(short_log), "--rate-hz", "15", "--controllers", "smc"])
+    assert r.exit_code == 0, r.output
+    assert "measured above 3.75 Hz (a quarter of the rate)" in r.stdout
+
+
 def test_a_rate_beyond_the_memory_budget_for_the_run_is_refused(tmp_path: Path) -> None:
     t = np.arange(20_000) * 0.01  # 200 s: at 20 kHz, 4 M steps
     df = pd.DataFrame({f"{s}.{c}": np.ones(t.size) for s in ("left", "right")

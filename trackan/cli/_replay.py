@@ -52,12 +52,18 @@ def replay_cmd(
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    load: str = typer.Option("reconstructed", "--load",
+                             help="Load from the log: reconstructed (smoothed), exact (the "
+                                  "residual that replays the log as itself) or none."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
-    """Replay controllers on LOG's references against the plant and the logged load."""
+    """Replay controllers on LOG's references against the plant and the logged load; the
+    log's own metrics come first, as controller 'logged'."""
     from trackan.engine import replay
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
+    if load not in ("reconstructed", "exact", "none"):
+        raise ConfigError(f"--load must be reconstructed, exact or none, got {load!r}")
     check_rate(rate_hz)
     check_count(seed, "--seed", 0, 2**63 - 1)
     if plant is not None and params is not None:
@@ -78,12 +84,13 @@ def replay_cmd(
                 f"replay needs about {need / 2**30:.3g} GiB (budget "
                 f"{REPLAY_MEMORY_BUDGET / 2**30:g} GiB); choose a lower rate or a shorter run")
     res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
-                 window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz)
+                 window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz,
+                 disturbance=load)
     records = _records(res.metrics)
     if as_json:
         stab = _records(res.stability)
         print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
-                    "run": str(run_path), "rate_hz": res.rate_hz,
+                    "run": str(run_path), "rate_hz": res.rate_hz, "load": res.disturbance,
                     "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()}})
         return
     _print_table(run_path, res, records)

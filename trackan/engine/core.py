@@ -7,12 +7,23 @@ of `trackan.engine.kernels` (one per controller, found through the registry
 tested against.
 
 The plant of each side is the drive model with (m, n) from ``plant`` (default nominal) and the
-load from ``disturbance``: ``"reconstructed"`` (from the log, see
-`trackan.model.drive.reconstruct_load`), ``"none"``, or a mapping side → array [V] on the run's
-samples. With ``rate_hz`` above the log's rate the controller and plant run on a finer clock:
-the reference is interpolated linearly, the load held. A run diverges when |ω| exceeds
-``omega_bound`` (default 1000 rad/s) or a state or command stops being finite; its trace ends
-there and its metrics cover what ran.
+load from ``disturbance``: ``"reconstructed"`` (the default: the Savitzky–Golay estimate
+`trackan.model.drive.reconstruct_load`), ``"exact"`` (the residual of the log under the same
+discrete model the replay integrates, `trackan.model.drive.invert_load`: the log's own
+controller with its own gains replays as the log, to rounding), ``"none"``, or a mapping side →
+array [V] on the run's samples. Either load from the log is a time series: the thrust's
+dependence on slip (hence on ω) is not modelled, so a log of a chattering controller hands its
+load chatter to every controller replayed on it (``benchmarks/bench_fidelity.py`` measures
+what that costs; the exact residual reproduces the log and carries more of that chatter, which
+is why it is not yet the default). The logged references are kept as they are: a path follower
+that would have reacted to a different controller is out of scope. Every controller gets the
+reference's rate as the central difference of the logged reference (a log whose controller
+differentiated otherwise replays with that difference).
+When the run has ω and u, the metrics hold the log's own as controller ``logged`` (first), on
+the log's clock and window. With ``rate_hz`` above the log's rate the controller and plant run
+on a finer clock: the reference is interpolated linearly, the load held. A run diverges when
+|ω| exceeds ``omega_bound`` (default 1000 rad/s) or a state or command stops being finite; its
+trace ends there and its metrics cover what ran.
 """
 
 from __future__ import annotations
@@ -38,12 +49,13 @@ from trackan.metrics import (
     HF_TINY,
     METRIC_COLUMNS,
     VerdictThresholds,
+    compute_metrics,
     highpass_coeffs,
     improvement,
     verdicts,
     window_slice,
 )
-from trackan.model.drive import DriveParams, reconstruct_load
+from trackan.model.drive import DriveParams, invert_load, reconstruct_load
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
@@ -55,6 +67,10 @@ __all__ = [
 
 #: |ω| [rad/s] beyond which a replay has diverged.
 DEFAULT_OMEGA_BOUND = 1e3
+#: Loads taken from the log's ω and u.
+_FROM_LOG = ("reconstructed", "exact")
+#: The controller name of the log's own metrics.
+LOGGED = "logged"
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,7 +182,7 @@ def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[st
     saying what was skipped (None when nothing was). A replay cannot cross a gap: the plant and
     the controller states would have to jump over it."""
     need = [f"{s}.omega_ref" for s in sides if s in SIDES]
-    if disturbance == "reconstructed":
+    if disturbance in _FROM_LOG:
         need += [f"{s}.{g}" for s in sides if s in SIDES for g in ("omega", "u")]
     cols = [c for c in need if c in run.data.columns]
     if not cols or len(run.data) < 2:
@@ -205,12 +221,12 @@ def _prepare(
         raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
     need = [f"{s}.omega_ref" for s in sides]
     if isinstance(disturbance, str):
-        if disturbance not in ("reconstructed", "none"):
+        if disturbance not in (*_FROM_LOG, "none"):
             raise ReplayError(
-                f"disturbance must be 'reconstructed', 'none' or a mapping side → array, "
-                f"got {disturbance!r}"
+                f"disturbance must be 'reconstructed', 'exact', 'none' or a mapping "
+                f"side → array, got {disturbance!r}"
             )
-        if disturbance == "reconstructed":
+        if disturbance in _FROM_LOG:
             need += [f"{s}.{g}" for s in sides for g in ("omega", "u")]
         dist_name = disturbance
     else:
@@ -251,9 +267,10 @@ def _prepare(
             if disturbance == "none":
                 d_log = np.zeros(n_log)
             else:
+                load = invert_load if disturbance == "exact" else reconstruct_load
                 try:
-                    d_log = reconstruct_load(run.side(side, "omega"), run.side(side, "u"),
-                                             dt_log, plants[side])
+                    d_log = load(run.side(side, "omega"), run.side(side, "u"), dt_log,
+                                 plants[side])
                 except FieldRunError as err:
                     raise ReplayError(f"{run.meta.source}: {side}: {err}") from err
         else:
@@ -389,6 +406,41 @@ def _metrics_for(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: 
     return {s: _finalize(acc[:, sd], pr.t, pr.dt, th) for sd, s in enumerate(pr.sides)}, tr
 
 
+def fit_cutoff(cutoff_hz: float, dt: float) -> tuple[float, str | None]:
+    """The high-pass cutoff of ``hf_share`` usable at period ``dt``: ``cutoff_hz`` when it lies
+    below half the rate; else a quarter of the rate, with a note saying so (a 15 Hz log has no
+    content above 10 Hz to measure chattering by)."""
+    fs = 1.0 / dt
+    if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
+        raise ReplayError(f"cutoff_hz must be finite and > 0, got {cutoff_hz!r}")
+    if cutoff_hz < fs / 2:
+        return cutoff_hz, None
+    return fs / 4, (f"hf_share: the {cutoff_hz:g} Hz cutoff is not below half the {fs:g} Hz "
+                    f"clock; measured above {fs / 4:g} Hz (a quarter of the rate) instead")
+
+
+def _logged_rows(run: FieldRun, sides: Sequence[str], u_max: float,
+                 window: tuple[float, float] | None, cutoff_hz: float, th: VerdictThresholds
+                 ) -> list[dict[str, Any]]:
+    """The log's own metrics per side (controller `LOGGED`), on the log's clock; none when a
+    side lacks a finite ω or u."""
+    cols = run.data.columns
+    if not all(f"{s}.{g}" in cols for s in sides for g in ("omega", "u", "omega_ref")):
+        return []
+    rows = []
+    for side in sides:
+        ref, w, u = (run.side(side, g) for g in ("omega_ref", "omega", "u"))
+        if not (np.isfinite(ref).all() and np.isfinite(w).all() and np.isfinite(u).all()):
+            return []
+        m = compute_metrics(run.t, ref - w, u, dt=run.dt, u_max=u_max, window=window,
+                            cutoff_hz=cutoff_hz, thresholds=th)
+        rec: dict[str, Any] = {"controller": LOGGED, "side": side}
+        rec.update({k: getattr(m, k) for k in METRIC_COLUMNS})
+        rec["diverged_at"] = None
+        rows.append(rec)
+    return rows
+
+
 # -- public -------------------------------------------------------------------------------------
 
 
@@ -429,6 +481,7 @@ def replay(
     omega_bound: float = DEFAULT_OMEGA_BOUND,
     cutoff_hz: float = 10.0,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
+    logged: bool = True,
 ) -> ReplayResult:
     """Replay controllers on the logged references of ``run`` (see the module docstring).
 
@@ -438,7 +491,7 @@ def replay(
         controllers: names in the registry `trackan.control.CONTROLLERS`.
         gains: controller → gain dataclass or mapping of fields (defaults: the spec's).
         plant: one DriveParams for both sides, or side → DriveParams (default nominal).
-        disturbance: ``"reconstructed"``, ``"none"`` or side → load array [V].
+        disturbance: ``"reconstructed"``, ``"exact"``, ``"none"`` or side → load array [V].
         u_max: command limit [V].
         window: (t0, t1) [s] for the metrics (the replay always runs the whole run).
         noise: measurement-noise standard deviation [rad/s] added to the ω the controller sees
@@ -449,6 +502,8 @@ def replay(
         omega_bound: |ω| beyond which the replay has diverged [rad/s].
         cutoff_hz: high-pass cutoff of ``hf_share`` [Hz].
         thresholds: verdict thresholds.
+        logged: put the log's own metrics first, as controller ``logged`` (when every side
+            has ω and u).
     """
     _check_common(u_max, omega_bound)
     unknown = [c for c in controllers if c not in CONTROLLERS]
@@ -462,10 +517,15 @@ def replay(
     run, gap_note = _gap_free(run, _sides_of(sides), disturbance)
     pr, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
                              window)
-    rows: list[dict[str, Any]] = []
+    log_cutoff, _ = fit_cutoff(cutoff_hz, run.dt)
+    rows: list[dict[str, Any]] = (_logged_rows(run, pr.sides, u_max, window, log_cutoff,
+                                               thresholds) if logged else [])
     stab_rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str], pd.DataFrame] = {}
     notes: list[str] = [gap_note] if gap_note else []
+    cutoff_hz, cut_note = fit_cutoff(cutoff_hz, pr.dt)
+    if cut_note:
+        notes.append(cut_note)
     for c in controllers:
         sp = spec(c)
         g = used[c]
@@ -550,6 +610,7 @@ def replay_batch(
     if gap_note:
         warnings.warn(gap_note, stacklevel=2)
     pr, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
+    cutoff_hz, _note = fit_cutoff(cutoff_hz, pr.dt)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
     per_side, _ = _metrics_for(sp, mat, glist, pr, u_max, omega_bound, cutoff_hz, thresholds,
                                False)

@@ -2,8 +2,17 @@
 
 ω [rad/s] drive-wheel speed, u [V] armature voltage, d [V] lumped load. The replay engine and
 the identification use one discretisation, `zoh`: the exact zero-order-hold solution of this
-linear ODE (`from_zoh` is its inverse). `reconstruct_load` inverts the drive model on logged
-signals to estimate the load.
+linear ODE (`from_zoh` is its inverse). Two ways turn logged signals into a load:
+
+* `invert_load`, what the replay uses: the exact inverse of the discrete model the replay
+  integrates, ``d[k] = u[k] − (ω[k+1] − a·ω[k])/b``. Replaying the logged controller with its
+  own gains on this residual reproduces the logged ω and u to rounding (the identity "the
+  log's own controller replays as the log"); whatever the drive model does not explain (slip,
+  the body, a motor lag, the encoder's noise and quantisation) is in the residual, on the
+  replay clock.
+* `reconstruct_load`, a smoothed estimate of the physical load for identification and plots
+  (below); it breaks that identity (the smoothing moves load chatter in time), so the replay
+  does not use it.
 
 Reconstruction, ``d = S[u] − m·S'[ω] − n·S[ω]``: S and S' are one Savitzky–Golay filter and its
 derivative, applied alike to every term (the filter is linear, so this estimates the smoothed
@@ -28,8 +37,8 @@ import numpy as np
 
 from trackan.errors import FieldRunError, ModelError
 
-__all__ = ["M0", "N0", "SG_ORDER", "SG_WINDOW_S", "DriveParams", "from_zoh", "reconstruct_load",
-           "sg_window_samples", "zoh"]
+__all__ = ["M0", "N0", "SG_ORDER", "SG_WINDOW_S", "DriveParams", "from_zoh", "invert_load",
+           "reconstruct_load", "sg_window_samples", "zoh"]
 
 #: Nominal TR400 values (paper, after eq 15).
 M0 = 0.043
@@ -132,6 +141,25 @@ def from_zoh(a: float, b: float, dt: float) -> tuple[float, float] | None:
         return None
     n = (1.0 - a) / b
     return -n * dt / math.log(a), n
+
+
+def invert_load(omega: np.ndarray, u: np.ndarray, dt: float, plant: DriveParams) -> np.ndarray:
+    """The residual load [V] per sample that makes the discrete drive (`zoh` over ``dt``)
+    reproduce the logged ω [rad/s] under the logged u [V] exactly:
+    ``d[k] = u[k] − (ω[k+1] − a·ω[k])/b``; the last sample, which has no successor, repeats
+    the one before (it drives no logged sample). NaN where ω[k], ω[k+1] or u[k] is."""
+    omega = np.asarray(omega, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    if omega.shape != u.shape or omega.ndim != 1:
+        raise FieldRunError(
+            f"omega and u must be 1-D of equal length, got {omega.shape}, {u.shape}")
+    if omega.size < 2:
+        raise FieldRunError(f"the run has {omega.size} sample(s); the load needs at least 2")
+    a, b = plant.zoh(dt)
+    d = np.empty_like(omega)
+    d[:-1] = u[:-1] - (omega[1:] - a * omega[:-1]) / b
+    d[-1] = d[-2]
+    return d
 
 
 SG_ORDER = 2

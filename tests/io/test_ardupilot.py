@@ -14,7 +14,7 @@ from trackan.io.mapping import parse_source
 from trackan.io.write import RoverOutputs, write_run
 from trackan.simulate import simulate_field_run
 
-LOGS = Path(__file__).resolve().parents[2] / "shared" / "logs" / "ardupilot"
+LOGS = Path(__file__).resolve().parents[3] / "shared" / "logs" / "ardupilot"
 SIDES = ("left", "right")
 
 

@@ -66,7 +66,7 @@ def test_batch_cli_good_and_bad_files_then_resume(dataset: Path, tmp_path: Path)
     assert r2.exit_code == 1
     doc = json.loads(r2.output)
     assert len(doc["skipped"]) == 3 and doc["processed"] == [] and len(doc["failed"]) == 2
-    assert len(pd.read_parquet(out / "results.parquet")) == 18
+    assert len(pd.read_parquet(out / "results.parquet")) == 24  # 3 files × 2 sides × (logged + 3)
     # a changed file is redone
     changed = dataset / "day1" / "field_L_dry_sand_aitsm.parquet"
     shutil.copy(SAMPLES / "field_L_sandy_loam_aitsm.parquet", changed)

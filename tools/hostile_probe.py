@@ -425,6 +425,10 @@ def d5(t: Path) -> None:
         add(f"D6 {dev}", c, f"says 'empty file': {empty}", ["called empty"] if empty else [])
 
 
+#: results.parquet rows of one file with the default steps: 2 sides × (logged + 3 controllers)
+ROWS_PER_FILE = 2 * (1 + 3)
+
+
 def d7(t: Path, shortlog: Path) -> None:
     d = t / "d"
     (d / "sub").mkdir(parents=True)
@@ -433,8 +437,8 @@ def d7(t: Path, shortlog: Path) -> None:
     (d / "sub" / "loop2").symlink_to("..")
     c = run(["batch", f"{d}/**", "-o", str(t / "o7")], t)
     n = rows_of(t / "o7" / "results.parquet")
-    add("D7 glob d/** with 2 loops", c, f"results.parquet rows {n} (one file: 6)",
-        [] if n == 6 else [f"rows {n} != 6"])
+    add("D7 glob d/** with 2 loops", c, f"results.parquet rows {n} (one file: {ROWS_PER_FILE})",
+        [] if n == ROWS_PER_FILE else [f"rows {n} != {ROWS_PER_FILE}"])
 
 
 def d8(t: Path) -> None:
@@ -443,12 +447,12 @@ def d8(t: Path) -> None:
             for k in range(6)]
     out = t / "o8"
     log("D8: two batches into one OUT")
-    a = start(["batch", *map(str, logs[:3]), "-o", str(out)], t)
-    b = start(["batch", *map(str, logs[3:]), "-o", str(out)], t)
+    a = start(["batch", *map(str, logs[:3]), "-o", str(out), "--lock-wait", "60"], t)
+    b = start(["batch", *map(str, logs[3:]), "-o", str(out), "--lock-wait", "60"], t)
     wait([a, b])
     n = rows_of(out / "results.parquet")
     ok = [c for c in (a, b) if c.rc in (0, 1)]
-    expected = 18 * len(ok)
+    expected = 3 * ROWS_PER_FILE * len(ok)
     note = f"results.parquet rows {n}, expected {expected} ({len(ok)} of 2 batches ran)"
     lost = [] if n == expected else [f"rows {n} != {expected}"]
     add("D8 batch A (3 files)", a, note, lost)

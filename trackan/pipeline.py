@@ -7,6 +7,12 @@ prints one. Nothing here knows about screens, result folders or schedulers.
 The plant rule, in one place (`choose_plant`): a plant given by the caller is used as it is;
 else the identified one when identification ran and determined m and n on both sides; else the
 nominal TR400 drive. `Analysis.plant_source` says which.
+
+The gains rule, in one place (`choose_gains`): ``"auto"`` (the default) designs gains for each
+controller from the plant the replays use and the log's rate (`trackan.control.design_gains`:
+a stated design rule per controller, checked stable); ``"paper"`` takes the paper's Table 1;
+a mapping gives some controllers' gains, and the others get ``"auto"``.
+`Analysis.gains_source` says, per controller, which and by what rule.
 """
 
 from __future__ import annotations
@@ -20,7 +26,11 @@ from trackan.errors import IdentificationError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["Analysis", "SweepRequest", "analyse", "choose_plant"]
+__all__ = ["GAINS_CHOICES", "Analysis", "SweepRequest", "analyse", "choose_gains",
+           "choose_plant"]
+
+#: The named gain choices (besides a mapping of gains).
+GAINS_CHOICES = ("auto", "paper")
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,8 @@ class Analysis:
         plant_source: ``"given"``, ``"identified"`` or ``"nominal"``.
         result: the replays (`trackan.engine.ReplayResult`), when they ran.
         sweep: the sweep (`trackan.tune.SweepResult`), when it ran.
+        gains_source: controller → where its replay gains came from (``"given"``,
+            ``"paper (Table 1)"``, ``"auto: <the design rule>"``).
         identify_error: why the identification asked for could not be done, else None.
         notes: what could not be done and why (one line each).
     """
@@ -55,6 +67,7 @@ class Analysis:
     plant_source: str = "nominal"
     result: Any = None
     sweep: Any = None
+    gains_source: dict[str, str] = field(default_factory=dict)
     identify_error: str | None = None
     notes: list[str] = field(default_factory=list)
 
@@ -71,6 +84,36 @@ def choose_plant(given: DriveParams | Mapping[str, DriveParams] | None, fit: Any
         if set(ident) == set(SIDES):
             return ident, "identified"
     return {s: DriveParams.nominal() for s in SIDES}, "nominal"
+
+
+def choose_gains(controllers: Sequence[str], gains: str | Mapping[str, Any] | None,
+                 plant: Mapping[str, DriveParams], dt: float
+                 ) -> tuple[dict[str, Any], dict[str, str]]:
+    """The gains rule of the module docstring: (controller → gains, controller → source).
+    ``auto`` designs for the mean of the sides' (m, n)."""
+    from trackan.control import coerce_gains, design_gains
+    from trackan.errors import ConfigError
+
+    if gains is None:
+        gains = "auto"
+    if isinstance(gains, str) and gains not in GAINS_CHOICES:
+        raise ConfigError(f"gains must be one of {', '.join(GAINS_CHOICES)} or a mapping of "
+                          f"controller → gains, got {gains!r}")
+    given = {} if isinstance(gains, str) else dict(gains)
+    ps = list(plant.values()) or [DriveParams.nominal()]
+    m = sum(p.m for p in ps) / len(ps)
+    n = sum(p.n for p in ps) / len(ps)
+    out: dict[str, Any] = {}
+    source: dict[str, str] = {}
+    for c in controllers:
+        if c in given:
+            out[c], source[c] = coerce_gains(c, given[c]), "given"
+        elif gains == "paper":
+            out[c], source[c] = coerce_gains(c, None), "paper (Table 1)"
+        else:
+            out[c], rule = design_gains(c, m, n, dt)
+            source[c] = f"auto: {rule}"
+    return out, source
 
 
 def _open(source: FieldRun | str | Path, preset: str | None, signal_map: Any, vehicle: Any
@@ -91,7 +134,7 @@ def analyse(
     identify: bool = True,
     load_model: str = "coulomb",
     controllers: Sequence[str] = ("aitsm", "smc", "pid"),
-    gains: Mapping[str, Any] | None = None,
+    gains: str | Mapping[str, Any] | None = "auto",
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
     sweep: SweepRequest | None = None,
     replay_options: Mapping[str, Any] | None = None,
@@ -105,7 +148,8 @@ def analyse(
             identified gets a note, not an error).
         load_model: the identification's load model.
         controllers: the controllers to replay (none: no replay).
-        gains: controller → gains for the replays.
+        gains: ``"auto"``, ``"paper"`` or controller → gains for the replays (`choose_gains`;
+            None is ``"auto"``).
         plant: a plant for the replays instead of the rule of `choose_plant`.
         sweep: a sweep to run on the same plant.
         replay_options: further keyword arguments of `trackan.engine.replay`.
@@ -126,8 +170,12 @@ def analyse(
     if controllers and refs:
         from trackan.engine import replay
 
-        out.result = replay(run, controllers=tuple(controllers), gains=gains, plant=out.plant,
-                            **dict(replay_options or {}))
+        opts = dict(replay_options or {})
+        rate = opts.get("rate_hz")
+        dt = 1.0 / rate if rate else run.dt
+        used, out.gains_source = choose_gains(controllers, gains, out.plant, dt)
+        out.result = replay(run, controllers=tuple(controllers), gains=used, plant=out.plant,
+                            **opts)
     elif controllers:
         out.notes.append("no replay: the run has no per-side reference ω_ref")
     if sweep is not None:

@@ -31,7 +31,7 @@ def _bad(args: list[str], match: str) -> str:
 
 
 def test_replay_json_has_the_metric_keys(sample_path: Path) -> None:
-    doc = json.loads(_ok(["replay", str(sample_path), "--json"]))
+    doc = json.loads(_ok(["replay", str(sample_path), "--gains", "paper", "--json"]))
     recs = doc["metrics"]
     assert {(r["controller"], r["side"]) for r in recs} == {
         (c, s) for c in ("logged", "aitsm", "smc", "pid") for s in ("left", "right")}
@@ -61,9 +61,30 @@ def test_replay_with_gains_params_window_rate(sample_path: Path, tmp_path: Path)
 
 
 def test_replay_table_output(sample_path: Path) -> None:
-    out = _ok(["replay", str(sample_path), "--controllers", "aitsm"])
+    out = _ok(["replay", str(sample_path), "--controllers", "aitsm", "--gains", "paper"])
     assert "rmse" in out and "chattering" in out and "predicted aitsm left: unstable" in out
-    assert "[rad/s]" in out
+    assert "[rad/s]" in out and "gains aitsm: paper (Table 1)" in out
+
+
+def test_replay_defaults_design_gains_for_the_identified_plant(sample_path: Path) -> None:
+    """`--gains auto` (the default): each controller's gains come from its design rule for the
+    plant the replay uses, predicted stable, and the log's run is the first row."""
+    doc = json.loads(_ok(["replay", str(sample_path), "--json"]))
+    assert doc["plant_source"] == "identified"
+    assert all(src.startswith("auto: ") for src in doc["gains_source"].values())
+    assert {r["predicted"] for r in doc["stability"]} == {"stable"}
+    assert doc["metrics"][0]["controller"] == "logged"
+    by = {(r["controller"], r["side"]): r for r in doc["metrics"]}
+    for side in ("left", "right"):  # designed AITSM and PID track about as well as the log
+        assert by[("aitsm", side)]["verdict"] == "ok"
+        assert by[("aitsm", side)]["rmse"] < 2 * by[("logged", side)]["rmse"]
+        assert by[("pid", side)]["saturated_share"] == 0
+    m = doc["gains"]["pid"]
+    left = doc["plant"]["left"]
+    right = doc["plant"]["right"]
+    assert m["kp"] == pytest.approx((left["m"] + right["m"]) / 2 / (4 * 0.01))
+    out = _ok(["replay", str(sample_path), "--plant", "0.043,1.025"])
+    assert "given (--plant/--params)" in out
 
 
 def test_bad_inputs_are_one_line_exit_2(sample_path: Path, tmp_path: Path) -> None:

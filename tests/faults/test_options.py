@@ -220,7 +220,8 @@ def test_sweep_sizes_are_checked_before_anything_is_read_or_allocated(tmp_path: 
 
 
 def test_a_controller_that_did_not_diverge_is_not_shown_as_diverged() -> None:
-    args = ["replay", str(BENCH), "--u-max", "inf", "--controllers", "aitsm,smc"]
+    args = ["replay", str(BENCH), "--u-max", "inf", "--controllers", "aitsm,smc", "--gains",
+            "paper", "--plant", "0.043,1.025"]
     r = runner.invoke(app, args)
     assert r.exit_code == 0, r.output
     rows = {tuple(c.strip() for c in ln.split("│")[1:3]): ln for ln in r.stdout.splitlines()

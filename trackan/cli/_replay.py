@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +42,10 @@ def _replay_bytes(samples: int, controllers: int) -> int:
 def replay_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Log or run file (any format)."),  # noqa: B008
     controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Comma-separated."),
-    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML ([aitsm], [smc], [pid])."),  # noqa: B008
+    gains: str = typer.Option(
+        "auto", "--gains",
+        help="auto (designed for the plant and the log's rate; the default), paper (Table 1), "
+             "or a gains TOML with tables aitsm, smc, pid (the others: auto)."),
     plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
     params: Path | None = typer.Option(None, "--params", help="Params TOML ([left]/[right] m, n)."),  # noqa: B008
     u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
@@ -58,8 +62,10 @@ def replay_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
 ) -> None:
     """Replay controllers on LOG's references against the plant and the logged load; the
-    log's own metrics come first, as controller 'logged'."""
-    from trackan.engine import replay
+    log's own metrics come first, as controller 'logged'. The plant is the identified one when
+    the log determines it, else the nominal drive (--plant/--params give one); the table says
+    which, and which gains."""
+    from trackan.pipeline import GAINS_CHOICES, analyse
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     if load not in ("reconstructed", "exact", "none"):
@@ -73,7 +79,7 @@ def replay_cmd(
         pl = parse_plant(plant)
     elif params is not None:
         pl = read_params_file(params)
-    g = read_gains_file(gains) if gains is not None else None
+    g: Any = gains if gains in GAINS_CHOICES else read_gains_file(Path(gains))
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     if rate_hz is not None:
         steps = math.floor(run.duration * rate_hz) + 1
@@ -83,17 +89,29 @@ def replay_cmd(
                 f"--rate-hz {rate_hz:g}: {run.duration:.4g} s of run is {steps:,} steps, whose "
                 f"replay needs about {need / 2**30:.3g} GiB (budget "
                 f"{REPLAY_MEMORY_BUDGET / 2**30:g} GiB); choose a lower rate or a shorter run")
-    res = replay(run, controllers=names, gains=g, plant=pl, u_max=u_max,
-                 window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz,
-                 disturbance=load)
+    from trackan.control import CONTROLLERS
+
+    unknown = [c for c in names if c not in CONTROLLERS]
+    if unknown or not names:
+        raise ConfigError(f"--controllers: unknown controller(s) {unknown}; choose from "
+                          f"{list(CONTROLLERS)}")
+    an = analyse(run, identify=pl is None, controllers=names, gains=g, plant=pl,
+                 replay_options={"u_max": u_max, "window": parse_window(window),
+                                 "noise": noise or None, "seed": seed, "rate_hz": rate_hz,
+                                 "disturbance": load})
+    res = an.result
+    if res is None:
+        raise ConfigError(f"{run_path}: nothing to replay ({'; '.join(an.notes)})")
     records = _records(res.metrics)
     if as_json:
         stab = _records(res.stability)
-        print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
+        print_json({"metrics": records, "stability": stab, "notes": [*an.notes, *res.notes],
                     "run": str(run_path), "rate_hz": res.rate_hz, "load": res.disturbance,
+                    "plant_source": an.plant_source, "gains_source": an.gains_source,
+                    "gains": {c: gg.to_dict() for c, gg in res.gains.items()},
                     "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()}})
         return
-    _print_table(run_path, res, records)
+    _print_table(run_path, res, records, an)
 
 
 def _records(df: Any) -> list[dict[str, Any]]:
@@ -120,18 +138,36 @@ def _diverged_at(v: Any) -> float | None:
     return t if math.isfinite(t) else None
 
 
-def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> None:
+def _plant_line(an: Any) -> str:
+    """Which plant the replays used, and why."""
+    src = an.plant_source
+    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in an.plant.items())
+    if src == "identified":
+        why = "identified from this log"
+    elif src == "given":
+        why = "given (--plant/--params)"
+    else:
+        why = "nominal TR400 drive" + (f" ({an.identify_error})" if an.identify_error else
+                                       " (the log does not determine m and n)")
+    return f"plant: {text} — {why}"
+
+
+def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: Any) -> None:
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     con = Console(highlight=False)
-    if not con.is_terminal:
-        con = Console(highlight=False, width=160)
+    if not con.is_terminal:  # a pipe or a file: COLUMNS when set, else wide
+        cols_env = os.environ.get("COLUMNS", "")
+        con = Console(highlight=False, width=int(cols_env) if cols_env.isdigit() else 160)
+    narrow = con.width < 130  # the full table is 123 columns: drop the least-read ones
     t = Table(title=escape(clean(f"replay of {run_path} at {res.rate_hz:g} Hz, "
                                  f"u_max = {res.u_max:g} V")))
-    cols = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share", "reversal_rate",
-            "saturated_share")
+    cols: tuple[str, ...] = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share",
+                             "reversal_rate", "saturated_share")
+    if narrow:
+        cols = ("rmse", "maxe", "tv_rate", "hf_share", "saturated_share")
     for h in ("controller", "side", *cols, "verdict"):
         t.add_column(h, justify="left" if h in ("controller", "side", "verdict") else "right")
     for r in records:
@@ -144,11 +180,12 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]]) -> Non
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
               "reversal_rate [1/s]", markup=False)
-    con.print("plant: " + "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}"
-                                    for s, p in res.plant.items()), markup=False)
+    con.print(clean(_plant_line(an)), markup=False)
+    for c, src in an.gains_source.items():
+        con.print(clean(f"gains {c}: {src}"), markup=False)
     for (c, s), row in res.stability.iterrows():
         flag = "" if row["agrees"] is None or row["agrees"] else "  (replay disagrees)"
         con.print(clean(f"predicted {c} {s}: {row['predicted']} — {row['reason']}{flag}"),
                   markup=False)
-    for n in res.notes:
+    for n in (*an.notes, *res.notes):
         con.print(clean(f"note: {n}"), markup=False)

@@ -32,6 +32,7 @@ __all__ = [
     "StabilityReport",
     "Step",
     "coerce_gains",
+    "design_gains",
     "make_step",
     "predict_stability",
     "predict_stability_table",
@@ -75,6 +76,16 @@ def coerce_gains(name: str, g: Any, where: str | None = None) -> Any:
         return gains_from_mapping(sp.gains, g, where=where or f"gains[{name!r}]")
     raise ConfigError(f"gains[{name!r}] must be a {sp.gains.__name__} or a mapping, got "
                       f"{type(g).__name__}")
+
+
+def design_gains(name: str, m: float, n: float, dt: float) -> tuple[Any, str]:
+    """Gains of controller ``name`` that suit the drive (m, n) at period ``dt`` and the rule
+    that made them (`ControllerSpec.design`); the defaults, said so, for a controller
+    without one."""
+    sp = spec(name)
+    if sp.design is None:
+        return sp.gains(), "the defaults (no design rule)"
+    return sp.design(m, n, dt)
 
 
 def make_step(gains: Any, dt: float, u_max: float = 24.0) -> Step:

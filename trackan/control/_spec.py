@@ -86,6 +86,9 @@ class ControllerSpec:
             draw from it, so a new controller is checked against its oracle with no new test).
         projection: what the kernel's projection counter counts (AITSM: "λ̂/D̂"); empty when
             the controller projects nothing.
+        design: ``(m, n, dt) → (gains, rule)``: gains that suit a drive plant (m, n) at period
+            ``dt`` by a stated design rule, checked stable by ``stability`` (the CLI's
+            ``--gains auto``); None: the defaults are used.
     """
 
     name: str
@@ -99,6 +102,7 @@ class ControllerSpec:
     sample: Callable[[np.random.Generator], Any]
     notes: Callable[[Any], tuple[str, ...]] = lambda g: ()
     projection: str = ""
+    design: Callable[[float, float, float], tuple[Any, str]] | None = None
 
     def __post_init__(self) -> None:
         if self.trace[: len(BASE_TRACE)] != BASE_TRACE:

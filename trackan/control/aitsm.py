@@ -210,6 +210,29 @@ def stability(g: AITSMGains, a: float, b: float, dt: float) -> StabilityReport:
                            reason=why)
 
 
+def design(m: float, n: float, dt: float) -> tuple[AITSMGains, str]:
+    """The corrected law with m0, n0 from the plant, k1 = 0.5, k2 = 2, η2 = 10, λ̂(0) with
+    ``dt·λ̂(0)·k2 = 0.1`` (the terminal dynamics contract at this rate), ξ1 capped so the
+    reaching pole ``1 − b·m0·ξ1`` stays at or above 0.5; λ̂(0) halved until `stability` says
+    stable."""
+    from trackan.model.drive import zoh
+
+    a, b = zoh(m, n, dt)
+    k2 = 2.0
+    lam = 0.1 / (dt * k2)
+    table1 = AITSMGains()
+    xi1 = min(table1.xi1, 0.5 / (b * m))
+    for _ in range(8):
+        g = AITSMGains(k1=0.5, k2=k2, lambda0=max(lam, table1.lambda_min), eta2=10.0,
+                       xi1=xi1, m0=m, n0=n)
+        if stability(g, a, b, dt).stable:
+            break
+        lam /= 2.0
+    return g, (f"corrected AITSM: m0, n0 from the plant, k1 = 0.5, k2 = 2, η2 = 10, "
+               f"λ̂(0) = {g.lambda0:.3g} (dt·λ̂·k2 = {dt * g.lambda0 * k2:.2g}), "
+               f"ξ1 = {xi1:.3g}")
+
+
 def _block_key(g: AITSMGains) -> tuple[Any, ...]:
     """A kernel block shares its exponent modes and its variant (loop-invariant there)."""
     return (mode_of(g.mu1), mode_of(g.mu2), mode_of(g.mu3),
@@ -240,6 +263,7 @@ def _notes(g: AITSMGains) -> tuple[str, ...]:
 
 
 SPEC = ControllerSpec(
+    design=design,
     name="aitsm",
     title="adaptive integral terminal sliding mode (Li et al., eqs 21–31)",
     gains=AITSMGains,

@@ -105,6 +105,24 @@ def stability(g: PIDGains, a: float, b: float, dt: float) -> StabilityReport:
     return StabilityReport("pid", stable, rho, tuple(complex(r) for r in roots), reason=why)
 
 
+def design(m: float, n: float, dt: float) -> tuple[PIDGains, str]:
+    """PI by internal-model control for the first-order drive: ``kp = m/τc``, ``ki = n/τc``
+    (the controller's zero cancels the drive's pole, leaving a first-order loop of time
+    constant τc), τc = 4·dt, doubled until `stability` says stable; no derivative term
+    (encoder noise), anti-windup on."""
+    from trackan.model.drive import zoh
+
+    a, b = zoh(m, n, dt)
+    tau = 4.0 * dt
+    for _ in range(8):
+        g = PIDGains(kp=m / tau, ki=n / tau, kd=0.0, anti_windup=True)
+        if stability(g, a, b, dt).stable:
+            break
+        tau *= 2.0
+    return g, (f"PI by internal-model control: kp = m/τc, ki = n/τc with τc = {tau:.3g} s "
+               f"({tau / dt:.3g} periods), kd = 0, anti-windup")
+
+
 def sample(rng: np.random.Generator) -> PIDGains:
     """A random PID gain set: with and without anti-windup and a derivative filter."""
     return PIDGains(kp=float(rng.uniform(0.0, 10.0)), ki=float(rng.uniform(0.0, 5.0)),
@@ -117,6 +135,7 @@ def _block_key(g: PIDGains) -> tuple[Any, ...]:
 
 
 SPEC = ControllerSpec(
+    design=design,
     name="pid",
     title="PID baseline (paper eq 37)",
     gains=PIDGains,

@@ -100,6 +100,23 @@ def stability(g: SMCGains, a: float, b: float, dt: float) -> StabilityReport:
     return StabilityReport("smc", rho < 1.0, rho, (complex(pole),), band=band, reason=why)
 
 
+#: Discrete pole the SMC design rule places the linear part at.
+DESIGN_POLE = 0.25
+
+
+def design(m: float, n: float, dt: float) -> tuple[SMCGains, str]:
+    """The model variant (feed-forward ``n0·ω_d + m0·dω_d/dt`` with the plant's m, n), the
+    linear part's pole ``a − b·K`` placed at `DESIGN_POLE` (K = 0 when the drive's own pole is
+    already faster), and Table 1's switching gain η."""
+    from trackan.model.drive import zoh
+
+    a, b = zoh(m, n, dt)
+    k = max(0.0, (a - DESIGN_POLE) / b)
+    g = SMCGains(k=k, variant="model", m0=m, n0=n)
+    return g, (f"model-based SMC: m0, n0 from the plant, K = {k:.3g} puts the pole a − b·K at "
+               f"{DESIGN_POLE:g}, η = {g.eta:g} (Table 1)")
+
+
 def sample(rng: np.random.Generator) -> SMCGains:
     """A random SMC gain set: both variants, with and without a boundary layer."""
     return SMCGains(k=float(rng.uniform(0.0, 8.0)), eta=float(rng.uniform(0.0, 2.0)),
@@ -113,6 +130,7 @@ def _block_key(g: SMCGains) -> tuple[Any, ...]:
 
 
 SPEC = ControllerSpec(
+    design=design,
     name="smc",
     title="sliding mode baseline (paper eqs 38–39)",
     gains=SMCGains,

@@ -491,7 +491,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
         run.to_parquet(sl.run)
     rep = run.meta.import_report
     base: dict[str, Any] = {"file": str(p), "format": run.meta.format,
-                            "duration_s": run.duration,
+                            "duration_s": run.duration, "plant_source": an.plant_source,
                             "import_warnings": len(rep.warnings) if rep is not None else 0}
     fits: dict[str, Any] = {}
     if an.fit is not None:
@@ -504,6 +504,8 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
         f = fits.get(side)
         r = dict(base, side=side, controller=controller,
+                 gains_source="swept" if controller.endswith(":swept")
+                 else an.gains_source.get(controller, "the log's own"),
                  m=f.m if f is not None else math.nan, n=f.n if f is not None else math.nan,
                  identify_verdict=f.verdict if f is not None else None)
         r.update({k: (v.item() if hasattr(v, "item") else v) for k, v in metrics.items()})

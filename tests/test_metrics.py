@@ -85,3 +85,20 @@ def test_improvement_reproduces_table2() -> None:
 def test_highpass_cutoff_must_be_below_nyquist() -> None:
     with pytest.raises(ValueError, match="cutoff"):
         tm.highpass_coeffs(0.01, 60.0)
+
+
+def test_a_loop_that_does_not_follow_is_off_track_not_ok() -> None:
+    """`ok` means tracking too: an RMSE above a quarter of the reference's RMS is off-track,
+    below the verdicts that explain why (saturated here: pinned at the limit wins)."""
+    from trackan.metrics import compute_metrics
+
+    dt = 0.01
+    t = np.arange(1000) * dt
+    ref = 3.0 + np.sin(t)
+    u = np.full(t.size, 5.0)
+    far = compute_metrics(t, 0.9 * ref, u, dt=dt, u_max=24.0, ref=ref)
+    near = compute_metrics(t, 0.1 * ref, u, dt=dt, u_max=24.0, ref=ref)
+    assert far.verdict == "off-track" and near.verdict == "ok"
+    assert compute_metrics(t, 0.9 * ref, u, dt=dt, u_max=24.0).verdict == "ok"  # no ref given
+    pinned = compute_metrics(t, 0.9 * ref, np.full(t.size, 24.0), dt=dt, u_max=24.0, ref=ref)
+    assert pinned.verdict == "saturated"

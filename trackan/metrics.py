@@ -21,7 +21,9 @@ Verdicts (`VerdictThresholds`): ``diverged`` when the replay blew up (|ω| beyon
 non-finite state); else ``chattering`` when ``hf_share > 0.1`` and ``reversal_rate > 0.1·fs``
 (fs the replay rate: Δu reverses on more than one step in ten) — bang-bang at the limits counts
 as chattering; else ``saturated`` when ``saturated_share > 0.5`` (pinned at the limit); else
-``ok``.
+``off-track`` when the RMSE exceeds a quarter of the reference's RMS over the window (a loop
+that neither chatters nor saturates and still does not follow: an SMC 3.5 rad/s off a 3 rad/s
+reference is not ``ok``); else ``ok``.
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ class VerdictThresholds:
     saturated_share: float = 0.5
     hf_share: float = 0.1
     reversal_share: float = 0.1  # reversal_rate / fs
+    tracking: float = 0.25  # rmse / rms(ω_ref) above which a run is off-track
 
 
 #: The thresholds the docs state.
@@ -166,26 +169,34 @@ def window_slice(t: np.ndarray, window: tuple[float, float] | None) -> slice:
 
 def verdicts(diverged: np.ndarray, saturated_share: np.ndarray, hf_share: np.ndarray,
              reversal_rate: np.ndarray, dt: float,
-             thresholds: VerdictThresholds = DEFAULT_THRESHOLDS) -> np.ndarray:
-    """`verdict` on arrays (one per gain set): the one verdict rule, as an object array."""
+             thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
+             rmse: np.ndarray | None = None, ref_rms: float = 0.0) -> np.ndarray:
+    """`verdict` on arrays (one per gain set): the one verdict rule, as an object array.
+    ``off-track`` needs ``rmse`` and the reference's RMS ``ref_rms`` (0: not judged)."""
     th = thresholds
+    off = (np.zeros_like(np.asarray(diverged, dtype=bool)) if rmse is None or not ref_rms > 0
+           else np.asarray(rmse) > th.tracking * ref_rms)
     out = np.where(
         diverged, "diverged",
         np.where((hf_share > th.hf_share) & (reversal_rate * dt > th.reversal_share),
                  "chattering",
-                 np.where(saturated_share > th.saturated_share, "saturated", "ok")),
+                 np.where(saturated_share > th.saturated_share, "saturated",
+                          np.where(off, "off-track", "ok"))),
     )
     return out.astype(object)
 
 
 def verdict(
     *, diverged: bool, saturated_share: float, hf_share: float, reversal_rate: float, dt: float,
-    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
+    thresholds: VerdictThresholds = DEFAULT_THRESHOLDS, rmse: float | None = None,
+    ref_rms: float = 0.0,
 ) -> str:
-    """``diverged`` > ``chattering`` > ``saturated`` > ``ok`` (see module docstring)."""
+    """``diverged`` > ``chattering`` > ``saturated`` > ``off-track`` > ``ok`` (see module
+    docstring)."""
     return str(verdicts(np.asarray([diverged]), np.asarray([saturated_share]),
                         np.asarray([hf_share]), np.asarray([reversal_rate]), dt,
-                        thresholds)[0])
+                        thresholds, None if rmse is None else np.asarray([rmse]),
+                        ref_rms)[0])
 
 
 def compute_metrics(
@@ -199,8 +210,10 @@ def compute_metrics(
     diverged_at: float | None = None,
     cutoff_hz: float = 10.0,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
+    ref: np.ndarray | None = None,
 ) -> Metrics:
-    """All metrics of one side's trace (``t, e, u`` as long as the replay ran).
+    """All metrics of one side's trace (``t, e, u`` as long as the replay ran; ``ref``, the
+    reference on the same samples, lets the verdict judge tracking: ``off-track``).
 
     If the window holds no sample that ran (the replay diverged before it), the metrics are
     taken over everything that ran instead, so they are never NaN.
@@ -214,6 +227,8 @@ def compute_metrics(
     sat = float(np.mean(np.abs(uw) >= u_max)) if uw.size else 0.0
     hf = hf_share(u, dt, cutoff_hz, sl)
     rr = reversal_rate(uw, dt)
+    rw = None if ref is None else np.asarray(ref, np.float64)[sl]
+    ref_rms = float(np.sqrt(np.mean(rw * rw))) if rw is not None and rw.size else 0.0
     return Metrics(
         rmse=rmse(ew),
         maxe=maxe(ew),
@@ -223,7 +238,8 @@ def compute_metrics(
         hf_share=hf,
         reversal_rate=rr,
         verdict=verdict(diverged=diverged_at is not None, saturated_share=sat, hf_share=hf,
-                        reversal_rate=rr, dt=dt, thresholds=thresholds),
+                        reversal_rate=rr, dt=dt, thresholds=thresholds, rmse=rmse(ew),
+                        ref_rms=ref_rms),
         diverged_at=diverged_at,
         saturated_share=sat,
     )

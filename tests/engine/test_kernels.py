@@ -104,7 +104,8 @@ def test_batch_metrics_equal_metrics_of_reference_traces(
         n = len(ref_tr["u"])
         m = compute_metrics(sc["t"][:n], np.asarray(ref_tr["e"]), np.asarray(ref_tr["u"]),
                             dt=sc["dt"], u_max=sc["u_max"], window=window,
-                            diverged_at=None if dk < 0 else sc["t"][0] + dk * sc["dt"])
+                            diverged_at=None if dk < 0 else sc["t"][0] + dk * sc["dt"],
+                            ref=np.asarray(sc["ref"])[:n])
         row = out.iloc[i]
         for c in ("rmse", "maxe", "iae", "energy", "tv_rate", "reversal_rate", "saturated_share"):
             assert math.isclose(row[c], getattr(m, c), rel_tol=1e-9, abs_tol=1e-12), (c, g)

@@ -355,9 +355,10 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
     return res, (tr if record else None)
 
 
-def _finalize(acc: np.ndarray, t: np.ndarray, dt: float, th: VerdictThresholds
-              ) -> dict[str, np.ndarray]:
-    """Metrics of one side from its accumulators (S, N_ACC)."""
+def _finalize(acc: np.ndarray, t: np.ndarray, dt: float, th: VerdictThresholds,
+              ref_rms: float = 0.0) -> dict[str, np.ndarray]:
+    """Metrics of one side from its accumulators (S, N_ACC); ``ref_rms``, the reference's RMS
+    over the window, for the ``off-track`` verdict."""
     n = acc[:, kern.ACC_N]
     nn = np.maximum(n, 1.0)
     span = nn * dt
@@ -377,7 +378,8 @@ def _finalize(acc: np.ndarray, t: np.ndarray, dt: float, th: VerdictThresholds
         "tv_rate": acc[:, kern.ACC_TV] / span,
         "hf_share": hf,
         "reversal_rate": rev,
-        "verdict": verdicts(diverged, sat, hf, rev, dt, th),
+        "verdict": verdicts(diverged, sat, hf, rev, dt, th,
+                            np.sqrt(acc[:, kern.ACC_SE2] / nn), ref_rms),
         "diverged_at": div_t,
         "saturated_share": sat,
         "projection_share": acc[:, kern.ACC_PROJ] / nn,
@@ -403,7 +405,10 @@ def _metrics_for(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: 
             for sd in range(acc.shape[1]):
                 if acc[i, sd, kern.ACC_N] == 0:
                     acc[i, sd] = acc2[q, sd]
-    return {s: _finalize(acc[:, sd], pr.t, pr.dt, th) for sd, s in enumerate(pr.sides)}, tr
+    rms = [float(np.sqrt(np.mean(pr.ref[sd, pr.k0:pr.k1] ** 2))) if pr.k1 > pr.k0 else 0.0
+           for sd in range(len(pr.sides))]
+    return {s: _finalize(acc[:, sd], pr.t, pr.dt, th, rms[sd])
+            for sd, s in enumerate(pr.sides)}, tr
 
 
 def fit_cutoff(cutoff_hz: float, dt: float) -> tuple[float, str | None]:
@@ -433,7 +438,7 @@ def _logged_rows(run: FieldRun, sides: Sequence[str], u_max: float,
         if not (np.isfinite(ref).all() and np.isfinite(w).all() and np.isfinite(u).all()):
             return []
         m = compute_metrics(run.t, ref - w, u, dt=run.dt, u_max=u_max, window=window,
-                            cutoff_hz=cutoff_hz, thresholds=th)
+                            cutoff_hz=cutoff_hz, thresholds=th, ref=ref)
         rec: dict[str, Any] = {"controller": LOGGED, "side": side}
         rec.update({k: getattr(m, k) for k in METRIC_COLUMNS})
         rec["diverged_at"] = None
@@ -448,7 +453,7 @@ def _agrees(stable: bool, verdict: str) -> bool:
     """Does the replay's verdict match the prediction? Chattering fits both: a stable switching
     law chatters inside its predicted band; an unstable one ends bang-bang at the limits."""
     if stable:
-        return verdict in ("ok", "chattering")
+        return verdict in ("ok", "chattering", "off-track")
     return verdict in ("diverged", "chattering", "saturated")
 
 

@@ -21,6 +21,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # plain help text: rich markup would eat bracketed content such as [s] or [aitsm]
+    rich_markup_mode=None,
 )
 
 

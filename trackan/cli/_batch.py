@@ -17,7 +17,7 @@ def batch_cmd(
     out: Path = typer.Option(..., "-o", "--output", help="Output folder."),  # noqa: B008
     scheduler: str | None = typer.Option(None, "--scheduler", help="tcp://HOST:PORT of a Dask scheduler."),  # noqa: E501
     workers: int = typer.Option(2, "--workers", help="Worker processes of the local cluster."),
-    steps: str = typer.Option("import,identify,replay", "--steps", help="Comma list of import, identify, replay, sweep."),  # noqa: E501
+    steps: str = typer.Option("import,identify,replay", "--steps", help="Comma list of import, identify, replay, sweep, report."),  # noqa: E501
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008

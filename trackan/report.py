@@ -3,18 +3,27 @@ log, in one file that opens offline.
 
 `build_report(source, out, ...)` renders a `trackan.pipeline.Analysis`, or runs the pipeline on a
 FieldRun, a log path, or a batch output folder of one file (``run.parquet`` with
-``params.toml`` and ``sweep.parquet`` beside it) first. The report holds:
+``params.toml`` and ``sweep.parquet`` beside it) first. The first screen answers "how did my
+run go"; the report holds, in this order:
 
-* the run summary and the import report (sources, rates, gaps, derived signals, warnings);
-* the path (x, y), with the reference path when given;
-* per side, one figure of linked panels (zoom one, all follow; the two sides' figures follow
-  each other too): ω with ω_ref, the tracking error, the voltage, and AITSM's adaptive
-  λ̂, D̂0, D̂1 — for the logged controller and each replayed one;
-* the Table 2 comparison (MAXE, RMSE, improvement %) with the chattering indices and
-  verdicts, and the spectrum (Welch) of u per controller;
+* the plant used (identified or nominal, as the Analysis says) and the gains of each replayed
+  controller, with their source; the logged run's own metrics (controller ``logged``);
+* the logged run: ω with ω_ref, the tracking error and the voltage of each side; the path
+  (x, y), with the reference path when given;
+* per side, one figure of linked panels (zoom one, all follow; every time-axis figure follows
+  the others): the replays' ω, error and voltage with the logged trace on top, and AITSM's
+  adaptive λ̂, D̂0, D̂1. The ω, e and u axes are drawn to the logged range (+ 25 %): a replay
+  that leaves it (a saturating one at ±24 V) is named in the legend and in a note with its
+  full range, and hidden until its legend entry is clicked, instead of covering the log;
+* the Table 2 comparison (side, criterion, unit; MAXE, RMSE, improvement %) with the
+  chattering indices and verdicts (every column with its unit), and the spectrum (Welch) of u;
 * identification with intervals and the simulated-vs-logged speed; soil values when present;
-* for a sweep, the objective vs chattering scatter with its Pareto front, and a
-  parallel-coordinates view of the swept gains.
+* for a sweep, the objective vs chattering scatter (axes name the metric and unit) with its
+  Pareto front and the best set (ties flagged), and a parallel-coordinates view of the swept
+  gain sets (reference rows such as Table 1 listed apart, so they do not squeeze the axes);
+* the run details and the import report (sources, rates, gaps, derived signals, warnings).
+
+Every table has a caption and a header row.
 
 Self-contained and offline: plotly.js and the figure data are embedded, gzip-compressed and
 base64-encoded, and unpacked in the page with the browser's own ``DecompressionStream``; the
@@ -44,7 +53,7 @@ from trackan._text import clean
 from trackan.errors import ConfigError
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["DISPLAY_POINTS", "build_index", "build_report", "minmax_downsample"]
+__all__ = ["DISPLAY_POINTS", "METRIC_LABELS", "build_index", "build_report", "minmax_downsample"]
 
 DISPLAY_POINTS = 3000  # per trace, after min/max bucketing
 _COLORS = {"logged": "#444444", "aitsm": "#d62728", "smc": "#1f77b4", "pid": "#2ca02c",
@@ -81,27 +90,56 @@ def _esc(text: Any) -> str:
 def _num(v: Any, fmt: str = ".4g") -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
+    if isinstance(v, bool | np.bool_):
+        return "yes" if v else "no"
     if isinstance(v, (int, float, np.floating, np.integer)):
         return format(float(v), fmt)
     return _esc(v)
 
 
-def _table(df: pd.DataFrame, cls: str = "") -> str:
-    head = "".join(f"<th>{_esc(c)}</th>" for c in df.columns)
+#: Column headers of metric columns: the metric and its unit (trackan.metrics).
+METRIC_LABELS = {"rmse": "RMSE [rad/s]", "maxe": "MAXE [rad/s]", "iae": "IAE [rad]",
+                 "energy": "energy ∫u²dt [V²·s]", "tv_rate": "tv_rate [V/s]",
+                 "hf_share": "hf_share [–]", "reversal_rate": "reversal_rate [1/s]",
+                 "saturated_share": "saturated_share [–]",
+                 "projection_share": "projection_share [–]", "diverged_at": "diverged at [s]"}
+_METRIC_UNITS = {"rmse": "rad/s", "maxe": "rad/s", "iae": "rad", "energy": "V²·s",
+                 "tv_rate": "V/s", "hf_share": "–", "reversal_rate": "1/s",
+                 "saturated_share": "–", "projection_share": "–"}
+
+
+def _table(df: pd.DataFrame, cls: str = "", caption: str | None = None,
+           labels: Mapping[str, str] | None = None) -> str:
+    """An HTML table with a header row (column names through ``labels``, else
+    `METRIC_LABELS`) and, when given, a caption."""
+    lab = {**METRIC_LABELS, **(labels or {})}
+    head = "".join(f"<th>{_esc(lab.get(str(c), c))}</th>" for c in df.columns)
     rows = "".join("<tr>" + "".join(f"<td>{_num(v)}</td>" for v in r) + "</tr>"
                    for r in df.itertuples(index=False))
-    return f'<table class="{cls}"><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>'
+    cap = f"<caption>{_esc(caption)}</caption>" if caption else ""
+    return (f'<table class="{cls}">{cap}<thead><tr>{head}</tr></thead><tbody>{rows}</tbody>'
+            "</table>")
+
+
+def _kv(rows: Sequence[tuple[str, Any]], caption: str | None = None,
+        header: tuple[str, str] = ("item", "value")) -> str:
+    """A two-column table of labelled values, with a header row."""
+    cap = f"<caption>{_esc(caption)}</caption>" if caption else ""
+    body = "".join(f"<tr><th>{_esc(k)}</th><td>{_esc(v)}</td></tr>" for k, v in rows)
+    return (f'<table class="kv">{cap}<thead><tr><th>{_esc(header[0])}</th>'
+            f"<th>{_esc(header[1])}</th></tr></thead><tbody>{body}</tbody></table>")
 
 
 def _trace(x: np.ndarray, y: np.ndarray, name: str, color: str, *, dash: str | None = None,
-           axis: int = 1, legend: bool = True, group: str | None = None) -> dict[str, Any]:
+           axis: int = 1, legend: bool = True, group: str | None = None, width: float = 1.2,
+           opacity: float = 1.0) -> dict[str, Any]:
     tx, ty = minmax_downsample(np.asarray(x, np.float64), np.asarray(y, np.float64))
     ty = np.where(np.isfinite(ty), ty, np.nan)
     return {"type": "scattergl" if tx.size > 2000 else "scatter", "mode": "lines",
             "x": np.round(tx, 4).tolist(),
             "y": [None if not math.isfinite(v) else float(f"{v:.5g}") for v in ty],
-            "name": _esc(name), "line": {"color": color, "width": 1.2,
-                                          **({"dash": dash} if dash else {})},
+            "name": _esc(name), "opacity": opacity,
+            "line": {"color": color, "width": width, **({"dash": dash} if dash else {})},
             "xaxis": "x" if axis == 1 else f"x{axis}", "yaxis": "y" if axis == 1 else f"y{axis}",
             "showlegend": legend, "legendgroup": group or _esc(name)}
 
@@ -143,9 +181,9 @@ class _Report:
     def raw(self, markup: str) -> None:
         self.sections.append(markup)
 
-    def fig(self, data: list[dict[str, Any]], layout: dict[str, Any], linked: bool = False
-            ) -> None:
-        fid = f"fig{len(self.figs)}"
+    def fig(self, data: list[dict[str, Any]], layout: dict[str, Any], linked: bool = False,
+            fid: str | None = None) -> None:
+        fid = fid or f"fig{len(self.figs)}"
         self.figs.append((fid, {"data": data, "layout": layout, "linked": linked}))
         self.sections.append(f'<div class="fig" id="{fid}"></div>')
 
@@ -173,7 +211,8 @@ body {{ font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1200p
 table {{ border-collapse: collapse; margin: 0.5em 0 1em; font-size: 0.9em; }}
 th, td {{ border: 1px solid #ccc; padding: 2px 8px; text-align: right; }}
 th {{ background: #f3f3f3; }} td:first-child, th:first-child {{ text-align: left; }}
-table.kv td {{ text-align: left; }}
+table.kv td, table.kv th {{ text-align: left; }}
+caption {{ caption-side: top; text-align: left; font-weight: 600; padding: 2px 0; }}
 .fig {{ width: 100%; min-height: 200px; }} .warn {{ color: #a33; }} code {{ font-size: 0.9em; }}
 #status {{ color: #777; font-size: 0.85em; }}
 </style></head><body>
@@ -245,9 +284,8 @@ def _summary(rep: _Report, run: FieldRun) -> None:
             ("vehicle", f"r_s = {m.vehicle.sprocket_radius:g} m, B = {m.vehicle.track_gauge:g}"
                         f" m, L = {m.vehicle.track_length:g} m, b = {m.vehicle.track_width:g} m"),
             ("signals", ", ".join(run.data.columns))]
-    rep.h("Run")
-    rep.raw('<table class="kv">' + "".join(f"<tr><th>{_esc(k)}</th><td>{_esc(v)}</td></tr>"
-                                for k, v in rows) + "</table>")
+    rep.h("Run details")
+    rep.raw(_kv(rows, "the run as read"))
     ir = m.import_report
     if ir is None:
         return
@@ -257,7 +295,8 @@ def _summary(rep: _Report, run: FieldRun) -> None:
                             "decoded": s.decoded, "failed": s.failed, "first [s]": s.first_t,
                             "last [s]": s.last_t, "rate [Hz]": s.rate_hz}
                            for s in ir.sources[:MAX_LISTED]])
-        rep.raw(_table(df) + _more(len(ir.sources), "sources"))
+        rep.raw(_table(df, caption="sources of the log: messages seen and decoded")
+                + _more(len(ir.sources), "sources"))
     for label, items, cls in (("derived", ir.derived, ""), ("gaps", ir.gaps, "warn"),
                               ("missing", ir.missing, "warn"), ("warnings", ir.warnings, "warn")):
         if items:
@@ -300,49 +339,195 @@ def _path(rep: _Report, run: FieldRun, ref: np.ndarray | None) -> None:
                    "margin": {"l": 60, "r": 20, "t": 20, "b": 40}})
 
 
-def _sides(rep: _Report, run: FieldRun, res: Any) -> None:
+_PLANT_SOURCES = {"identified": "identified from this log",
+                  "nominal": "nominal TR400 drive (the log does not determine m and n)",
+                  "given": "given by the caller (--plant / --params)"}
+
+
+def _gains_label(an: Any, controller: str, gains: Any) -> str:
+    """Where a controller's gains came from: the Analysis' own label when it has one, else
+    the defaults (the paper's Table 1 for AITSM and SMC) or given."""
+    src = getattr(an, "gains_source", None)
+    if isinstance(src, Mapping) and controller in src:
+        return str(src[controller])
+    if isinstance(src, str):
+        return src
+    try:
+        default = type(gains)() == gains
+    except TypeError:
+        default = False
+    if default:
+        return "defaults (paper Table 1)" if controller in ("aitsm", "smc") else "defaults"
+    return "given"
+
+
+def _gains_text(gains: Any) -> str:
+    d = gains.to_dict() if hasattr(gains, "to_dict") else dict(gains)
+    return ", ".join(f"{k} = {v:g}" if isinstance(v, int | float) and not isinstance(v, bool)
+                     else f"{k} = {v}" for k, v in d.items())
+
+
+def _logged_rows(res: Any) -> pd.DataFrame | None:
+    if res is None or "logged" not in set(res.metrics.index.get_level_values("controller")):
+        return None
+    rows: pd.DataFrame = res.metrics.xs("logged", level="controller").reset_index()
+    return rows
+
+
+def _overview(rep: _Report, an: Any) -> None:
+    """The first screen: what was run on which plant with which gains, and the log's own
+    metrics."""
+    run, res = an.run, an.result
+    rep.h("How the run went")
+    rows: list[tuple[str, Any]] = [
+        ("log", run.meta.source),
+        ("duration [s], samples, control rate [Hz]",
+         f"{run.duration:.3f}, {len(run.data):,}, {1.0 / run.dt:g}")]
+    src = _PLANT_SOURCES.get(an.plant_source, an.plant_source)
+    for s, p in an.plant.items():
+        rows.append((f"plant, {s} side", f"m = {p.m:.5g} V·s²/rad, n = {p.n:.5g} V·s/rad "
+                                         f"({src})"))
+    if res is not None:
+        for c, g in res.gains.items():
+            rows.append((f"gains, {c}: {_gains_label(an, c, g)}", _gains_text(g)))
+        rows.append(("replay", f"{res.rate_hz:g} Hz, u limit ±{res.u_max:g} V, load "
+                               f"{res.disturbance}"))
+    rep.raw(_kv(rows, "plant and gains used by this report"))
+    logged = _logged_rows(res)
+    if logged is None:
+        why = ("no replay ran" if res is None else "the run has no logged ω and u per side")
+        rep.p(f"no metrics of the logged run: {why}")
+        return
+    cols = ["side", "rmse", "maxe", "iae", "tv_rate", "hf_share", "reversal_rate",
+            "saturated_share", "verdict"]
+    rep.raw(_table(logged[[c for c in cols if c in logged.columns]],
+                   caption="the logged run (controller: logged): tracking and chattering per "
+                           "side"))
+
+
+def _axis_range(*arrays: np.ndarray) -> tuple[float, float] | None:
+    """The finite range of ``arrays`` with a margin of 25 % of its span (at least 5 % of its
+    size): the y range of a panel drawn to the logged data."""
+    vals = [a[np.isfinite(a)] for a in arrays if a is not None]
+    vals = [v for v in vals if v.size]
+    if not vals:
+        return None
+    lo = float(min(v.min() for v in vals))
+    hi = float(max(v.max() for v in vals))
+    pad = max(0.25 * (hi - lo), 0.05 * max(abs(lo), abs(hi)), 1e-3)
+    return lo - pad, hi + pad
+
+
+_LOGGED_SIDE_COLORS = {"left": "#444444", "right": "#8c564b"}
+
+
+def _logged(rep: _Report, run: FieldRun) -> None:
+    """The logged ω with ω_ref, the error and u of each side, in one linked figure."""
+    cols = run.data.columns
+    sides = [s for s in SIDES if f"{s}.omega" in cols]
+    if not sides:
+        rep.p("the run has no logged ω to draw")
+        return
     t = run.t
-    for s in SIDES:
-        if f"{s}.omega" not in run.data.columns:
-            continue
-        rep.h(f"{s} track: speed, error, voltage (paper Figs 5–7, 10–12)")
-        titles = ["ω [rad/s]", "e = ω − ω_ref [rad/s]", "u [V]"]
-        has_aitsm = res is not None and ("aitsm", s) in res.traces
-        if has_aitsm:
-            titles += ["λ̂ (AITSM)", "D̂0, D̂1 (AITSM)"]
-        data: list[dict[str, Any]] = []
-        # replayed controllers first, the log on top: later traces are drawn over earlier ones
-        if res is not None:
-            for c in dict.fromkeys(k[0] for k in res.traces):
-                if (c, s) not in res.traces:
-                    continue
-                tr = res.trace(c, s)
-                tt = tr.index.to_numpy()
-                col = _COLORS.get(c, "#9467bd")
-                name = f"replayed {c}"
-                data.append(_trace(tt, tr["omega"].to_numpy(), name, col, group=name))
-                data.append(_trace(tt, tr["e"].to_numpy(), name, col, axis=2, legend=False,
-                                   group=name))
-                data.append(_trace(tt, tr["u"].to_numpy(), name, col, axis=3, legend=False,
-                                   group=name))
-                if c == "aitsm":
-                    data.append(_trace(tt, tr["lambda_hat"].to_numpy(), "λ̂", col, axis=4,
-                                       legend=False, group=name))
-                    data.append(_trace(tt, tr["d0_hat"].to_numpy(), "D̂0", col, axis=5,
-                                       legend=False, group=name))
-                    data.append(_trace(tt, tr["d1_hat"].to_numpy(), "D̂1", "#8c564b", axis=5,
-                                       legend=False, group=name, dash="dot"))
+    titles = [f"ω {s} [rad/s]" for s in sides]
+    has_e = any(f"{s}.omega_ref" in cols for s in sides)
+    has_u = any(f"{s}.u" in cols for s in sides)
+    if has_e:
+        titles.append("e = ω − ω_ref [rad/s]")
+    if has_u:
+        titles.append("u [V]")
+    data: list[dict[str, Any]] = []
+    for i, s in enumerate(sides):
         w = run.data[f"{s}.omega"].to_numpy()
-        if f"{s}.omega_ref" in run.data.columns:
+        col = _LOGGED_SIDE_COLORS[s]
+        if f"{s}.omega_ref" in cols:
             ref = run.data[f"{s}.omega_ref"].to_numpy()
-            data.append(_trace(t, w - ref, "logged", _COLORS["logged"], axis=2, legend=False))
-        data.append(_trace(t, w, "logged", _COLORS["logged"]))
-        if f"{s}.omega_ref" in run.data.columns:
-            data.append(_trace(t, ref, "ω_ref", _COLORS["ref"], dash="dash"))
-        if f"{s}.u" in run.data.columns:
-            data.append(_trace(t, run.data[f"{s}.u"].to_numpy(), "logged", _COLORS["logged"],
-                               axis=3, legend=False))
-        rep.fig(data, _stack_layout(titles), linked=True)
+            data.append(_trace(t, ref, f"ω_ref {s}", _COLORS["ref"], dash="dash", axis=i + 1))
+            data.append(_trace(t, w - ref, f"e {s}", col, axis=len(sides) + 1,
+                               group=f"logged {s}", legend=False))
+        data.append(_trace(t, w, f"logged {s}", col, axis=i + 1, group=f"logged {s}"))
+        if f"{s}.u" in cols:
+            data.append(_trace(t, run.data[f"{s}.u"].to_numpy(), f"u {s}", col,
+                               axis=len(titles), group=f"logged {s}", legend=False))
+    rep.h("Logged run: speed, error and voltage per side")
+    rep.fig(data, _stack_layout(titles, 150), linked=True, fid="fig-logged")
+
+
+def _replay_side(rep: _Report, run: FieldRun, res: Any, s: str) -> None:
+    """One side's replays with the logged trace on top; the ω, e and u panels are drawn to the
+    logged range, and a replay that leaves it is named in the legend and in a note."""
+    cols = run.data.columns
+    t = run.t
+    w = run.data[f"{s}.omega"].to_numpy()
+    ref = run.data[f"{s}.omega_ref"].to_numpy() if f"{s}.omega_ref" in cols else None
+    u = run.data[f"{s}.u"].to_numpy() if f"{s}.u" in cols else None
+    ranges = {1: _axis_range(w, *(() if ref is None else (ref,))),
+              2: None if ref is None else _axis_range(w - ref),
+              3: None if u is None else _axis_range(u)}
+    units = {1: ("ω", "rad/s"), 2: ("e", "rad/s"), 3: ("u", "V")}
+    titles = ["ω [rad/s]", "e = ω − ω_ref [rad/s]", "u [V]"]
+    has_aitsm = ("aitsm", s) in res.traces
+    if has_aitsm:
+        titles += ["λ̂ (AITSM)", "D̂0, D̂1 (AITSM)"]
+    data: list[dict[str, Any]] = []
+    off_notes: list[str] = []
+    # replayed controllers first, the log on top: later traces are drawn over earlier ones
+    for c in dict.fromkeys(k[0] for k in res.traces):
+        if (c, s) not in res.traces:
+            continue
+        tr = res.trace(c, s)
+        tt = tr.index.to_numpy()
+        series = {1: tr["omega"].to_numpy(), 2: tr["e"].to_numpy(), 3: tr["u"].to_numpy()}
+        off = []
+        for ax, y in series.items():
+            r, fin = ranges[ax], y[np.isfinite(y)]
+            if r is not None and fin.size and (fin.min() < r[0] or fin.max() > r[1]):
+                name, unit = units[ax]
+                off.append(name)
+                off_notes.append(f"{c} {name} {fin.min():.4g} … {fin.max():.4g} {unit}")
+        col = _COLORS.get(c, "#9467bd")
+        group = f"replayed {c}"
+        name = group + (f" (off the plot: {', '.join(off)}; click to show)" if off else "")
+        kw: dict[str, Any] = {"group": group, "opacity": 0.75}
+        hidden = len(data)
+        data.append(_trace(tt, series[1], name, col, **kw))
+        data.append(_trace(tt, series[2], name, col, axis=2, legend=False, **kw))
+        data.append(_trace(tt, series[3], name, col, axis=3, legend=False, **kw))
+        if c == "aitsm":
+            data.append(_trace(tt, tr["lambda_hat"].to_numpy(), "λ̂", col, axis=4,
+                               legend=False, **kw))
+            data.append(_trace(tt, tr["d0_hat"].to_numpy(), "D̂0", col, axis=5, legend=False,
+                               **kw))
+            data.append(_trace(tt, tr["d1_hat"].to_numpy(), "D̂1", "#8c564b", axis=5,
+                               legend=False, dash="dot", **kw))
+        if off:  # marked and hidden until asked for: it would cover the log
+            for d in data[hidden:]:
+                d["visible"] = "legendonly"
+    lw: dict[str, Any] = {"width": 1.8, "group": "logged"}
+    if ref is not None:
+        data.append(_trace(t, w - ref, "logged", _COLORS["logged"], axis=2, legend=False, **lw))
+    data.append(_trace(t, w, "logged", _COLORS["logged"], **lw))
+    if ref is not None:
+        data.append(_trace(t, ref, "ω_ref", _COLORS["ref"], dash="dash"))
+    if u is not None:
+        data.append(_trace(t, u, "logged", _COLORS["logged"], axis=3, legend=False, **lw))
+    lay = _stack_layout(titles)
+    for ax, r in ranges.items():
+        if r is not None:
+            lay["yaxis" if ax == 1 else f"yaxis{ax}"]["range"] = [round(r[0], 6), round(r[1], 6)]
+    rep.h(f"{s} track: the replays against the log (paper Figs 5–7, 10–12)")
+    if off_notes:
+        rep.raw('<p class="warn">The ω, e and u panels show the logged range (+ 25 %). '
+                "Replays that leave it are hidden until you click their legend entry "
+                "(double-click a panel to rescale it to everything drawn); their full range: "
+                + _esc("; ".join(off_notes)) + ".</p>")
+    rep.fig(data, lay, linked=True, fid=f"fig-replay-{s}")
+
+
+def _replays(rep: _Report, run: FieldRun, res: Any) -> None:
+    for s in SIDES:
+        if f"{s}.omega" in run.data.columns and any(k[1] == s for k in res.traces):
+            _replay_side(rep, run, res, s)
 
 
 def _comparison(rep: _Report, res: Any) -> None:
@@ -351,15 +536,23 @@ def _comparison(rep: _Report, res: Any) -> None:
     rep.h("Comparison (paper Table 2)")
     ctrls = list(dict.fromkeys(res.metrics.index.get_level_values("controller")))
     if "aitsm" in ctrls and len(ctrls) > 1:
-        t2 = res.table2("aitsm", [c for c in ctrls if c != "aitsm"])
-        rep.raw(_table(t2.reset_index() if t2.index.name else t2))
+        t2 = res.table2("aitsm", [c for c in ctrls if c != "aitsm"]).reset_index()
+        t2.insert(2, "unit", "rad/s")
+        labels = {c: f"improvement of aitsm vs {c[len('improvement_vs_'):-len('_pct')]} [%]"
+                  for c in t2.columns if str(c).startswith("improvement_vs_")}
+        rep.raw(_table(t2, labels=labels, caption=(
+            "Table 2 form: MAXE and RMSE per side and controller; improvement = (baseline − "
+            "aitsm) / baseline, positive when the replayed AITSM tracks better")))
     met = res.metrics.reset_index()
     cols = ["controller", "side", "rmse", "maxe", "iae", "tv_rate", "hf_share", "reversal_rate",
             "saturated_share", "verdict", "diverged_at"]
-    rep.raw(_table(met[[c for c in cols if c in met.columns]]))
+    rep.raw(_table(met[[c for c in cols if c in met.columns]],
+                   caption="every controller (logged: the log itself) per side: tracking, "
+                           "chattering and verdict"))
     if res.stability is not None and len(res.stability):
         st = res.stability.reset_index()[["controller", "side", "predicted", "reason"]]
-        rep.raw(_table(st))
+        rep.raw(_table(st, labels={"predicted": "predicted stability"},
+                       caption="predicted stability of each replay on the plant used"))
     rep.raw("<p>units: rmse, maxe [rad/s]; iae [rad]; tv_rate [V/s]; reversal_rate [1/s]. "
             "Chattering shows in tv_rate, hf_share (energy of u above 10 Hz) and the spectra "
             "below.</p>")
@@ -393,8 +586,10 @@ def _identification(rep: _Report, run: FieldRun, fit: Any, soil: Mapping[str, An
                      if f.m is not None else "not determined",
                      "n": f.n, "n 95 %": f"[{f.ci['n'][0]:.4g}, {f.ci['n'][1]:.4g}]"
                      if f.n is not None else "not determined",
-                     "R²": f.r2, "NRMSE": f.nrmse, "excitation": f.condition})
-    rep.raw(_table(pd.DataFrame(rows)))
+                     "R²": f.r2, "NRMSE": f.nrmse, "condition": f.condition})
+    rep.raw(_table(pd.DataFrame(rows), caption="drive fit per side (model CONTROLLERS.md)",
+                   labels={"m": "m [V·s²/rad]", "n": "n [V·s/rad]", "NRMSE": "NRMSE [–]",
+                           "condition": "condition number (lower: better excited)"}))
     for s, f in fit.sides.items():
         for note in f.notes:
             rep.raw(f"<p>{_esc(s)}: {_esc(note)}</p>")
@@ -411,10 +606,42 @@ def _identification(rep: _Report, run: FieldRun, fit: Any, soil: Mapping[str, An
         rep.fig(data, lay, linked=True)
     if soil:
         rep.h("Soil")
-        rep.raw(_table(pd.DataFrame([{"parameter": k, "value": v} for k, v in soil.items()])))
+        rep.raw(_table(pd.DataFrame([{"parameter": k, "value": v} for k, v in soil.items()]),
+                       caption="soil parameters of the batch's params.toml"))
+
+
+def _sweep_metric(table: pd.DataFrame, column: str) -> str | None:
+    """The metric a sweep table's ``objective`` or ``chatter`` column is the worst side of
+    (the table's ``attrs`` when they say, else found from the per-side columns)."""
+    from trackan.tune import NUMERIC_METRICS
+
+    named = table.attrs.get(column) if isinstance(table.attrs, Mapping) else None
+    if isinstance(named, str):
+        return named
+    v = table[column].to_numpy(np.float64)
+    fin = np.isfinite(v)
+    if not fin.any():
+        return None
+    sides = [s for s in SIDES if any(str(c).startswith(f"{s}.") for c in table.columns)]
+    for m in NUMERIC_METRICS:
+        cols = [f"{s}.{m}" for s in sides]
+        if not sides or not all(c in table.columns for c in cols):
+            continue
+        worst = table[cols].to_numpy(np.float64).max(axis=1)
+        if np.allclose(worst[fin], v[fin], rtol=1e-12, atol=0.0, equal_nan=True):
+            return m
+    return None
+
+
+def _metric_label(metric: str | None, what: str) -> str:
+    if metric is None:
+        return f"{what} (worst side)"
+    return f"{what}: {metric} [{_METRIC_UNITS.get(metric, '–')}] (worst side)"
 
 
 def _sweep(rep: _Report, table: pd.DataFrame) -> None:
+    from trackan.tune import tied_rows
+
     rep.h("Sweep")
     if not {"objective", "chatter", "pareto"} <= set(table.columns):
         rep.p("the sweep table lacks objective/chatter/pareto columns; not shown")
@@ -422,29 +649,59 @@ def _sweep(rep: _Report, table: pd.DataFrame) -> None:
     ok = np.isfinite(table["objective"]) & np.isfinite(table["chatter"])
     t = table[ok]
     par = t[t["pareto"]].sort_values("objective")
-    rep.p(f"{len(table)} gain sets; {int(table['feasible'].sum())} feasible; "
+    obj_m, chat_m = _sweep_metric(table, "objective"), _sweep_metric(table, "chatter")
+    x_label, y_label = _metric_label(obj_m, "objective"), _metric_label(chat_m, "chattering index")
+    feasible = table["feasible"].to_numpy(bool) if "feasible" in table.columns else ok.to_numpy()
+    rep.p(f"{len(table)} gain sets; {int(feasible.sum())} feasible; "
           f"{len(par)} on the Pareto front")
+    best, ties = tied_rows(table)
+    if best is not None:
+        tie_text = (f"; tied (same objective and chattering index) with row(s) "
+                    f"{', '.join(str(i) for i in ties)}: the choice among them is by row order"
+                    if ties else "")
+        bo = float(table["objective"].to_numpy(np.float64)[table.index.get_loc(best)])
+        bc = float(table["chatter"].to_numpy(np.float64)[table.index.get_loc(best)])
+        rep.p(f"best feasible set: row {best}, {x_label} {bo:.4g}, {y_label} {bc:.4g}"
+              f"{tie_text}")
     data = [{"type": "scattergl", "mode": "markers", "x": t["objective"].round(6).tolist(),
              "y": t["chatter"].round(4).tolist(), "name": "gain sets",
              "marker": {"size": 4, "color": "#999999"}},
             {"type": "scatter", "mode": "lines+markers", "x": par["objective"].tolist(),
              "y": par["chatter"].tolist(), "name": "Pareto front",
              "marker": {"color": "#d62728"}}]
-    rep.fig(data, {"height": 420, "xaxis": {"title": {"text": "objective (worst side)"},
-                                            "type": "log"},
-                   "yaxis": {"title": {"text": "chattering index (worst side)"},
-                             "type": "log"},
-                   "margin": {"l": 60, "r": 20, "t": 20, "b": 40}})
-    gains = [c for c in t.columns if "." not in c and c not in
+    rep.fig(data, {"height": 420, "xaxis": {"title": {"text": _esc(x_label)}, "type": "log"},
+                   "yaxis": {"title": {"text": _esc(y_label)}, "type": "log"},
+                   "margin": {"l": 70, "r": 20, "t": 20, "b": 50}})
+    origin = t["origin"] if "origin" in t.columns else pd.Series("sweep", index=t.index)
+    swept = t[origin == "sweep"]
+    gains = [c for c in swept.columns if "." not in c and c not in
              ("origin", "objective", "chatter", "feasible", "pareto", "variant")
-             and pd.api.types.is_numeric_dtype(t[c]) and t[c].nunique() > 1]
-    if gains:
-        obj = np.log10(np.maximum(t["objective"].to_numpy(np.float64), 1e-12))
-        dims = [{"label": _esc(g), "values": t[g].round(6).tolist()} for g in gains]
-        dims.append({"label": "log10 objective", "values": np.round(obj, 4).tolist()})
+             and pd.api.types.is_numeric_dtype(swept[c]) and swept[c].nunique() > 1]
+    others = t[origin != "sweep"]
+    if len(others) and gains:
+        ref = others[["origin", *gains, "objective", "chatter", "feasible"]].reset_index()
+        rep.raw(_table(ref.rename(columns={"index": "row", "set": "row"}), labels={
+            "objective": x_label, "chatter": y_label}, caption=(
+                "reference rows (not swept; left out of the parallel coordinates below so "
+                "their gains do not stretch the swept axes)")))
+    if gains and len(swept):
+        obj = np.log10(np.maximum(swept["objective"].to_numpy(np.float64), 1e-12))
+        dims = []
+        for g in gains:
+            v = swept[g].to_numpy(np.float64)
+            if v.min() > 0 and v.max() / v.min() > 20:  # a log-spread axis, shown as log10
+                dims.append({"label": _esc(f"log10 {g}"), "values": np.round(np.log10(v), 6
+                                                                             ).tolist()})
+            else:
+                dims.append({"label": _esc(g), "values": np.round(v, 6).tolist()})
+        dims.append({"label": _esc(f"log10 {obj_m or 'objective'}"),
+                     "values": np.round(obj, 4).tolist()})
         rep.fig([{"type": "parcoords", "line": {"color": np.round(obj, 4).tolist(),
-                                                "colorscale": "Viridis", "showscale": True},
-                  "dimensions": dims}], {"height": 420})
+                                                "colorscale": "Viridis", "showscale": True,
+                                                "colorbar": {"title": {"text": _esc(
+                                                    f"log10 {obj_m or 'objective'}")}}},
+                  "dimensions": dims}], {"height": 420,
+                                         "margin": {"l": 60, "r": 60, "t": 60, "b": 30}})
 
 
 def build_report(
@@ -492,13 +749,15 @@ def build_report(
                      identify=identify, controllers=controllers, gains=gains, plant=plant)
     run = an.run
     rep = _Report(title or f"trackan report: {Path(run.meta.source).name}")
-    _summary(rep, run)
-    _path(rep, run, None if reference_path is None else np.asarray(reference_path, np.float64))
+    # the first screen: how the logged run went (plant, gains, its metrics and traces)
+    _overview(rep, an)
     for note in an.notes:
         rep.p(note)
+    _logged(rep, run)
+    _path(rep, run, None if reference_path is None else np.asarray(reference_path, np.float64))
     res = an.result
-    _sides(rep, run, res)
     if res is not None:
+        _replays(rep, run, res)
         _comparison(rep, res)
         if res.notes:
             rep.raw("<ul>" + "".join(f"<li>{_esc(n)}</li>" for n in res.notes) + "</ul>")
@@ -509,6 +768,7 @@ def build_report(
     elif sweep is not None:
         table = sweep if isinstance(sweep, pd.DataFrame) else _read_sweep(Path(sweep))
         _sweep(rep, table)
+    _summary(rep, run)
     text = rep.render()
     if out is not None:
         from trackan._atomic import atomic_write_text

@@ -18,6 +18,9 @@ the constraints (``"tv_rate<=20"``: parsed, never evaluated; every side must pas
 diverged set is never feasible), the best feasible set and the Pareto front of the objective vs
 the chattering index. The controller's default gains (for AITSM and SMC, the paper's Table 1)
 are included as row 0 unless ``include_defaults=False``, so a sweep's table says how they fare.
+With ``base`` (a gains file's set), the gains the space leaves alone come from it rather than
+from the defaults, and it is replayed as a reference row too. Ties for the best are flagged
+(`SweepResult.ties`, `tied_rows`).
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ from trackan.errors import ConfigError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["METHODS", "Axis", "Space", "SweepResult", "parse_constraint", "parse_grid", "sweep"]
+__all__ = ["METHODS", "Axis", "Space", "SweepResult", "parse_constraint", "parse_grid", "sweep",
+           "tied_rows"]
 
 METHODS = ("grid", "random", "lhs", "optuna")
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -303,6 +307,12 @@ class SweepResult:
                 out[s][k] = v.item() if isinstance(v, np.generic) else v
         return out
 
+    @property
+    def ties(self) -> list[int]:
+        """Feasible rows other than `best` with the same objective and chattering index
+        (`tied_rows`): the best is then one of several, picked by row order."""
+        return tied_rows(self.table)[1]
+
     def pareto(self) -> pd.DataFrame:
         return self.table[self.table["pareto"]].sort_values("objective")
 
@@ -335,8 +345,29 @@ class SweepResult:
         return {"n": self.n, "controller": self.controller, "objective": self.objective,
                 "chatter": self.chatter,
                 "constraints": [f"{m}{o}{b:g}" for m, o, b in self.constraints],
-                "best": best, "pareto": pareto, "table": table_path,
+                "best": best, "ties": self.ties, "pareto": pareto, "table": table_path,
                 "steps_per_s": self.steps_per_s}
+
+
+#: Relative difference under which two sets' objectives (and chattering indices) count as tied.
+TIE_RTOL = 1e-9
+
+
+def tied_rows(table: pd.DataFrame) -> tuple[int | None, list[int]]:
+    """The best feasible row of a sweep table (lowest objective, then chattering index, then
+    row order) and the other feasible rows tied with it: objective and chattering index equal
+    within `TIE_RTOL`."""
+    feas = table["feasible"].to_numpy(bool)
+    obj = table["objective"].to_numpy(np.float64)
+    chat = table["chatter"].to_numpy(np.float64)
+    if not feas.any():
+        return None, []
+    cand = np.flatnonzero(feas)
+    b = int(cand[np.lexsort((chat[cand], obj[cand]))[0]])
+    same = feas & np.isclose(obj, obj[b], rtol=TIE_RTOL, atol=0.0) & np.isclose(
+        chat, chat[b], rtol=TIE_RTOL, atol=0.0)
+    labels = list(table.index)
+    return int(labels[b]), [int(labels[i]) for i in np.flatnonzero(same) if i != b]
 
 
 def _py(v: Any) -> Any:
@@ -385,8 +416,13 @@ def sweep(
     progress: bool | None = None,
     optuna_batch: int = 256,
     client: Any = None,
+    base: Any = None,
 ) -> SweepResult:
     """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring).
+
+    ``base``: a gain set of ``controller`` (e.g. from a gains file) that the gains neither
+    swept nor fixed by the space take their values from, instead of the defaults; it is also
+    replayed as it is, as a reference row of origin ``"gains"`` (after the defaults row).
 
     ``chunk`` gain sets go to the kernel at a time; with a `distributed.Client` as ``client``
     the chunks run as Dask tasks on its cluster (for sweeps larger than one machine)."""
@@ -406,6 +442,10 @@ def sweep(
     if any(s not in SIDES for s in sides):
         raise ConfigError(f"side must be left, right or both, got {side!r}")
     cls = _controller_cls(controller)
+    if base is not None and not isinstance(base, cls):
+        raise ConfigError(f"the base gains are {type(base).__name__}, the sweep is for "
+                          f"{controller} ({cls.__name__})")
+    base_vals: dict[str, Any] = {} if base is None else base.to_dict()
     gain_names = tuple(f.name for f in dataclasses.fields(cls))
     n_steps = len(run.data) if window is None else int(
         ((run.t >= window[0]) & (run.t <= window[1])).sum())
@@ -441,21 +481,25 @@ def sweep(
     with _progress(progress, "sweep") as bar:
         if method == "optuna":
             long = _optuna_rounds(space, n, seed, objective, sides, cons, evaluate, bar,
-                                  optuna_batch)
+                                  optuna_batch, base_vals)
         else:
             table = space.sample(method, n, seed)
-            if include_defaults:
-                table = pd.concat([pd.DataFrame([cls().to_dict()])[list(table.columns)], table],
+            for k, v in base_vals.items():
+                if k not in table.columns:
+                    table[k] = v
+            refs = [r for _, r in _reference_rows(cls, include_defaults, base_vals)]
+            if refs:
+                table = pd.concat([pd.DataFrame(refs)[list(table.columns)], table],
                                   ignore_index=True)
             bar.total(len(table))
             long = evaluate(table, bar.advance)
     elapsed = time.perf_counter() - t0
     n_sets = int(long["set"].max()) + 1
     wide = long[long["side"] == sides[0]].set_index("set")[list(gain_names)].copy()
-    if method != "optuna" and include_defaults:
-        wide.insert(0, "origin", ["defaults"] + ["sweep"] * (n_sets - 1))
-    else:
-        wide.insert(0, "origin", "sweep")
+    origins = ([] if method == "optuna" else
+               [o for o, _ in _reference_rows(cls, include_defaults, base_vals)])
+    wide.insert(0, "origin", origins + ["sweep"] * (n_sets - len(origins)))
+    wide.attrs.update(objective=objective, chatter=chatter)
     metric_cols = (*NUMERIC_METRICS, "verdict", "diverged_at")
     feasible = np.ones(n_sets, dtype=bool)
     obj = np.full(n_sets, -np.inf)
@@ -491,6 +535,16 @@ def sweep(
                        n_sets * len(sides) * n_steps / elapsed if elapsed > 0 else math.nan)
 
 
+def _reference_rows(cls: Any, include_defaults: bool, base_vals: Mapping[str, Any]
+                    ) -> list[tuple[str, dict[str, Any]]]:
+    """The rows replayed before the drawn sets: (origin, gains) of the defaults and of the
+    base gains."""
+    out = [("defaults", cls().to_dict())] if include_defaults else []
+    if base_vals:
+        out.append(("gains", dict(base_vals)))
+    return out
+
+
 def _gain_objects(cls: Any, table: pd.DataFrame) -> list[Any]:
     """One validated gain dataclass per table row."""
     from trackan.control._gains import gains_from_mapping
@@ -504,7 +558,8 @@ def _gain_objects(cls: Any, table: pd.DataFrame) -> list[Any]:
 
 def _optuna_rounds(space: Space, n: int | None, seed: int, objective: str,
                    sides: Sequence[str], cons: Sequence[tuple[str, str, float]],
-                   evaluate: Callable[..., pd.DataFrame], bar: Any, batch: int) -> pd.DataFrame:
+                   evaluate: Callable[..., pd.DataFrame], bar: Any, batch: int,
+                   base_vals: Mapping[str, Any]) -> pd.DataFrame:
     """Optuna's TPE sampler in batches: ask ``batch`` trials, replay them in one kernel call,
     tell the worst-side objective (inf when diverged or infeasible)."""
     try:
@@ -526,7 +581,7 @@ def _optuna_rounds(space: Space, n: int | None, seed: int, objective: str,
         trials = [study.ask() for _ in range(k)]
         rows = []
         for tr in trials:
-            row = dict(space.fixed)
+            row = {**base_vals, **space.fixed}
             for ax in space.axes:
                 if ax.values is not None:
                     row[ax.name] = tr.suggest_categorical(ax.name, list(ax.values))

@@ -16,6 +16,7 @@ from trackan.cli._common import (
     parse_plant,
     parse_window,
     print_json,
+    read_gains_file,
     read_params_file,
 )
 from trackan.errors import ConfigError
@@ -26,7 +27,7 @@ __all__ = ["sweep_cmd"]
 @cli_errors
 def sweep_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
-    controller: str = typer.Option("aitsm", "--controller", help="aitsm, smc or pid."),
+    controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid (one)."),  # noqa: E501
     space_path: Path | None = typer.Option(None, "--space", help="Space TOML ([aitsm] k1 = {min, max, scale})."),  # noqa: B008, E501
     grid: list[str] = typer.Option([], "--grid", help="NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT or NAME=V1,V2 (repeatable)."),  # noqa: B008, E501
     method: str = typer.Option("grid", "--method", help="grid, random, lhs or optuna."),
@@ -36,6 +37,7 @@ def sweep_cmd(
     chatter: str = typer.Option("tv_rate", "--chatter", help="Chattering index of the Pareto front."),  # noqa: E501
     constraint: list[str] = typer.Option([], "--constraint", help='e.g. "tv_rate<=20" (repeatable).'),  # noqa: B008, E501
     side: str = typer.Option("both", "--side", help="left, right or both."),
+    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML whose [CONTROLLER] table gives the gains not swept (default: the controller's defaults, Table 1 for aitsm and smc); it is replayed as a reference row too."),  # noqa: B008, E501
     plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
     params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
     u_max: float = typer.Option(24.0, "--u-max", help="Voltage limit [V]."),
@@ -60,6 +62,13 @@ def sweep_cmd(
     check_output(out, "-o")
     check_output(emit_gains, "--emit-gains")
     pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
+    base = None
+    if gains is not None:
+        table = read_gains_file(gains)
+        if controller not in table:
+            raise ConfigError(f"--gains {gains}: no [{controller}] table (has "
+                              f"{', '.join(table) or 'none'}); the sweep is for {controller}")
+        base = table[controller]
     if space_path is not None:
         space = Space.from_toml(space_path, controller)
     else:
@@ -69,7 +78,7 @@ def sweep_cmd(
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed, plant=pl,
-                u_max=u_max, window=parse_window(window))
+                u_max=u_max, window=parse_window(window), base=base)
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
@@ -107,6 +116,11 @@ def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:
         g = res.gains_of(res.best).to_dict()
         con.print("best: row " + str(res.best) + ": " + ", ".join(
             f"{k} = {g[k]:.4g}" for k in swept), markup=False)
+        if res.ties:
+            con.print(f"tie: row(s) {', '.join(str(i) for i in res.ties)} have the same "
+                      f"{res.objective} and {res.chatter} as the best; it was picked by row "
+                      "order (narrow the space or add a constraint to separate them)",
+                      markup=False)
     if "defaults" in set(t["origin"]):
         d = t[t["origin"] == "defaults"].iloc[0]
         con.print(f"defaults (Table 1 for AITSM/SMC): {res.objective} {d['objective']:.4g}, "
@@ -114,6 +128,11 @@ def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:
                   f"{'stable' if all(bool(d[f'{s}.stable']) for s in res.sides) else 'unstable'}"
                   f", verdicts {'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}",
                   markup=False)
+    if "gains" in set(t["origin"]):
+        d = t[t["origin"] == "gains"].iloc[0]
+        con.print(f"your gains (--gains, row {d.name}): {res.objective} {d['objective']:.4g}, "
+                  f"{res.chatter} {d['chatter']:.4g}, verdicts "
+                  f"{'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}", markup=False)
     con.print(f"Pareto front: {int(t['pareto'].sum())} set(s); "
               f"{res.steps_per_s:.3g} controller steps/s", markup=False)
     if out is not None:

@@ -812,8 +812,27 @@ def build_index(out_dir: str | Path, reports: Mapping[str, str], results: pd.Dat
 
 
 def check_report_source(path: Path) -> None:
-    """Refuse a folder that is neither a log (ROS2 bag) nor a batch file folder."""
+    """Refuse a folder that is neither a log (ROS2 bag) nor a batch file folder, and a sweep
+    table (it is shown with ``--sweep`` beside the log it was swept on)."""
     if path.is_dir() and not (path / "run.parquet").is_file() and not (
             path / "metadata.yaml").is_file():
         raise ConfigError(f"{path}: a folder to report on holds run.parquet (a batch file "
                           "folder) or metadata.yaml (a ROS2 bag)")
+    if path.is_file() and _is_sweep_table(path):
+        raise ConfigError(f"{path}: is a sweep table (trackan sweep -o), not a run; report on "
+                          f"the log it was swept on and show the table with --sweep: trackan "
+                          f"report LOG --sweep {path}")
+
+
+def _is_sweep_table(path: Path) -> bool:
+    """A Parquet file with the sweep's columns (objective, chatter, pareto) and no time."""
+    try:
+        with path.open("rb") as fh:
+            if fh.read(4) != b"PAR1":
+                return False
+        import pyarrow.parquet as pq
+
+        names = set(pq.read_schema(path).names)
+    except (OSError, ValueError, ImportError):
+        return False
+    return {"objective", "chatter", "pareto"} <= names and "t" not in names

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from trackan.cli._common import (
+    check_count,
     check_output,
     cli_errors,
     echo,
@@ -34,9 +37,12 @@ def report_cmd(
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    workers: int | None = typer.Option(None, "--workers", help="Processes rendering a batch OUT folder's reports (default: the CPU count; 1: one at a time)."),  # noqa: E501
 ) -> None:
-    """Write one HTML file with the run, the import report, the paths, the tracking of each
-    side, the Table 2 comparison, spectra, identification and sweep results."""
+    """Write one HTML file: first how the logged run went (plant and gains used, its metrics and
+    traces), then the replays of each side against it, the Table 2 comparison, spectra,
+    identification, sweep results, the run details and the import report. A batch OUT folder's
+    reports are rendered in parallel (--workers processes)."""
     from trackan._atomic import atomic_write_bytes
     from trackan.files import BatchLayout
     from trackan.report import build_index, build_report, check_report_source
@@ -58,12 +64,16 @@ def report_cmd(
         from trackan.batch import batch_lock
 
         reports: dict[str, str] = {}
+        cpus = os.cpu_count() or 1
+        check_count(workers, "--workers", 1, 1024)
         # the batch's own lock: no batch may rewrite OUT while its reports are made
         with batch_lock(source, wait=10.0, on_note=lambda t: echo(f"trackan: note: {t}",
                                                                    err=True)):
-            for slot in layout.slots():
-                build_report(slot.folder, slot.report, controllers=ctls, gains=g, plant=pl,
-                             identify=not no_identify)
+            slots = list(layout.slots())
+            kw = {"controllers": ctls, "gains": g, "plant": pl, "identify": not no_identify}
+            n_proc = max(1, min(workers or cpus, cpus, len(slots)))
+            _render_slots([(s.folder, s.report) for s in slots], kw, n_proc)
+            for slot in slots:
                 reports[slot.folder.name] = str(slot.report.relative_to(source))
             fails = []
             if layout.failures.is_file():
@@ -73,7 +83,7 @@ def report_cmd(
         if out is not None and out.resolve() != idx.resolve():
             atomic_write_bytes(out, idx.read_bytes())
         echo(f"wrote {len(reports)} report(s) and {out or idx} "
-             f"in {time.perf_counter() - t0:.1f} s")
+             f"in {time.perf_counter() - t0:.1f} s ({n_proc} process(es))")
         return
     check_report_source(source)
     target = out or Path("report.html")
@@ -81,3 +91,52 @@ def report_cmd(
                  identify=not no_identify, preset=preset, signal_map=map_path, vehicle=vehicle)
     echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
          f"in {time.perf_counter() - t0:.1f} s")
+
+
+def _render_one(folder: Path, report: Path, kw: Mapping[str, Any]) -> None:
+    from trackan.report import build_report
+
+    build_report(folder, report, **kw)
+
+
+def _one_thread() -> None:
+    """A worker's kernels run on one thread: the pool is the parallelism (the kernels'
+    own threads on top would oversubscribe the CPUs)."""
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def _render_slots(jobs: Sequence[tuple[Path, Path]], kw: Mapping[str, Any], processes: int
+                  ) -> None:
+    """Render each (batch file folder, report path), in ``processes`` worker processes (a
+    pool capped at the CPU count by the caller) or here when 1. The workers start from a
+    fork server that has imported the report's modules (not forked from this process: the
+    kernels' OpenMP runtime must not be forked), each with one kernel thread. On the first
+    error the renders not yet
+    started are cancelled, the running ones finish, and the error is raised."""
+    if processes <= 1 or len(jobs) <= 1:
+        for folder, report in jobs:
+            _render_one(folder, report, kw)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from trackan.errors import TrackanError
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["trackan.pipeline", "trackan.report", "trackan.engine",
+                                "trackan.identify"])
+    with ProcessPoolExecutor(max_workers=processes, mp_context=ctx,
+                             initializer=_one_thread) as pool:
+        futs = [pool.submit(_render_one, folder, report, kw) for folder, report in jobs]
+        try:
+            for f in futs:
+                f.result()
+        except BrokenProcessPool as err:
+            raise TrackanError(f"a report process ended abruptly ({err}); try --workers 1"
+                               ) from err
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise

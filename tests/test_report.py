@@ -60,6 +60,24 @@ def test_log_text_is_escaped(evil_report: Path) -> None:
         assert part in text
 
 
+def test_first_screen_states_plant_gains_and_the_logged_run(evil_report: Path) -> None:
+    """The first section says which plant (identified or nominal) and gains were used and
+    gives the logged run's metrics; the logged traces come before the replays; Table 2's rows
+    carry side, criterion and unit; every table has a header row."""
+    text = evil_report.read_text(encoding="utf-8")
+    first = text.index("How the run went")
+    assert first < text.index("Import report") and first < text.index("Comparison")
+    head = text[first:text.index('id="fig-logged"')]
+    assert "plant, left side" in head and ("identified from this log" in head
+                                           or "nominal TR400" in head)
+    assert "gains, aitsm: " in head and "k1 = " in head
+    assert "the logged run (controller: logged)" in head and "RMSE [rad/s]" in head
+    assert text.index('id="fig-logged"') < text.index('id="fig-replay-left"')
+    assert "<th>side</th><th>criterion</th><th>unit</th>" in text
+    assert "improvement of aitsm vs smc [%]" in text
+    assert text.count("<table") == text.count("<thead><tr><th>") > 5
+
+
 def test_ten_minute_run_report_stays_under_5_mb(tmp_path: Path) -> None:
     run = drive_bench_run(600.0)
     out = tmp_path / "long.html"
@@ -96,20 +114,36 @@ def test_report_renders_in_headless_chromium_offline(evil_report: Path, tmp_path
         page.wait_for_selector("body[data-ready='1']", timeout=90_000)
         n_svg = page.eval_on_selector_all(".fig .main-svg", "els => els.length")
         status = page.text_content("#status") or ""
+        first_fig = page.evaluate("() => document.querySelector('.fig').id")
+        ranges = page.evaluate(
+            "() => ['fig-logged', 'fig-replay-left'].map("
+            "id => document.getElementById(id)._fullLayout.yaxis.range)")
+        headed = page.evaluate(
+            "() => [...document.querySelectorAll('table')].map("
+            "t => t.querySelectorAll('thead tr th').length)")
         # linked zoom: zooming the left side's figure moves the right side's too
-        page.evaluate("() => Plotly.relayout('fig1', {'xaxis.range': [5, 10]})")
+        page.evaluate("() => Plotly.relayout('fig-replay-left', {'xaxis.range': [5, 10]})")
         page.wait_for_function(
-            "() => { const r = document.getElementById('fig2').layout.xaxis.range;"
+            "() => { const r = document.getElementById('fig-replay-right').layout.xaxis.range;"
             " return r && Math.abs(r[0] - 5) < 1e-9 && Math.abs(r[1] - 10) < 1e-9; }",
             timeout=10_000)
-        page.evaluate("() => Plotly.relayout('fig1', {'xaxis.autorange': true})")
+        page.evaluate("() => Plotly.relayout('fig-replay-left', {'xaxis.autorange': true})")
         shot = tmp_path / "shot.png"
-        page.locator("#fig1").screenshot(path=str(shot))
+        page.locator("#fig-replay-left").screenshot(path=str(shot))
         browser.close()
     assert errors == [], errors
     assert requests == [url], requests  # nothing but the file itself
     assert n_svg >= 5 and status.startswith("plots: ")
     assert dialogs == []
+    # the first figure is the logged run; its ω axis (and the replay figure's) holds the
+    # whole logged ω, and the replay figure is not stretched by saturating replays
+    w = ta.FieldRun.read_parquet(SAMPLES / "field_L_dry_sand_aitsm.parquet").data
+    lo, hi = float(w["left.omega"].min()), float(w["left.omega"].max())
+    assert first_fig == "fig-logged"
+    for r in ranges:
+        assert r[0] <= lo and r[1] >= hi, (r, lo, hi)
+        assert r[1] - r[0] < 3 * max(hi - lo, float(w["left.omega_ref"].max()) - lo)
+    assert len(headed) > 5 and all(n >= 2 for n in headed), headed
     img = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
     assert img.std() > 10 and (img < 128).mean() > 0.005  # drawn lines, not a blank page
 

@@ -449,8 +449,22 @@ def _logged(rep: _Report, run: FieldRun) -> None:
         if f"{s}.u" in cols:
             data.append(_trace(t, run.data[f"{s}.u"].to_numpy(), f"u {s}", col,
                                axis=len(titles), group=f"logged {s}", legend=False))
+    lay = _stack_layout(titles, 150)
+    panels: list[list[np.ndarray]] = [
+        [run.data[c].to_numpy() for c in (f"{s}.omega", f"{s}.omega_ref") if c in cols]
+        for s in sides]
+    if has_e:
+        panels.append([run.data[f"{s}.omega"].to_numpy() - run.data[f"{s}.omega_ref"].to_numpy()
+                       for s in sides if f"{s}.omega_ref" in cols])
+    if has_u:
+        panels.append([run.data[f"{s}.u"].to_numpy() for s in sides if f"{s}.u" in cols])
+    for i, arrays in enumerate(panels):
+        r = _axis_range(*arrays)
+        if r is not None:
+            lay["yaxis" if i == 0 else f"yaxis{i + 1}"]["range"] = [round(r[0], 6),
+                                                                    round(r[1], 6)]
     rep.h("Logged run: speed, error and voltage per side")
-    rep.fig(data, _stack_layout(titles, 150), linked=True, fid="fig-logged")
+    rep.fig(data, lay, linked=True, fid="fig-logged")
 
 
 def _replay_side(rep: _Report, run: FieldRun, res: Any, s: str) -> None:

@@ -167,3 +167,44 @@ def test_report_cli_and_batch_index(tmp_path: Path) -> None:
     assert (slot / "report.html").stat().st_size > 1e6
     bad = CliRunner().invoke(app, ["report", str(tmp_path), "-o", str(tmp_path / "x.html")])
     assert bad.exit_code == 2 and "run.parquet" in bad.output
+
+
+def _figures(html: str) -> dict:  # type: ignore[type-arg]
+    import base64
+    import gzip
+    import json
+    import re
+
+    blob = re.search(r'<script id="figures" type="application/octet-stream">([^<]*)</script>',
+                     html)
+    assert blob is not None
+    return json.loads(gzip.decompress(base64.b64decode(blob.group(1))))  # type: ignore[no-any-return]
+
+
+def test_sweep_section_names_metrics_flags_ties_and_keeps_reference_rows_apart(
+        tmp_path: Path) -> None:
+    import pandas as pd
+
+    from trackan.pipeline import Analysis
+    from trackan.tune import Axis, Space, sweep
+
+    run = ta.FieldRun.read_parquet(SAMPLES / "field_L_sandy_loam_aitsm.parquet")
+    res = sweep(run, "aitsm", Space("aitsm", (Axis("k1", values=(0.5, 0.5, 2.0)),
+                                              Axis("k2", values=(1.0, 8.0)))),
+                objective="maxe", chatter="hf_share", progress=False)
+    path = res.to_parquet(tmp_path / "sweep.parquet")
+    table = pd.read_parquet(path)
+    table.attrs = {}  # an older table: the metrics are found from the per-side columns
+    html = build_report(Analysis(run), sweep=table)
+    assert "objective: maxe [rad/s] (worst side)" in html
+    assert f"tied (same objective and chattering index) with row(s) {res.ties[0]}" in html
+    figs = _figures(html)
+    scatter = next(f for f in figs.values() if f["data"][0].get("name") == "gain sets")
+    assert scatter["layout"]["xaxis"]["title"]["text"] == "objective: maxe [rad/s] (worst side)"
+    assert scatter["layout"]["yaxis"]["title"]["text"] == (
+        "chattering index: hf_share [–] (worst side)")
+    par = next(f for f in figs.values() if f["data"][0]["type"] == "parcoords")
+    dims = par["data"][0]["dimensions"]
+    assert [d["label"] for d in dims] == ["k1", "k2", "log10 maxe"]
+    assert max(dims[0]["values"]) == 2.0  # the Table 1 row (k1 = 20) is not on the axes
+    assert "reference rows (not swept" in html

@@ -668,7 +668,7 @@ def _sweep(rep: _Report, table: pd.DataFrame) -> None:
     feasible = table["feasible"].to_numpy(bool) if "feasible" in table.columns else ok.to_numpy()
     rep.p(f"{len(table)} gain sets; {int(feasible.sum())} feasible; "
           f"{len(par)} on the Pareto front")
-    best, ties = tied_rows(table)
+    best, ties = tied_rows(table) if "feasible" in table.columns else (None, [])
     if best is not None:
         tie_text = (f"; tied (same objective and chattering index) with row(s) "
                     f"{', '.join(str(i) for i in ties)}: the choice among them is by row order"
@@ -693,7 +693,9 @@ def _sweep(rep: _Report, table: pd.DataFrame) -> None:
              and pd.api.types.is_numeric_dtype(swept[c]) and swept[c].nunique() > 1]
     others = t[origin != "sweep"]
     if len(others) and gains:
-        ref = others[["origin", *gains, "objective", "chatter", "feasible"]].reset_index()
+        keep = [c for c in ("origin", *gains, "objective", "chatter", "feasible")
+                if c in others.columns]
+        ref = others[keep].reset_index()
         rep.raw(_table(ref.rename(columns={"index": "row", "set": "row"}), labels={
             "objective": x_label, "chatter": y_label}, caption=(
                 "reference rows (not swept; left out of the parallel coordinates below so "

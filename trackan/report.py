@@ -50,10 +50,11 @@ import numpy as np
 import pandas as pd
 
 from trackan._text import clean
-from trackan.errors import ConfigError
+from trackan.errors import ConfigError, TrackanError
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["DISPLAY_POINTS", "METRIC_LABELS", "build_index", "build_report", "minmax_downsample"]
+__all__ = ["DISPLAY_POINTS", "METRIC_LABELS", "build_index", "build_report", "minmax_downsample",
+           "render_reports"]
 
 DISPLAY_POINTS = 3000  # per trace, after min/max bucketing
 _COLORS = {"logged": "#444444", "aitsm": "#d62728", "smc": "#1f77b4", "pid": "#2ca02c",
@@ -852,3 +853,52 @@ def _is_sweep_table(path: Path) -> bool:
     except (OSError, ValueError, ImportError):
         return False
     return {"objective", "chatter", "pareto"} <= names and "t" not in names
+
+
+def _render_one(folder: Path, report: Path, kw: Mapping[str, Any]) -> None:
+    try:
+        build_report(folder, report, **kw)
+    except TrackanError as err:
+        # as a plain TrackanError: some subclasses (LogReadError) do not survive the pickling
+        # back from a worker process, which would break the whole pool
+        raise TrackanError(str(err)) from None
+
+
+def _one_thread() -> None:
+    """A worker's kernels run on one thread: the pool is the parallelism (the kernels'
+    own threads on top would oversubscribe the CPUs)."""
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def render_reports(jobs: Sequence[tuple[Path, Path]], processes: int = 1, **kw: Any) -> None:
+    """`build_report` of each (batch file folder, report path) with the options ``kw``, in
+    ``processes`` worker processes (``trackan report OUT`` caps them at the CPU count) or
+    here when 1. The workers start from a fork server that has imported the report's modules
+    (not forked from this process: the kernels' OpenMP runtime must not be forked), each with
+    one kernel thread. On the first error the renders not yet started are cancelled, the
+    running ones finish, and the error is raised."""
+    if processes <= 1 or len(jobs) <= 1:
+        for folder, report in jobs:
+            _render_one(folder, report, kw)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["trackan.pipeline", "trackan.report", "trackan.engine",
+                                "trackan.identify"])
+    with ProcessPoolExecutor(max_workers=processes, mp_context=ctx,
+                             initializer=_one_thread) as pool:
+        futs = [pool.submit(_render_one, folder, report, kw) for folder, report in jobs]
+        try:
+            for f in futs:
+                f.result()
+        except BrokenProcessPool as err:
+            raise TrackanError(f"a report process ended abruptly ({err}); try --workers 1"
+                               ) from err
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise

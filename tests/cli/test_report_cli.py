@@ -60,3 +60,9 @@ def test_report_of_a_batch_out_folder_renders_in_parallel(tmp_path: Path) -> Non
     assert all(p.parent.name in index for p in reports)
     bad = CliRunner().invoke(app, ["report", str(out), "--workers", "0"])
     assert bad.exit_code == 2 and "--workers" in bad.output
+    # a file that fails in a worker is one error line naming it, not a broken pool
+    (reports[0].parent / "run.parquet").write_bytes(b"not parquet")
+    broken = CliRunner().invoke(app, ["report", str(out), "--workers", "2", "--no-identify",
+                                      "--controllers", "smc"])
+    assert broken.exit_code == 2, broken.output
+    assert "run.parquet" in broken.output and "not a readable Parquet" in broken.output

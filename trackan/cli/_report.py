@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +44,7 @@ def report_cmd(
     reports are rendered in parallel (--workers processes)."""
     from trackan._atomic import atomic_write_bytes
     from trackan.files import BatchLayout
-    from trackan.report import build_index, build_report, check_report_source
+    from trackan.report import build_index, build_report, check_report_source, render_reports
 
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
@@ -72,7 +71,7 @@ def report_cmd(
             slots = list(layout.slots())
             kw = {"controllers": ctls, "gains": g, "plant": pl, "identify": not no_identify}
             n_proc = max(1, min(workers or cpus, cpus, len(slots)))
-            _render_slots([(s.folder, s.report) for s in slots], kw, n_proc)
+            render_reports([(s.folder, s.report) for s in slots], n_proc, **kw)
             for slot in slots:
                 reports[slot.folder.name] = str(slot.report.relative_to(source))
             fails = []
@@ -92,51 +91,3 @@ def report_cmd(
     echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
          f"in {time.perf_counter() - t0:.1f} s")
 
-
-def _render_one(folder: Path, report: Path, kw: Mapping[str, Any]) -> None:
-    from trackan.report import build_report
-
-    build_report(folder, report, **kw)
-
-
-def _one_thread() -> None:
-    """A worker's kernels run on one thread: the pool is the parallelism (the kernels'
-    own threads on top would oversubscribe the CPUs)."""
-    import numba
-
-    numba.set_num_threads(1)
-
-
-def _render_slots(jobs: Sequence[tuple[Path, Path]], kw: Mapping[str, Any], processes: int
-                  ) -> None:
-    """Render each (batch file folder, report path), in ``processes`` worker processes (a
-    pool capped at the CPU count by the caller) or here when 1. The workers start from a
-    fork server that has imported the report's modules (not forked from this process: the
-    kernels' OpenMP runtime must not be forked), each with one kernel thread. On the first
-    error the renders not yet
-    started are cancelled, the running ones finish, and the error is raised."""
-    if processes <= 1 or len(jobs) <= 1:
-        for folder, report in jobs:
-            _render_one(folder, report, kw)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
-
-    from trackan.errors import TrackanError
-
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["trackan.pipeline", "trackan.report", "trackan.engine",
-                                "trackan.identify"])
-    with ProcessPoolExecutor(max_workers=processes, mp_context=ctx,
-                             initializer=_one_thread) as pool:
-        futs = [pool.submit(_render_one, folder, report, kw) for folder, report in jobs]
-        try:
-            for f in futs:
-                f.result()
-        except BrokenProcessPool as err:
-            raise TrackanError(f"a report process ended abruptly ({err}); try --workers 1"
-                               ) from err
-        except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise

@@ -153,3 +153,14 @@ def test_window_and_side_access() -> None:
 def test_vehicle_geometry_rejects_nonsense() -> None:
     with pytest.raises(ValueError, match="track_gauge"):
         ta.VehicleGeometry(track_gauge=-1.0)
+
+
+def test_a_log_read_error_survives_pickling() -> None:
+    """A worker process hands a LogReadError back to its parent whole."""
+    import pickle
+
+    from trackan.errors import LogReadError
+
+    err = pickle.loads(pickle.dumps(LogReadError("/x.bag", "cut short", detail="the long text")))
+    assert (err.path, err.reason, err.detail, str(err)) == (
+        "/x.bag", "cut short", "the long text", "/x.bag: cut short")

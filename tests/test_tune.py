@@ -123,11 +123,12 @@ def test_sweep_cli_json_and_emitted_gains(tmp_path: Path) -> None:
                                  "-o", str(out), "--emit-gains", str(gains), "--json"])
     assert r.exit_code == 0, r.output
     doc = json.loads(r.output)
-    assert doc["n"] == 19 and doc["table"] == str(out) and doc["pareto"]
+    # 18 grid sets + the Table 1 row + the unswept gains' own row (designed for the plant)
+    assert doc["n"] == 20 and doc["table"] == str(out) and doc["pareto"]
     assert set(doc["best"]["metrics"]) == {"left", "right"}
     import pandas as pd
 
-    assert len(pd.read_parquet(out)) == 19
+    assert len(pd.read_parquet(out)) == 20
     rep = CliRunner().invoke(app, ["replay", str(SAMPLE), "--gains", str(gains),
                                    "--controllers", "aitsm", "--json"])
     assert rep.exit_code == 0, rep.output

@@ -55,6 +55,10 @@ class LogReadError(TrackanError):
         self.detail = detail
         super().__init__(f"{self.path}: {reason}")
 
+    def __reduce__(self) -> tuple[type[LogReadError], tuple[str, str, str | None]]:
+        """Pickled with its own arguments (a worker process hands it back whole)."""
+        return (type(self), (self.path, self.reason, self.detail))
+
 
 class ConfigError(TrackanError, ValueError):
     """A gains, params or mapping file (or the equivalent options) is malformed."""

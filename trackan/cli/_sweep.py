@@ -8,6 +8,7 @@ from typing import Any
 import typer
 
 from trackan._atomic import atomic_write_text
+from trackan._text import clean
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -37,7 +38,7 @@ def sweep_cmd(
     chatter: str = typer.Option("tv_rate", "--chatter", help="Chattering index of the Pareto front."),  # noqa: E501
     constraint: list[str] = typer.Option([], "--constraint", help='e.g. "tv_rate<=20" (repeatable).'),  # noqa: B008, E501
     side: str = typer.Option("both", "--side", help="left, right or both."),
-    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML whose [CONTROLLER] table gives the gains not swept (default: the controller's defaults, Table 1 for aitsm and smc); it is replayed as a reference row too."),  # noqa: B008, E501
+    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML whose [CONTROLLER] table gives the gains not swept (default: the gains designed for the plant, as replay --gains auto); it is replayed as a reference row too."),  # noqa: B008, E501
     plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
     params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
     u_max: float = typer.Option(24.0, "--u-max", help="Voltage limit [V]."),
@@ -76,17 +77,34 @@ def sweep_cmd(
     if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
         space.size(method, samples)  # before the run is read or anything allocated
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    from trackan.pipeline import analyse, choose_gains
+
+    # one plant rule with replay and report: given, else identified when the log determines
+    # it, else nominal; the unswept gains, when no file gives them, designed for that plant
+    an = analyse(run, identify=pl is None, controllers=(), plant=pl)
+    if base is None:
+        designed, src = choose_gains((controller,), "auto", an.plant, run.dt)
+        base, base_src = designed[controller], src[controller]
+    else:
+        base_src = f"given ({gains})"
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
-                constraints=constraint, method=method, n=samples, seed=seed, plant=pl,
+                constraints=constraint, method=method, n=samples, seed=seed, plant=an.plant,
                 u_max=u_max, window=parse_window(window), base=base)
+    from trackan.cli._replay import _plant_line
+
+    context = [_plant_line(an), f"unswept gains: {base_src}"]
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
         atomic_write_text(emit_gains, res.gains_toml())
     if as_json:
-        print_json(res.summary(str(out) if out is not None else None))
+        doc = res.summary(str(out) if out is not None else None)
+        doc.update(plant_source=an.plant_source, unswept_gains=base_src)
+        print_json(doc)
         return
     _print(res, top, out, emit_gains)
+    for line in context:
+        typer.echo(clean(line))
 
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:

@@ -161,6 +161,6 @@ def test_a_log_read_error_survives_pickling() -> None:
 
     from trackan.errors import LogReadError
 
-    err = pickle.loads(pickle.dumps(LogReadError("/x.bag", "cut short", detail="the long text")))
+    err = pickle.loads(pickle.dumps(LogReadError("/x.bag", "cut short", detail="the long text")))  # noqa: S301 - our own bytes
     assert (err.path, err.reason, err.detail, str(err)) == (
         "/x.bag", "cut short", "the long text", "/x.bag: cut short")

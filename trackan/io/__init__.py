@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from trackan._text import cut
 from trackan.errors import ConfigError, FieldRunError, LogReadError
 from trackan.io._limits import MAX_MEMORY, Budget, check_regular_file, clean_text, cut_error
 from trackan.io.align import GAP_PERIODS, Series, align
@@ -27,14 +28,23 @@ from trackan.io.mapping import (
     SignalMap,
     SignalSpec,
     SourcePath,
+    load_battery_v,
     load_map,
     load_vehicle,
     preset_map,
 )
-from trackan.run import DRIVE_SIGNALS, SIDES, FieldRun, ImportReport, RunMeta, SourceReport
+from trackan.run import (
+    DRIVE_SIGNALS,
+    SIDES,
+    FieldRun,
+    ImportReport,
+    RunMeta,
+    SourceReport,
+    VehicleGeometry,
+)
 
 __all__ = ["FAMILY", "FORMATS", "MAX_MEMORY", "PRESETS", "PRESET_NAMES", "check_regular_file",
-           "library_errors", "log_info", "open_run", "sniff_format"]
+           "library_errors", "log_info", "open_run", "sniff_format", "starter_map"]
 
 #: format → family of signal maps.
 FAMILY: Mapping[str, str] = {"mcap": "ros", "bag": "ros", "ros2": "ros", "tlog": "mavlink",
@@ -194,14 +204,16 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> _Coll
             warnings.append(f"{key.split('@')[0]}: messages on {leaves[key].source} have no "
                             f"field {f!r} ({leaves[key]})")
     sources = []
+    types = {ch.topic: ch.msgtype for ch in sink.channels.values()}
     for tp in sorted(sink.topics):
         seen, failed, f0, f1 = per_topic.get(tp, (0, 0, None, None))
         exp = sink.expected.get(tp)
         if exp is not None and seen < exp:
             warnings.append(f"{tp}: the file lists {exp} message(s), {seen} could be read")
         rate = (seen - failed - 1) / (f1 - f0) if f0 is not None and f1 and f1 > f0 else None
-        sources.append(SourceReport(tp, "", exp if exp is not None else seen, seen - failed,
-                                    failed, f0, f1, rate))
+        sources.append(SourceReport(tp, clean_text(types.get(tp) or "not in the file", 120),
+                                    exp if exp is not None else seen, seen - failed, failed,
+                                    f0, f1, rate))
     return _Collected(dict(series), sources, warnings, absolute=True, base=base_ns * 1e-9)
 
 
@@ -384,23 +396,69 @@ def _pwm_volts(sig: str, spec: SignalSpec, tt: np.ndarray, pwm: np.ndarray, tw: 
     return tt, thr * volts
 
 
+#: ``preset`` values that mean "choose by what the log holds" (`trackan.io.detect`).
+AUTO = (None, "auto")
+
+
 def _resolve_map(path: Path, fmt: str, signal_map: str | Path | SignalMap | None,
-                 preset: str | None, vehicle: str | Path | None) -> SignalMap:
+                 preset: str | None, vehicle: str | Path | None,
+                 inv: Any = None) -> tuple[SignalMap, list[Any] | None]:
+    """The signal map to read ``path`` with, and (automatic choice only) the ranked presets
+    (`trackan.io.detect.Choice`); an explicit map wins over the automatic preset."""
     geo = load_vehicle(vehicle) if vehicle is not None else None
-    if signal_map is not None and preset is not None:
+    battery = load_battery_v(vehicle) if vehicle is not None else None
+    if signal_map is not None and preset not in AUTO:
         raise ConfigError("give a signal map or a preset, not both")
     if isinstance(signal_map, SignalMap):
         smap = signal_map
-        return dataclasses.replace(smap, vehicle=geo) if geo else smap
-    if signal_map is not None:
-        return load_map(signal_map, geo)
-    name = preset or "trackan"
-    params = None
-    if name in PARAM_PRESETS and FAMILY[fmt] in PARAM_PRESETS[name]:
-        from trackan.io.ardupilot import read_params
+        smap = dataclasses.replace(smap, vehicle=geo) if geo else smap
+    elif signal_map is not None:
+        smap = load_map(signal_map, geo)
+    elif preset in AUTO:
+        from trackan.io.detect import choose
 
-        params = read_params(path, FAMILY[fmt])
-    return preset_map(name, FAMILY[fmt], geo, params)
+        smap, ranked = choose(inv if inv is not None else _inventory(path, fmt), FAMILY[fmt],
+                              geo)
+        return (dataclasses.replace(smap, battery_v=battery) if battery else smap), ranked
+    else:
+        name = str(preset)
+        params = None
+        topics = None
+        if name in PARAM_PRESETS and FAMILY[fmt] in PARAM_PRESETS[name]:
+            from trackan.io.ardupilot import read_params
+
+            params = inv.params if inv is not None else read_params(path, FAMILY[fmt])
+        if name == "ros-diff-drive" and FAMILY[fmt] == "ros":
+            topics = (inv if inv is not None else _inventory(path, fmt)).topics()
+        smap = preset_map(name, FAMILY[fmt], geo, params, topics)
+    return (dataclasses.replace(smap, battery_v=battery) if battery else smap), None
+
+
+def _inventory(path: Path, fmt: str, max_memory: int = MAX_MEMORY) -> Any:
+    """`trackan.io.detect.Inventory` of a raw log."""
+    from trackan.io.detect import inventory
+
+    sources, _, _ = _sources(path, fmt, Budget(max_memory))
+    return inventory(path, fmt, sources, FAMILY[fmt])
+
+
+def _missing_why(sig: str, top: SignalSpec, col: _Collected, battery: float | None) -> str:
+    """Why no level of a signal's spec found data, per level."""
+    out = []
+    spec: SignalSpec | None = top
+    level = 0
+    while spec is not None:
+        n = len(col.series.get(f"{sig}@{level}", ([], []))[0])
+        part = f"{spec.source}: {n} sample(s)"
+        if spec.with_ is not None and n >= 2:
+            nw = len(col.series.get(f"{sig}@{level}#with", ([], []))[0])
+            part += f" but {spec.with_}: {nw} sample(s)"
+            if spec.derive == "pwm" and battery is None and spec.with_fallback is None:
+                part += (" and no nominal battery voltage (battery_v in the vehicle file, or "
+                         "BATT_ARM_VOLT/BATT_LOW_VOLT in the log)")
+        out.append(part)
+        spec, level = spec.alt, level + 1
+    return "; ".join(out)
 
 
 def open_run(
@@ -429,8 +487,15 @@ def open_run(
         return FieldRun.read_parquet(p, max_memory=max_memory)
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
+    from trackan.io.detect import DRIVE, no_drive_message
+
+    inv = None
     try:
-        smap = _resolve_map(p, fmt, signal_map, preset, vehicle)
+        if signal_map is None and preset in AUTO:
+            inv = _inventory(p, fmt, max_memory)
+        smap, ranked = _resolve_map(p, fmt, signal_map, preset, vehicle, inv)
+        if ranked is not None and inv is not None and not ranked[0].drive:
+            raise LogReadError(p, no_drive_message(inv, ranked))
         col = _COLLECT[FAMILY[fmt]](p, fmt, smap, budget)
     except (LogReadError, ConfigError):
         raise
@@ -439,21 +504,43 @@ def open_run(
         raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
     series: dict[str, Series] = {}
     missing: list[str] = []
+    why: dict[str, str] = {}
     derived: list[str] = []
     used: dict[str, SignalSpec] = {}
     geo = smap.vehicle
+    default_geo = geo == VehicleGeometry()
+    twist: list[str] = []  # signals derived from a body twist with the default geometry
     for sig, top in smap.signals.items():
         spec: SignalSpec | None = top
         level = 0
+        fallback: tuple[float, str] | None = None
         while spec is not None:
             t, v = col.series.get(f"{sig}@{level}", ([], []))
             tw, vw = col.series.get(f"{sig}@{level}#with", ([], []))
             if len(t) >= 2 and (spec.with_ is None or len(tw) >= 2):
                 break
             spec, level = spec.alt, level + 1
+        if spec is None:  # a battery source without data: a nominal voltage, if one is known
+            spec, level = top, 0
+            while spec is not None:
+                t, v = col.series.get(f"{sig}@{level}", ([], []))
+                nominal = ((smap.battery_v, "battery_v of the vehicle file")
+                           if smap.battery_v is not None else
+                           (spec.with_fallback, spec.fallback_from)
+                           if spec.with_fallback is not None else None)
+                if len(t) >= 2 and spec.derive == "pwm" and nominal is not None:
+                    fallback = (float(nominal[0]), nominal[1])
+                    tw, vw = np.array([0.0, 1.0]), np.full(2, fallback[0] / spec.with_scale)
+                    break
+                spec, level = spec.alt, level + 1
         if spec is None:
             missing.append(sig)
+            why[sig] = _missing_why(sig, top, col, smap.battery_v)
             continue
+        if fallback is not None:
+            col.warnings.append(f"{sig}: the log has no battery voltage ({spec.with_}); "
+                                f"{fallback[0]:g} V from {fallback[1]} used as the battery "
+                                "voltage throughout")
         used[sig] = spec
         tt = np.asarray(t, dtype=np.float64)  # an array stays the same object: shared times
         vv = np.asarray(v, dtype=np.float64)
@@ -475,6 +562,8 @@ def open_run(
                            f"{spec.with_}{ws}·B/2)/r_s with B = {geo.track_gauge:g} m, "
                            f"r_s = {geo.sprocket_radius:g} m (derived from a body speed and "
                            "yaw rate)")
+            if default_geo:
+                twist.append(sig)
         elif spec.derive == "pwm" and spec.pwm is not None:
             tt, vv = _pwm_volts(sig, spec, tt, vv, tw, vw, derived, col.warnings)
         elif spec.derive in ("local_x", "local_y"):
@@ -491,10 +580,13 @@ def open_run(
         listed = {s.name: s.seen for s in col.sources if s.seen}
         lost = [f"{s.name} lists {s.seen}, {s.decoded} decoded" for s in col.sources
                 if s.seen and not s.decoded]
-        why = (f"; the file lists messages that could not be read ({'; '.join(lost)})"
-               if lost else "" if listed else "; the file has no messages on them")
-        raise LogReadError(p, f"no data for any mapped signal; the map ({smap.name}) needs "
-                              f"{', '.join(sorted(smap.sources()))}{why}")
+        why_all = (f"; the file lists messages that could not be read ({'; '.join(lost)})"
+                   if lost else "" if listed else "; the file has no messages on them")
+        from trackan.io.detect import hint
+
+        more = f"; {hint(inv)}" if inv is not None else ""
+        raise LogReadError(p, cut(f"no data for any mapped signal; the map ({smap.name}) needs "
+                                  f"{', '.join(sorted(smap.sources()))}{why_all}{more}", 1500))
     try:
         al = align(series, rate_hz, gap_periods, max_bytes=max_memory)
     except ValueError as err:
@@ -502,9 +594,21 @@ def open_run(
     missing += [sig for sig in series if sig not in al.frame.columns]  # left out by align
     drive_missing = [f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS
                      if f"{s}.{g}" not in al.frame.columns]
+    if twist:
+        col.warnings.append(
+            f"{', '.join(twist)} derived from a body twist with the default TR400 geometry "
+            f"(B = {geo.track_gauge:g} m, r_s = {geo.sprocket_radius:g} m); pass --vehicle "
+            "VEHICLE.toml with your robot's track_gauge and sprocket_radius")
     warnings = [clean_text(w, 1000) for w in (*smap.warnings, *col.warnings, *al.warnings)]
-    if missing:
-        warnings.append(f"no data for {', '.join(missing)}")
+    for sig in missing:
+        reason = why.get(sig) or "left out by the alignment: see its warnings"
+        warnings.append(clean_text(f"no data for {sig} ({reason})", 1000))
+    if ranked is not None and not any(c in al.frame.columns for c in DRIVE):
+        raise LogReadError(p, cut(f"the drive signals of preset {smap.name} have no data ("
+                                  + "; ".join(f"{s}: {why.get(s, 'left out by the alignment')}"
+                                              for s in DRIVE if s in smap.signals)
+                                  + "); write a starter signal map with `trackan map LOG -o "
+                                    "map.toml`, edit it and pass it with --map", 1500))
     t_abs = col.base + al.t0
     start = datetime.fromtimestamp(t_abs, tz=UTC) if col.absolute and t_abs > 1e8 else None
     report = ImportReport(sources=tuple(col.sources), gaps=tuple(al.gaps),
@@ -569,19 +673,15 @@ def _parquet_info(p: Path, max_memory: int) -> tuple[list[dict[str, Any]], float
              for c in cols], duration, warnings)
 
 
-def log_info(path: str | Path, *, max_memory: int = MAX_MEMORY) -> dict[str, Any]:
-    """Format, duration, sources (name, type, count, rate), what each preset would find, and
-    warnings (channels that would be skipped, counts or times that are not plausible). Read
-    from the files' summaries, indexes and footers wherever they have them."""
-    p = Path(path)
-    fmt = sniff_format(p)
-    budget = Budget(max_memory)
+def _sources(p: Path, fmt: str, budget: Budget
+             ) -> tuple[list[dict[str, Any]], float | None, list[str]]:
+    """(sources as name/type/count/rate_hz dicts, duration [s] or None, warnings) of a log."""
     sources: list[dict[str, Any]] = []
     warnings: list[str] = []
     duration: float | None = 0.0
     try:
         if fmt == "parquet":
-            sources, duration, warnings = _parquet_info(p, max_memory)
+            sources, duration, warnings = _parquet_info(p, budget.max_memory)
         elif FAMILY[fmt] == "ros":
             from trackan.io._rosinfo import ros_info
 
@@ -603,19 +703,71 @@ def log_info(path: str | Path, *, max_memory: int = MAX_MEMORY) -> dict[str, Any
     except library_errors() as err:
         line, full = cut_error(err)
         raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
-    names = {s["name"] for s in sources}
+    return sources, duration, warnings
+
+
+def log_info(path: str | Path, *, max_memory: int = MAX_MEMORY) -> dict[str, Any]:
+    """Format, duration, sources (name, type, count, rate), what each preset would find
+    (signals found and missing, warnings), the automatic choice (``auto``: preset and
+    runner-up), and warnings (channels that would be skipped, counts or times that are not
+    plausible). Read from the files' summaries, indexes and footers wherever they have them;
+    ROS JointState topics give their joint names from their first message."""
+    p = Path(path)
+    fmt = sniff_format(p)
+    sources, duration, warnings = _sources(p, fmt, Budget(max_memory))
     presets: dict[str, Any] = {}
+    auto: dict[str, Any] | None = None
     if fmt != "parquet":
-        for pr in PRESET_NAMES:
-            try:
-                m = _resolve_map(p, fmt, None, pr, None)
-            except ConfigError:
-                continue
-            found = sorted(s for s in m.signals if any(
-                k.split("@")[0] == s and sp.source in names for k, sp in _leaves(m).items()
-                if "#" not in k))
-            presets[pr] = {"found": found, "missing": sorted(set(m.signals) - set(found))}
-            if m.warnings:
-                presets[pr]["warnings"] = list(m.warnings)
+        from trackan.io.detect import build, inventory
+
+        try:
+            inv = inventory(p, fmt, sources, FAMILY[fmt])
+        except library_errors() as err:
+            line, full = cut_error(err)
+            raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
+        ranked = build(inv, FAMILY[fmt], None)
+        for c in sorted(ranked, key=lambda c: PRESET_NAMES.index(c.preset)):
+            found = sorted(c.found)
+            presets[c.preset] = {"found": found,
+                                 "missing": sorted(set(c.smap.signals) - set(found))}
+            warns = list(c.smap.warnings)
+            twist = sorted(s for s, sp in c.found.items()
+                           if sp.derive in ("skid_left", "skid_right"))
+            if twist:
+                warns.append(f"{', '.join(twist)} would be derived from a body twist with the "
+                             "default TR400 geometry; pass --vehicle with your robot's "
+                             "track_gauge and sprocket_radius")
+            if warns:
+                presets[c.preset]["warnings"] = [clean_text(w, 400) for w in warns]
+            if c.smap.notes:
+                presets[c.preset]["notes"] = [clean_text(w, 400) for w in c.smap.notes]
+        if ranked:
+            auto = {"preset": ranked[0].preset if ranked[0].drive else None,
+                    "best": ranked[0].preset,
+                    "runner_up": ranked[1].preset if len(ranked) > 1 else None,
+                    "drive": ranked[0].drive}
+            if not ranked[0].drive:
+                from trackan.io.detect import no_drive_message
+
+                auto["reason"] = clean_text(no_drive_message(inv, ranked), 1500)
     return {"format": fmt, "duration_s": duration, "sources": sources, "presets": presets,
-            "warnings": [clean_text(w, 400) for w in warnings]}
+            "auto": auto, "warnings": [clean_text(w, 400) for w in warnings]}
+
+
+def starter_map(path: str | Path, *, max_memory: int = MAX_MEMORY) -> tuple[str, int]:
+    """A starter signal-map TOML for a raw log (`trackan.io.detect.starter_map`): what the
+    best preset finds, and every source of the log, commented. Returns (text, signals
+    mapped)."""
+    from trackan.io.detect import build
+    from trackan.io.detect import starter_map as _starter
+
+    p = Path(path)
+    fmt = sniff_format(p)
+    if fmt == "parquet":
+        raise ConfigError(f"{p}: a FieldRun Parquet needs no signal map")
+    try:
+        inv = _inventory(p, fmt, max_memory)
+    except library_errors() as err:
+        line, full = cut_error(err)
+        raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err
+    return _starter(p, inv, build(inv, FAMILY[fmt], None))

@@ -20,6 +20,14 @@ Sources (DataFlash; tlog):
 * v, yaw_rate: ``THR.Speed``, ``STER.TurnRate`` [deg/s]; ``VFR_HUD.groundspeed``,
   ``ATTITUDE.yawspeed``.
 
+A log without battery voltage (no ``BAT``; no ``SYS_STATUS``) still gives u when a nominal
+voltage is known: ``battery_v`` of the vehicle file (`trackan.io.mapping.load_battery_v`) or,
+failing that, the first positive of the log's ``MOT_BAT_VOLT_MAX`` (the full-pack voltage of
+ArduPilot's thrust compensation, where the firmware has it; Rover does not), ``BATT_ARM_VOLT``
+(the least voltage to arm), ``BATT_LOW_VOLT`` and ``BATT_CRT_VOLT`` (the failsafe thresholds,
+0 = disabled). The thresholds are lower bounds of the pack's voltage, so the import report
+warns which one was used; with none of them the report says why u is missing.
+
 Wheel encoder 0 is taken as the left track and 1 as the right (ArduPilot's convention for
 skid-steer rovers). Missing parameters fall back to ArduPilot's defaults (1100/1500/1900) and
 are named in the import report; a log without ThrottleLeft/ThrottleRight outputs (an Ackermann
@@ -34,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["THROTTLE_LEFT", "THROTTLE_RIGHT", "read_params", "rover_doc"]
+__all__ = ["BATTERY_PARAMS", "THROTTLE_LEFT", "THROTTLE_RIGHT", "nominal_battery",
+           "read_params", "rover_doc"]
 
 THROTTLE_LEFT = 73
 THROTTLE_RIGHT = 74
@@ -67,6 +76,19 @@ def read_params(path: Path, family: str) -> dict[str, float]:
     return out
 
 
+#: Parameters that give a nominal battery voltage [V], best first (module docstring).
+BATTERY_PARAMS = ("MOT_BAT_VOLT_MAX", "BATT_ARM_VOLT", "BATT_LOW_VOLT", "BATT_CRT_VOLT")
+
+
+def nominal_battery(params: Mapping[str, float]) -> tuple[float, str] | None:
+    """(voltage [V], where it comes from) from the log's parameters, or None."""
+    for key in BATTERY_PARAMS:
+        v = params.get(key)
+        if v is not None and 1.0 <= v <= 1000.0:
+            return v, f"the log's {key} parameter"
+    return None
+
+
 def _channels(params: Mapping[str, float]) -> dict[int, int]:
     """SERVOn_FUNCTION value → n (the first channel with that function)."""
     out: dict[int, int] = {}
@@ -86,6 +108,7 @@ def rover_doc(params: Mapping[str, float], family: str
     notes: list[str] = []
     warns: list[str] = []
     chans = _channels(params)
+    nominal = nominal_battery(params)
     sig: dict[str, Any] = {}
     sk = "with_scale"
     for side, fn, idx in (("left", THROTTLE_LEFT, 0), ("right", THROTTLE_RIGHT, 1)):
@@ -122,16 +145,19 @@ def rover_doc(params: Mapping[str, float], family: str
         rev = bool(params.get(f"SERVO{n}_REVERSED", 0.0))
         notes.append(f"{side}.u from servo output {n} (SERVO{n}_FUNCTION = {fn}, PWM "
                      f"{pwm[0]:g}/{pwm[1]:g}/{pwm[2]:g}{', reversed' if rev else ''})")
+        fb: dict[str, Any] = {}
+        if nominal is not None:
+            fb = {"with_fallback": nominal[0], "fallback_from": nominal[1]}
         if df:
             u = {"source": f"RCOU:C{n}", "derive": "pwm", "pwm": pwm, "reversed": rev,
                  "with": "BAT:Volt[Inst=0]", "kind": "command",
                  "or": {"source": f"RCOU:C{n}", "derive": "pwm", "pwm": pwm, "reversed": rev,
-                        "with": "BAT:Volt", "kind": "command"}}
+                        "with": "BAT:Volt", "kind": "command", **fb}}
             cur: dict[str, Any] = {"source": f"ESC:Curr[Instance={n - 1}]"}
         else:
             u = {"source": f"SERVO_OUTPUT_RAW:servo{n}_raw", "derive": "pwm", "pwm": pwm,
                  "reversed": rev, "with": "SYS_STATUS:voltage_battery", sk: 1e-3,
-                 "kind": "command"}
+                 "kind": "command", **fb}
             cur = ({"source": f"ESC_TELEMETRY_1_TO_4:current[{n - 1}]", "scale": 0.01}
                    if n <= 4 else {"source": f"ESC_TELEMETRY_5_TO_8:current[{n - 5}]",
                                    "scale": 0.01})

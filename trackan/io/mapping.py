@@ -4,6 +4,7 @@ A map is TOML (README, "Signal maps")::
 
     [vehicle]                      # optional: sprocket_radius, track_gauge, track_length, ...
     sprocket_radius = 0.12
+    battery_v = 24.0               # nominal pack voltage [V], for PWM commands without one
 
     [options]                      # optional
     time = "header"                # "header" (stamp/TimeUS when present) or "log"
@@ -19,9 +20,11 @@ a trailing ``[i]`` indexes an array, ``[name]`` picks the element whose parallel
 is ``name`` (JointState) or keeps only messages whose ``name`` field equals it (MAVLink
 NAMED_VALUE_FLOAT). Per signal: ``scale`` and ``offset`` (value·scale + offset), ``per`` (divide
 by a vehicle geometry value, e.g. ``"sprocket_radius"``), ``derive = "rate"`` (time derivative,
-for cumulative distances), ``kind`` (``"continuous"``: interpolated; ``"command"``: held; default
-by signal: references and voltages are commands). Nothing in a map is evaluated: the grammar is
-parsed, numbers must be numbers, names must be among those listed here.
+for cumulative distances), ``with_fallback`` (a constant [V] for a missing ``with`` battery
+source, named by ``fallback_from``), ``kind`` (``"continuous"``: interpolated; ``"command"``:
+held; default by signal: references and voltages are commands). Nothing in a map is
+evaluated: the grammar is parsed, numbers must be numbers, names must be among those listed
+here.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ __all__ = [
     "SignalMap",
     "SignalSpec",
     "SourcePath",
+    "load_battery_v",
     "load_map",
     "parse_source",
     "preset_map",
@@ -120,7 +124,9 @@ class SignalSpec:
     voltage), multiplied by it [V]. ``derive = "local_x"|"local_y"``: the source is latitude
     and ``with_`` longitude [deg]; the signal is east/north [m] from the first fix
     (equirectangular, WGS-84 equatorial radius). ``with_scale`` scales the ``with_`` values.
-    ``alt``: the spec to use when this one finds no data.
+    ``alt``: the spec to use when this one finds no data. ``with_fallback``: a constant for
+    the ``with_`` values when the log has none (a nominal battery voltage [V]) and
+    ``fallback_from`` where it comes from (the import report names it in a warning).
     """
 
     signal: str
@@ -135,6 +141,8 @@ class SignalSpec:
     with_scale: float = 1.0
     pwm: tuple[float, float, float] | None = None
     reversed: bool = False
+    with_fallback: float | None = None
+    fallback_from: str = ""
 
     def describe(self) -> str:
         parts = [str(self.source)]
@@ -165,6 +173,7 @@ class SignalMap:
     name: str = "custom"
     notes: tuple[str, ...] = ()  # what building the map found (e.g. channels from parameters)
     warnings: tuple[str, ...] = ()  # and what it could not find
+    battery_v: float | None = None  # nominal battery voltage [V] of the vehicle file, if any
 
     def sources(self) -> set[str]:
         """The topics or message types the map needs (alternatives included)."""
@@ -196,6 +205,7 @@ def _from_doc(doc: Mapping[str, Any], where: str, name: str,
         raise ConfigError(f"{where}: unknown table(s) {', '.join(unknown)}; "
                           "expected [vehicle], [options], [signals]")
     geo = vehicle or _vehicle(doc.get("vehicle", {}), where)
+    battery = _battery(doc.get("vehicle", {}), where)
     opts = doc.get("options", {})
     if not isinstance(opts, Mapping):
         raise ConfigError(f"{where}: [options] must be a table")
@@ -211,7 +221,7 @@ def _from_doc(doc: Mapping[str, Any], where: str, name: str,
             raise ConfigError(f"{where}: {sig!r} is not a canonical signal; known: "
                               f"{', '.join(SIGNAL_UNITS)}")
         specs[sig] = _spec(where, sig, raw_spec, depth=0)
-    return SignalMap(specs, geo, time, name)
+    return SignalMap(specs, geo, time, name, battery_v=battery)
 
 
 def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
@@ -219,7 +229,8 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
     if not isinstance(spec, Mapping) or "source" not in spec:
         raise ConfigError(f"{where}: signals.{sig!r} needs a source")
     bad = sorted(set(spec) - {"source", "scale", "offset", "per", "derive", "kind", "with", "or",
-                              "with_scale", "pwm", "reversed"})
+                              "with_scale", "pwm", "reversed", "with_fallback",
+                              "fallback_from"})
     if bad:
         raise ConfigError(f"{where}: signals.{sig!r}: unknown key(s) {', '.join(bad)}")
     per = spec.get("per")
@@ -253,6 +264,11 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
     rev = spec.get("reversed", False)
     if not isinstance(rev, bool):
         raise ConfigError(f"{where}: signals.{sig!r}: reversed must be true or false")
+    fb = spec.get("with_fallback")
+    if fb is not None and (_num(where, f"signals.{sig}.with_fallback", fb) <= 0
+                           or spec.get("with") is None):
+        raise ConfigError(f"{where}: signals.{sig!r}: with_fallback must be a number > 0 and "
+                          "goes with a 'with' source")
     alt = spec.get("or")
     if alt is not None and depth > 3:
         raise ConfigError(f"{where}: signals.{sig!r}: alternatives nest too deep")
@@ -263,21 +279,39 @@ def _spec(where: str, sig: str, raw: Any, depth: int) -> SignalSpec:
         per, derive, kind,
         parse_source(with_) if with_ is not None else None,
         _spec(where, sig, alt, depth + 1) if alt is not None else None,
-        _num(where, f"signals.{sig}.with_scale", spec.get("with_scale", 1.0)), pwm_t, rev)
+        _num(where, f"signals.{sig}.with_scale", spec.get("with_scale", 1.0)), pwm_t, rev,
+        float(fb) if fb is not None else None,
+        str(spec.get("fallback_from", "the signal map"))[:200] if fb is not None else "")
 
 
 def _vehicle(tab: Any, where: str) -> VehicleGeometry:
     if not isinstance(tab, Mapping):
         raise ConfigError(f"{where}: [vehicle] must be a table")
     known = {"sprocket_radius", "track_gauge", "track_length", "track_width"}
-    bad = sorted(set(tab) - known)
+    bad = sorted(set(tab) - known - {"battery_v"})
     if bad:
         raise ConfigError(f"{where}: [vehicle] unknown key(s) {', '.join(bad)}; known: "
                           f"{', '.join(sorted(known))}")
     try:
-        return VehicleGeometry(**{k: _num(where, f"vehicle.{k}", v) for k, v in tab.items()})
+        return VehicleGeometry(**{k: _num(where, f"vehicle.{k}", v) for k, v in tab.items()
+                                  if k != "battery_v"})
     except ValueError as err:
         raise ConfigError(f"{where}: {err}") from err
+
+
+#: Plausible nominal battery voltages [V] (a single cell to a large traction pack).
+_BATTERY_RANGE = (1.0, 1000.0)
+
+
+def _battery(tab: Any, where: str) -> float | None:
+    """``battery_v`` [V] of a ``[vehicle]`` table, if given."""
+    if not isinstance(tab, Mapping) or "battery_v" not in tab:
+        return None
+    v = _num(where, "vehicle.battery_v", tab["battery_v"])
+    lo, hi = _BATTERY_RANGE
+    if not lo <= v <= hi:
+        raise ConfigError(f"{where}: vehicle.battery_v = {v:g} V is outside {lo:g}–{hi:g} V")
+    return v
 
 
 def load_map(path: str | Path, vehicle: VehicleGeometry | None = None) -> SignalMap:
@@ -291,6 +325,14 @@ def load_vehicle(path: str | Path) -> VehicleGeometry:
     p = Path(path)
     doc = read_toml(p, "vehicle")
     return _vehicle(doc.get("vehicle", doc), str(p))
+
+
+def load_battery_v(path: str | Path) -> float | None:
+    """``battery_v`` [V] of a vehicle TOML file (the nominal pack voltage), if it gives one:
+    the drive voltage of PWM-derived commands when the log records no battery voltage."""
+    p = Path(path)
+    doc = read_toml(p, "vehicle")
+    return _battery(doc.get("vehicle", doc), str(p))
 
 
 # -- presets ----------------------------------------------------------------------------------
@@ -382,9 +424,12 @@ PRESET_NAMES = (*PRESETS, *PARAM_PRESETS)
 
 
 def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None,
-               params: Mapping[str, float] | None = None) -> SignalMap:
+               params: Mapping[str, float] | None = None,
+               topics: Mapping[str, tuple[str, tuple[str, ...]]] | None = None) -> SignalMap:
     """The signal map of a built-in preset for a format family; ``params``: the log's
-    parameters, for the presets that read them (`PARAM_PRESETS`)."""
+    parameters, for the presets that read them (`PARAM_PRESETS`); ``topics``: the log's
+    topics with data → (message type, joint names of a JointState), for ``ros-diff-drive``,
+    which then finds its sources by message type and role (`trackan.io.detect.ros_doc`)."""
     if preset not in PRESET_NAMES:
         raise ConfigError(f"unknown preset {preset!r}; built in: {', '.join(PRESET_NAMES)}")
     fams = PARAM_PRESETS.get(preset) or tuple(PRESETS[preset])
@@ -397,4 +442,11 @@ def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None,
         doc, notes, warns = rover_doc(params or {}, family)
         smap = _from_doc(doc, f"preset {preset}", preset, vehicle)
         return dataclasses.replace(smap, notes=tuple(notes), warnings=tuple(warns))
+    if preset == "ros-diff-drive" and topics is not None:
+        from trackan.io.detect import ros_doc
+
+        doc, notes, warns = ros_doc(topics)
+        if doc["signals"]:
+            smap = _from_doc(doc, f"preset {preset}", preset, vehicle)
+            return dataclasses.replace(smap, notes=tuple(notes), warnings=tuple(warns))
     return _from_doc(PRESETS[preset][family], f"preset {preset}", preset, vehicle)

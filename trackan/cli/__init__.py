@@ -65,6 +65,7 @@ def _simulate_outputs(opts: Mapping[str, Any]) -> None:
 
 
 app.command("info")(_io.info_cmd)
+app.command("map")(outputs_checked(_io.map_cmd, lambda o: check_output(o.get("out"), "-o")))
 # `import` and `simulate` live in _io.py; their outputs are checked here, before they run
 app.command("import")(outputs_checked(_io.import_cmd, _import_outputs))
 app.command("simulate")(outputs_checked(_io.simulate_cmd, _simulate_outputs))

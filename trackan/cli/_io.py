@@ -7,10 +7,10 @@ from typing import Any
 
 import typer
 
-from trackan.cli._common import check_rate, cli_errors, print_json
+from trackan.cli._common import check_rate, cli_errors, echo, print_json
 from trackan.errors import ConfigError, LogReadError
 
-__all__ = ["import_cmd", "info_cmd", "simulate_cmd"]
+__all__ = ["import_cmd", "info_cmd", "map_cmd", "simulate_cmd"]
 
 
 def _fmt_rate(r: Any) -> str:
@@ -87,10 +87,34 @@ def info_cmd(
     con.print(t)
     for w in doc.get("warnings", ()):
         con.print(f"warning: {w}", markup=False, soft_wrap=True)
+    for line in preset_lines(doc):
+        con.print(line, markup=False, soft_wrap=True)
+
+
+def preset_lines(doc: dict[str, Any]) -> list[str]:
+    """What each preset finds (by name), its warnings, and the automatic choice, as lines."""
+    from trackan._text import clean
+
+    out = []
     for name, pr in doc["presets"].items():
-        con.print(f"preset {name}: finds {len(pr['found'])} signal(s)"
-                  + (f"; missing {', '.join(pr['missing'])}" if pr["missing"] else ""),
-                  markup=False, soft_wrap=True)
+        found = pr["found"]
+        out.append(clean(f"preset {name}: finds {len(found)} signal(s)"
+                         + (f" ({', '.join(found)})" if found else "")
+                         + (f"; missing {', '.join(pr['missing'])}" if pr["missing"] else ""),
+                         2000))
+        out += [clean(f"  note: {n}", 600) for n in pr.get("notes", ())]
+        out += [clean(f"  warning: {w}", 600) for w in pr.get("warnings", ())]
+    auto = doc.get("auto")
+    if auto:
+        if auto.get("preset"):
+            out.append(clean(f"preset auto (the default): {auto['preset']}, drive signal(s) "
+                             f"{', '.join(auto['drive'])}"
+                             + (f"; runner-up {auto['runner_up']}" if auto.get("runner_up")
+                                else ""), 600))
+        else:
+            out.append(clean(f"preset auto (the default): {auto.get('reason', 'no preset')}",
+                             1600))
+    return out
 
 
 def report_lines(run: Any) -> list[str]:
@@ -119,10 +143,14 @@ def _report_lines(run: Any) -> list[str]:
 def import_cmd(
     log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
     out: Path = typer.Option(..., "-o", "--output", help="FieldRun Parquet to write."),  # noqa: B008
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
-    rate_hz: float = typer.Option(100.0, "--rate-hz", help="Control clock [Hz]."),
+    preset: str | None = typer.Option(
+        None, "--preset", help="Signal-map preset: trackan, ros-diff-drive, ardupilot-rover or "
+                               "auto (the default: the one that finds the most drive signals)."),
+    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML (wins over "  # noqa: B008
+                                                             "the automatic preset)."),
+    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML (geometry, "  # noqa: B008
+                                                                "battery_v)."),
+    rate_hz: float = typer.Option(100.0, "--rate-hz", help="Control clock in Hz."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
     verbose: bool = _VERBOSE,
     max_memory: str | None = _MAXMEM,
@@ -148,6 +176,28 @@ def import_cmd(
     for line in report_lines(run):
         typer.echo(line)
     typer.echo(f"wrote {out}")
+
+
+@cli_errors
+def map_cmd(
+    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
+    out: Path = typer.Option(..., "-o", "--output", help="Signal-map TOML to write."),  # noqa: B008
+    verbose: bool = _VERBOSE,
+    max_memory: str | None = _MAXMEM,
+) -> None:
+    """Write a starter signal map for LOG: what the best preset finds, and every source of the
+    log, commented; edit it and pass it to import (or any command) with --map."""
+    from trackan._atomic import atomic_write_text
+    from trackan.io import starter_map
+
+    try:
+        text, mapped = starter_map(log, max_memory=parse_bytes(max_memory))
+    except LogReadError as err:
+        _verbose(err, verbose)
+        raise
+    atomic_write_text(out, text)
+    echo(f"wrote {out}: {mapped} signal(s) mapped"
+         + ("" if mapped else " (none found: every candidate source is listed, commented)"))
 
 
 @cli_errors

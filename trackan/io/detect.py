@@ -332,7 +332,7 @@ def choose(inv: Inventory, family: str, vehicle: VehicleGeometry | None
     return smap, ranked
 
 
-def candidates(inv: Inventory, limit: int = 12) -> list[str]:
+def candidates(inv: Inventory, limit: int = 8) -> list[str]:
     """Sources with data that could carry signals, as ``name (type): fields``, cleaned."""
     out = []
     live = inv.live()
@@ -349,8 +349,8 @@ def candidates(inv: Inventory, limit: int = 12) -> list[str]:
         first = [n for n in _MAV_DRIVE if n in live]
         for n in first:
             mf = inv.fields.get(n, ())
-            out.append(f"{clean(n, 40)} ({', '.join(clean(f, 20) for f in mf[:8])}"
-                       + (", …" if len(mf) > 8 else "") + ")")
+            out.append(f"{clean(n, 40)} ({', '.join(clean(f, 32) for f in mf[:6])}"
+                       + (", …" if len(mf) > 6 else "") + ")")
     if not out:
         out = [f"{clean(n, 80)} ({clean(inv.types[n], 60)})" for n in live]
     return out[:limit] + ([f"… {len(out) - limit} more"] if len(out) > limit else [])

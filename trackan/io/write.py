@@ -227,16 +227,20 @@ ROVER_HOME = (47.3769, 8.5417)
 class RoverOutputs:
     """Servo outputs of a written ArduPilot rover log: channels of ThrottleLeft (73) and
     ThrottleRight (74), their PWM range, reversal, and the battery voltage [V] (None: the
-    smallest whole voltage ≥ 12 V that keeps every |u| within full throttle)."""
+    smallest whole voltage ≥ 12 V that keeps every |u| within full throttle); ``log_battery``
+    False leaves the battery messages out (BAT, SYS_STATUS) and ``extra_params`` adds
+    parameters (e.g. ``BATT_ARM_VOLT``), for logs without a battery monitor."""
 
     left: int = 1
     right: int = 3
     pwm: tuple[int, int, int] = (1000, 1500, 2000)
     reversed_right: bool = False
     battery_v: float | None = None
+    log_battery: bool = True
+    extra_params: tuple[tuple[str, float], ...] = ()
 
     def params(self) -> dict[str, float]:
-        out: dict[str, float] = {}
+        out: dict[str, float] = dict(self.extra_params)
         for ch, fn, rev in ((self.left, 73, False), (self.right, 74, self.reversed_right)):
             out[f"SERVO{ch}_FUNCTION"] = float(fn)
             out[f"SERVO{ch}_MIN"], out[f"SERVO{ch}_TRIM"], out[f"SERVO{ch}_MAX"] = map(
@@ -304,8 +308,9 @@ def _write_tlog_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: 
             servos[out.left - 1] = int(sig["pwm_l"][k])
             servos[out.right - 1] = int(sig["pwm_r"][k])
             put(us, m.MAVLink_servo_output_raw_message(boot & 0xFFFFFFFF, 0, *servos))
-            put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000), -1,
-                                                 -1, 0, 0, 0, 0, 0, 0))
+            if out.log_battery:
+                put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000),
+                                                     -1, -1, 0, 0, 0, 0, 0, 0))
             put(us, m.MAVLink_pid_tuning_message(7, float(sig["ref_l"][k]),
                                                  float(sig["w_l"][k]), 0, 0, 0, 0))
             put(us, m.MAVLink_pid_tuning_message(8, float(sig["ref_r"][k]),
@@ -357,7 +362,8 @@ def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: i
             ch[out.left - 1] = int(sig["pwm_l"][k])
             ch[out.right - 1] = int(sig["pwm_r"][k])
             fh.write(rec("RCOU", us, *ch))
-            fh.write(rec("BAT", us, 0, sig["vbat"][k], 0.0))
+            if out.log_battery:
+                fh.write(rec("BAT", us, 0, sig["vbat"][k], 0.0))
             fh.write(rec("THR", us, 0, 0.0, sig["des_speed"][k], sig["v"][k], 0.0))
             fh.write(rec("STER", us, 0, 0.0, 0.0, 0.0, sig["des_turn"][k],
                          np.degrees(sig["yaw_rate"][k])))

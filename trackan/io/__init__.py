@@ -439,7 +439,7 @@ def _inventory(path: Path, fmt: str, max_memory: int = MAX_MEMORY) -> Any:
     from trackan.io.detect import inventory
 
     sources, _, _ = _sources(path, fmt, Budget(max_memory))
-    return inventory(path, fmt, sources, FAMILY[fmt])
+    return inventory(path, fmt, sources, FAMILY[fmt], max_memory=max_memory)
 
 
 def _missing_why(sig: str, top: SignalSpec, col: _Collected, battery: float | None) -> str:
@@ -721,7 +721,7 @@ def log_info(path: str | Path, *, max_memory: int = MAX_MEMORY) -> dict[str, Any
         from trackan.io.detect import build, inventory
 
         try:
-            inv = inventory(p, fmt, sources, FAMILY[fmt])
+            inv = inventory(p, fmt, sources, FAMILY[fmt], max_memory=max_memory)
         except library_errors() as err:
             line, full = cut_error(err)
             raise LogReadError(p, f"cannot be read as {fmt} ({line})", detail=full) from err

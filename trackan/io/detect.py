@@ -110,10 +110,11 @@ class Inventory:
 
 
 def inventory(path: Path, fmt: str, sources: Sequence[Mapping[str, Any]],
-              family: str) -> Inventory:
+              family: str, *, max_memory: int) -> Inventory:
     """The inventory of a log from `trackan.io.log_info`'s source list, with the joint names of
-    JointState topics (their first message) and, for MAVLink and DataFlash, field names and
-    parameters."""
+    JointState topics (their first message; not for a ROS 2 bag whose storage files are
+    compressed whole, which would be inflated for it) and, for MAVLink and DataFlash, field
+    names and parameters."""
     types = {str(s["name"]): str(s["type"]) for s in sources}
     counts = {str(s["name"]): s["count"] for s in sources}
     fields: dict[str, tuple[str, ...]] = {}
@@ -121,8 +122,8 @@ def inventory(path: Path, fmt: str, sources: Sequence[Mapping[str, Any]],
     params = None
     if family == "ros":
         js = [n for n in types if _norm(types[n]) == _JOINTS and counts.get(n) != 0]
-        if js:
-            joints = _joint_names(path, fmt, js)
+        if js and not (fmt == "ros2" and _ros2_file_compressed(path)):
+            joints = _joint_names(path, fmt, js, max_memory)
     else:
         from trackan.io.ardupilot import read_params
 
@@ -131,26 +132,78 @@ def inventory(path: Path, fmt: str, sources: Sequence[Mapping[str, Any]],
     return Inventory(fmt, types, counts, fields, joints, params)
 
 
-def _joint_names(path: Path, fmt: str, topics: list[str]) -> dict[str, tuple[str, ...]]:
-    """Joint names of the first message of each JointState topic (the library reader)."""
-    from trackan.io import library_errors
-    from trackan.io.ros import RosStats, iter_ros
+class _DoneError(Exception):
+    """Every wanted topic gave its first message: stop reading."""
 
-    out: dict[str, tuple[str, ...]] = {}
-    it = iter_ros(path, fmt, set(topics), RosStats())
+
+def _joint_names(path: Path, fmt: str, topics: list[str], max_memory: int
+                 ) -> dict[str, tuple[str, ...]]:
+    """Joint names of the first message of each JointState topic, through the bulk readers
+    (within the reading budget; reading stops once every topic gave one message). Names that
+    cannot be read stay unknown: the import then says what it finds."""
+    from trackan.errors import LogReadError
+    from trackan.io import library_errors
+    from trackan.io._limits import Budget
+    from trackan.io._rosbulk import RosSink
+
+    class First(RosSink):
+        def __init__(self) -> None:
+            super().__init__({f"{t}@name": SourcePath(t, ("name",)) for t in topics}, False)
+            self.names: dict[str, tuple[str, ...]] = {}
+
+        def batch(self, key: Any, buf: Any, starts: Any, lens: Any, log_ns: Any) -> None:
+            ch = self.channels[key]
+            if ch.topic not in self.topics or ch.topic in self.names or not starts.size:
+                return
+            names: tuple[str, ...] = ()
+            if ch.encoding in ("cdr", "ros1"):
+                kind = "ros1" if ch.encoding == "ros1" else "ros2"
+                ts = self._store(kind)
+                if self._register(ts, kind, ch) is None:
+                    raw = bytes(buf[int(starts[0]):int(starts[0]) + int(lens[0])])
+                    try:
+                        msg = (ts.deserialize_ros1(raw, ch.msgtype) if kind == "ros1" else
+                               ts.deserialize_cdr(raw, ch.msgtype))
+                        names = tuple(str(n) for n in getattr(msg, "name", ()) or ())
+                    except Exception:  # any decode error of a bad first message: names unknown
+                        names = ()
+            self.names[ch.topic] = names
+            if set(self.names) >= self.topics:
+                raise _DoneError
+
+    sink = First()
+    budget = Budget(max_memory)
+    damage: tuple[type[BaseException], ...] = (LogReadError, *library_errors())
     try:
-        for m in it:
-            if m.topic and m.topic not in out:
-                out[m.topic] = tuple(str(n) for n in getattr(m.msg, "name", ()) or ())
-            if len(out) == len(topics):
-                break
-    except library_errors():  # names stay unknown: the import says what it finds
+        if fmt == "mcap":
+            from trackan.io._mcap import read_mcap
+
+            read_mcap(path, sink, budget)
+        elif fmt == "bag":
+            from trackan.io._bag import read_bag
+
+            read_bag(path, sink, budget)
+        else:
+            from trackan.io._ros2 import read_ros2
+
+            read_ros2(path, sink, budget)
+    except _DoneError:
         pass
-    finally:
-        close = getattr(it, "close", None)
-        if close is not None:
-            close()
-    return out
+    except damage:  # the import itself reports the damage
+        pass
+    return sink.names
+
+
+def _ros2_file_compressed(path: Path) -> bool:
+    """A ROS 2 bag whose storage files are compressed whole (info does not inflate them)."""
+    from trackan.errors import LogReadError
+    from trackan.io._ros2 import read_metadata
+
+    try:
+        meta = read_metadata(path)
+    except LogReadError:
+        return True
+    return bool(meta.compression) and meta.mode != "MESSAGE"
 
 
 def _mav_fields(path: Path, family: str) -> dict[str, tuple[str, ...]]:

@@ -239,3 +239,23 @@ def test_real_logs_import_without_a_preset() -> None:
     assert any("SERVOn_FUNCTION = 73" in w for w in warns)
     with pytest.raises(ta.LogReadError, match="candidate sources: /imu"):
         open_run(LOGS / "ros2" / "plotjuggler_rosbag2_test")
+
+
+def test_source_types_are_never_empty(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    p = tmp_path / "j.mcap"
+    with p.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="trackan-test")
+        cid = w.register_channel("/speed", message_encoding="json", schema_id=0)
+        for k in range(10):
+            w.add_message(cid, log_time=10**18 + k * 10**7, publish_time=10**18,
+                          data=b'{"v": 1.0}')
+        w.finish()  # type: ignore[no-untyped-call]
+    types = {s["name"]: s["type"] for s in log_info(p)["sources"]}
+    assert types == {"/speed": "json"}  # the encoding stands in for a missing schema name
+    m = tmp_path / "m.toml"
+    m.write_text('[signals]\n"v" = "/speed:v"\n')
+    rep = open_run(p, signal_map=m).meta.import_report
+    assert [(s.name, s.type) for s in rep.sources] == [("/speed", "json")]

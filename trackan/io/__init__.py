@@ -204,7 +204,7 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> _Coll
             warnings.append(f"{key.split('@')[0]}: messages on {leaves[key].source} have no "
                             f"field {f!r} ({leaves[key]})")
     sources = []
-    types = {ch.topic: ch.msgtype for ch in sink.channels.values()}
+    types = {ch.topic: ch.msgtype or ch.encoding or "no schema" for ch in sink.channels.values()}
     for tp in sorted(sink.topics):
         seen, failed, f0, f1 = per_topic.get(tp, (0, 0, None, None))
         exp = sink.expected.get(tp)

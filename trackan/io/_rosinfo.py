@@ -110,7 +110,9 @@ def _merge(rows: list[tuple[str, str, int | None, Channel | None]], judge: RosSi
     out: dict[str, dict[str, Any]] = {}
     notes: list[str] = []
     for topic, typ, count, ch in rows:
-        d = out.setdefault(topic, {"name": clean_text(topic, 120), "type": clean_text(typ, 60),
+        enc = ch.encoding if ch is not None and ch.encoding else "unknown"
+        shown = typ or f"no schema ({enc} encoding)"  # never an empty type
+        d = out.setdefault(topic, {"name": clean_text(topic, 120), "type": clean_text(shown, 60),
                                    "count": 0, "rate_hz": None})
         if count is None or d["count"] is None:
             d["count"] = None

@@ -259,3 +259,12 @@ def test_source_types_are_never_empty(tmp_path: Path) -> None:
     m.write_text('[signals]\n"v" = "/speed:v"\n')
     rep = open_run(p, signal_map=m).meta.import_report
     assert [(s.name, s.type) for s in rep.sources] == [("/speed", "json")]
+
+
+@pytest.mark.parametrize("name", ['/a"b\\c', "/nl\nx", "/del\x7fx", "/ctl\x01x", "/é/😀"])
+def test_starter_map_strings_are_toml(name: str) -> None:
+    import tomllib
+
+    from trackan.io.detect import _toml_str
+
+    assert tomllib.loads(f"k = {_toml_str(name)}")["k"] == name

@@ -431,7 +431,9 @@ def no_drive_message(inv: Inventory, ranked: Sequence[Choice]) -> str:
 
 
 def _toml_str(s: str) -> str:
-    return json.dumps(s)  # a TOML basic string: JSON's escapes are TOML's
+    """A TOML basic string: JSON escapes quotes, backslashes and C0 controls as TOML does;
+    DEL is escaped too (TOML forbids it raw); other characters stay as they are."""
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def _toml_spec(sp: SignalSpec) -> str:

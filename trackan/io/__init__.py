@@ -444,7 +444,8 @@ def _inventory(path: Path, fmt: str, max_memory: int = MAX_MEMORY) -> Any:
 
 def _missing_why(sig: str, top: SignalSpec, col: _Collected, battery: float | None) -> str:
     """Why no level of a signal's spec found data, per level."""
-    out = []
+    out: list[str] = []
+    no_battery = False
     spec: SignalSpec | None = top
     level = 0
     while spec is not None:
@@ -453,11 +454,13 @@ def _missing_why(sig: str, top: SignalSpec, col: _Collected, battery: float | No
         if spec.with_ is not None and n >= 2:
             nw = len(col.series.get(f"{sig}@{level}#with", ([], []))[0])
             part += f" but {spec.with_}: {nw} sample(s)"
-            if spec.derive == "pwm" and battery is None and spec.with_fallback is None:
-                part += (" and no nominal battery voltage (battery_v in the vehicle file, or "
-                         "BATT_ARM_VOLT/BATT_LOW_VOLT in the log)")
-        out.append(part)
+            no_battery |= spec.derive == "pwm" and battery is None and spec.with_fallback is None
+        if part not in out:
+            out.append(part)
         spec, level = spec.alt, level + 1
+    if no_battery:
+        out.append("no nominal battery voltage (battery_v in the vehicle file, or a positive "
+                   "BATT_ARM_VOLT/BATT_LOW_VOLT in the log)")
     return "; ".join(out)
 
 
@@ -600,9 +603,13 @@ def open_run(
             f"(B = {geo.track_gauge:g} m, r_s = {geo.sprocket_radius:g} m); pass --vehicle "
             "VEHICLE.toml with your robot's track_gauge and sprocket_radius")
     warnings = [clean_text(w, 1000) for w in (*smap.warnings, *col.warnings, *al.warnings)]
+    # a map note about a signal that found no data goes with the reason, not the derivations
+    unmet = {n: n.split(" ", 1)[0] for n in smap.notes if n.split(" ", 1)[0] in missing}
     for sig in missing:
         reason = why.get(sig) or "left out by the alignment: see its warnings"
-        warnings.append(clean_text(f"no data for {sig} ({reason})", 1000))
+        meant = "; ".join(n.split(" ", 1)[1] for n, s in unmet.items() if s == sig)
+        warnings.append(clean_text(f"no data for {sig} ({f'meant {meant}: ' if meant else ''}"
+                                   f"{reason})", 1000))
     if ranked is not None and not any(c in al.frame.columns for c in DRIVE):
         raise LogReadError(p, cut(f"the drive signals of preset {smap.name} have no data ("
                                   + "; ".join(f"{s}: {why.get(s, 'left out by the alignment')}"
@@ -612,7 +619,8 @@ def open_run(
     t_abs = col.base + al.t0
     start = datetime.fromtimestamp(t_abs, tz=UTC) if col.absolute and t_abs > 1e8 else None
     report = ImportReport(sources=tuple(col.sources), gaps=tuple(al.gaps),
-                          derived=tuple(smap.notes) + tuple(derived),
+                          derived=tuple(n for n in smap.notes if n not in unmet)
+                          + tuple(derived),
                           missing=tuple(dict.fromkeys(missing + drive_missing)),
                           warnings=tuple(warnings))
     applied = tuple((k, f"{smap.name}: {v.describe()}") for k, v in used.items())

@@ -198,6 +198,8 @@ def test_rover_without_battery_uses_the_nominal_voltage_and_says_so(tmp_path: Pa
     assert "left.u" in rep.missing
     why = next(w for w in rep.warnings if w.startswith("no data for left.u"))
     assert "0 sample(s)" in why and "battery_v in the vehicle file" in why
+    assert "meant from servo output 1" in why  # the map's note goes with the reason …
+    assert not any(d.startswith("left.u") for d in rep.derived)  # … not into the derivations
     # BATT_ARM_VOLT in the log
     p = write_run(run0, tmp_path / f"arm.{fmt}", fmt, preset="ardupilot-rover",
                   rover=RoverOutputs(battery_v=24.0, log_battery=False,

@@ -60,7 +60,7 @@ import pandas as pd
 
 from trackan._atomic import atomic_write
 from trackan._toml import file_kind
-from trackan.errors import ConfigError, IdentificationError, OutputError
+from trackan.errors import ConfigError, OutputError
 from trackan.files import BatchLayout, Slot
 
 __all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "parse_scheduler",
@@ -497,8 +497,9 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
     if an.fit is not None:
         atomic_write(sl.params, lambda t: t.write_text(params_toml(an.fit), encoding="utf-8"))
         fits = an.fit.sides
-    elif an.identify_error is not None:
-        raise IdentificationError(an.identify_error)
+    # a log that cannot be identified (no voltage, say) is still processed: what could not
+    # be done is in each row's notes, and the CLI's line for the file
+    base["notes"] = "; ".join(an.notes)
     rows: list[dict[str, Any]] = []
 
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -767,7 +768,8 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                 json.dumps({"key": key, "rows": out}, default=_json_default),
                 encoding="utf-8"))
             processed.append(str(p))
-            msg = "ok"
+            said = out[0].get("notes") if out and isinstance(out[0], dict) else None
+            msg = f"ok ({said})" if said else "ok"
         else:
             if isinstance(out, dict):
                 msg = out["error"]

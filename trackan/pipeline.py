@@ -171,6 +171,11 @@ def analyse(
         from trackan.engine import replay
 
         opts = dict(replay_options or {})
+        if opts.get("disturbance", "reconstructed") in ("reconstructed", "exact") and not all(
+                f"{s}.{g}" in cols for s in SIDES for g in ("omega", "u")):
+            opts["disturbance"] = "none"
+            out.notes.append("no logged load: the log lacks ω or u of a side, so the replays "
+                             "run against the plant without a load")
         rate = opts.get("rate_hz")
         dt = 1.0 / rate if rate else run.dt
         used, out.gains_source = choose_gains(controllers, gains, out.plant, dt)

@@ -53,7 +53,7 @@ def batch_cmd(
 
     def done(path: str, ok: bool, msg: str) -> None:
         if not as_json and ok:
-            echo(f"done: {path}")
+            echo(f"done: {path}" + (f" {msg[3:]}" if msg.startswith("ok (") else ""))
 
     res = run_batch(inputs, out, steps=[s.strip() for s in steps.split(",") if s.strip()],
                     scheduler=scheduler, workers=workers, preset=preset, signal_map=map_path,

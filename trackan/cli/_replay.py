@@ -45,7 +45,7 @@ def replay_cmd(
     gains: str = typer.Option(
         "auto", "--gains",
         help="auto (designed for the plant and the log's rate; the default), paper (Table 1), "
-             "or a gains TOML with tables aitsm, smc, pid (the others: auto)."),
+             "or a path: Gains TOML ([aitsm], [smc], [pid]); controllers it leaves out: auto."),
     plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
     params: Path | None = typer.Option(None, "--params", help="Params TOML ([left]/[right] m, n)."),  # noqa: B008
     u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),

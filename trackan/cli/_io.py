@@ -204,7 +204,7 @@ def map_cmd(
 def simulate_cmd(
     path: str = typer.Option("L", "--path", help="L or U."),
     soil: str = typer.Option("sandy-loam", "--soil", help="Soil preset."),
-    controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid."),
+    controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid."),  # noqa: E501
     fmt: str = typer.Option("parquet", "--format",
                             help="mcap, bag, ros2, ros2-mcap, tlog, bin or parquet."),
     out: Path = typer.Option(..., "-o", "--output", help="File (or bag folder) to write."),  # noqa: B008

@@ -45,7 +45,14 @@ def identify_cmd(
                                      help="Use only samples where both tracks move."),
     pooled: bool = typer.Option(False, "--pooled", help="Also fit one m, n for both sides."),
     loss: str = typer.Option("linear", "--loss", help="Output-error loss (soft_l1, huber…)."),
-    bootstrap: int = typer.Option(0, "--bootstrap", help="Block-bootstrap refits for the CIs."),
+    bootstrap: int = typer.Option(0, "--bootstrap",
+                                  help="Moving-block bootstrap refits for the CIs (blocks of "
+                                       "the HAC lag) instead of the HAC sandwich."),
+    interval: str = typer.Option("hac", "--intervals",
+                                 help="hac (Newey–West, the default) or jacobian (white "
+                                      "residuals only)."),
+    hint: bool = typer.Option(True, "--hint/--no-hint",
+                              help="Fit the other load models and note a much better one."),
     soil: bool = typer.Option(False, "--soil", help="Also fit K and F_max from the drive."),
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
@@ -64,7 +71,7 @@ def identify_cmd(
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     fit = identify_drive(run, side=side, load_model=load_model, method=method,
                          window=parse_window(window), moving_only=moving_only, pooled=pooled,
-                         loss=loss, bootstrap=bootstrap)
+                         loss=loss, bootstrap=bootstrap, interval=interval, hint=hint)
     doc: dict[str, Any] = fit.to_dict()
     soil_fit = None
     if soil:
@@ -84,7 +91,7 @@ def identify_cmd(
         if s == "soil":
             continue
         typer.echo(f"{s}: verdict {f['verdict']}  (R² {f['r2']:.4f}, NRMSE {f['nrmse']:.3g}, "
-                   f"{f['n_samples']} samples, excitation score {f['condition']:.3g})")
+                   f"{f['n_samples']} samples, condition number {f['condition_number']:.3g})")
         typer.echo(f"  m = {_pm(f['m'], f['m_ci'])}")
         typer.echo(f"  n = {_pm(f['n'], f['n_ci'])}")
         for k in fit[s].load:

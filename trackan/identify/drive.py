@@ -52,14 +52,20 @@ What the data cannot determine is said, not returned as a number:
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from trackan.errors import IdentificationError
-from trackan.identify._intervals import intervals, jacobian_covariance
+from trackan.identify._intervals import (
+    fixed_b_critical,
+    hac_covariance,
+    intervals,
+    jacobian_covariance,
+)
 from trackan.model.drive import DriveParams, from_zoh, zoh
 from trackan.run import SIDES, FieldRun
 
@@ -84,6 +90,10 @@ REL_CI_MAX = 0.25  # a 95 % interval wider than ±25 % of the value: not determi
 LOAD_CI_MAX = 0.1  # V: a load term whose 95 % half-width exceeds this and 25 % of it
 SATURATED_SHARE = 0.5
 R2_MIN = 0.9  # below: the model explains too little of the speed's variation to trust m, n
+RHO_COLOURED = 0.5  # lag-1 residual autocorrelation above which the residuals count as coloured
+#: the load-model hint: another model whose residual RMS is at least this much lower
+HINT_CUT = 0.3
+INTERVALS = ("hac", "jacobian")
 
 
 @dataclass(frozen=True)
@@ -106,7 +116,7 @@ class SideFit:
     corr: np.ndarray
     r2: float
     nrmse: float
-    condition: float
+    condition_number: float
     verdict: str
     unknown: tuple[str, ...]
     notes: tuple[str, ...]
@@ -114,6 +124,14 @@ class SideFit:
     method: str
     ls: dict[str, float] = field(default_factory=dict)
     simulated: np.ndarray | None = field(default=None, repr=False, compare=False)
+    resid_rms: float = float("nan")
+
+    @property
+    def condition(self) -> float:
+        """Deprecated alias of `condition_number` (it was shown as "excitation score")."""
+        warnings.warn("SideFit.condition is deprecated; use condition_number (a condition "
+                      "number: lower is better)", DeprecationWarning, stacklevel=2)
+        return self.condition_number
 
     def params(self) -> DriveParams:
         """The identified plant; raises when m or n is not determined."""
@@ -130,7 +148,8 @@ class SideFit:
             "m_ci": list(self.ci["m"]) if self.m is not None else None,
             "n_ci": list(self.ci["n"]) if self.n is not None else None,
             "r2": self.r2, "nrmse": self.nrmse, "verdict": self.verdict,
-            "unknown": list(self.unknown), "condition": self.condition,
+            "unknown": list(self.unknown), "condition_number": self.condition_number,
+            "condition": self.condition_number,  # deprecated key: use condition_number
             "n_samples": self.n_samples, "method": self.method,
         }
         for k, v in self.load.items():
@@ -347,8 +366,48 @@ def _names(chans: Sequence[_Channel]) -> list[str]:
     return names
 
 
+def _bounds(chans: Sequence[_Channel]) -> list[tuple[int, int]]:
+    """[start, stop) rows of each segment in the stacked residual vector."""
+    out, pos = [], 0
+    for c in chans:
+        for s0, s1 in c.segs:
+            out.append((pos, pos + s1 - s0 - 1))
+            pos += s1 - s0 - 1
+    return out
+
+
+def _lag1(resid: np.ndarray, bounds: Sequence[tuple[int, int]]) -> float:
+    """Lag-1 autocorrelation of the residuals within segments."""
+    x0 = np.concatenate([resid[a:b - 1] for a, b in bounds])
+    x1 = np.concatenate([resid[a + 1:b] for a, b in bounds])
+    den = float(np.sqrt((x0 @ x0) * (x1 @ x1)))
+    return float(x0 @ x1) / den if den > 0 else 0.0
+
+
+def _undetermined(names: Sequence[str], est: Mapping[str, float],
+                  ci: Mapping[str, tuple[float, float]]) -> list[str]:
+    """The parameters whose 95 % interval is too wide to call them determined."""
+    unknown: list[str] = []
+    for nm in names:
+        half = (ci[nm][1] - ci[nm][0]) / 2
+        v = abs(est[nm])
+        if nm in ("m", "n"):
+            if not np.isfinite(half) or half > REL_CI_MAX * v:
+                unknown.append(nm)
+        elif nm.split(".")[-1].startswith("d@"):
+            continue  # knots of a drifting load: judged by the fit as a whole
+        elif not np.isfinite(half) or half > max(LOAD_CI_MAX, REL_CI_MAX * v):
+            unknown.append(nm)
+    return unknown
+
+
+def _rel(ci: Mapping[str, tuple[float, float]], est: Mapping[str, float], nm: str) -> str:
+    return f"±{(ci[nm][1] - ci[nm][0]) / 2 / abs(est[nm]):.0%}" if est[nm] else "±inf"
+
+
 def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: int,
-         block_s: float, seed: int, notes: list[str], label: str, sat: bool) -> SideFit:
+         block_s: float | None, seed: int, notes: list[str], label: str, sat: bool,
+         interval: str = "hac") -> SideFit:
     names = _names(chans)
     n_samples = sum(s1 - s0 for c in chans for s0, s1 in c.segs)
     theta_ls, cond, coef = _ls(chans, dt)
@@ -367,12 +426,27 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
     else:
         sol = _oe(start, chans, dt, loss)
         theta, jac, resid = sol.x, sol.jac, _residuals(sol.x, chans, dt)
-    _, se, corr = jacobian_covariance(jac, resid)
-    ci = intervals(names, theta, se)
+    est = dict(zip(names, theta.tolist(), strict=True))
+    bounds = _bounds(chans)
+    rho = _lag1(resid, bounds)
+    _, se_iid, corr_iid = jacobian_covariance(jac, resid)
+    _, se_hac, corr_hac, lag = hac_covariance(jac, resid, bounds)
+    z_hac = fixed_b_critical(lag / max(resid.size, 1))
+    if interval == "jacobian":
+        se, corr, ci = se_iid, corr_iid, intervals(names, theta, se_iid)
+        what = "Jacobian s²·(JᵀJ)⁻¹, ±1.96·se (assumes white residuals)"
+        if rho > RHO_COLOURED:
+            notes.append(f"the residuals are coloured (lag-1 autocorrelation {rho:.2f}): these "
+                         "Jacobian intervals are too narrow; the default (HAC) ones are not")
+    else:
+        se, corr, ci = se_hac, corr_hac, intervals(names, theta, se_hac, z_hac)
+        what = (f"Newey–West HAC sandwich, Bartlett lag {lag} ({lag * dt:.3g} s), ±{z_hac:.3g}·se "
+                "(fixed-b)")
+    ci_ref = ci
     if bootstrap > 0:
         rng = np.random.default_rng(seed)
         sims = _simulate(theta, chans, dt)
-        block = max(1, round(block_s / dt))
+        block = max(1, round(block_s / dt)) if block_s is not None else max(1, lag)
         draws = []
         for _ in range(bootstrap):
             rstar = _block_bootstrap(resid, block, rng)
@@ -388,33 +462,32 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
         lo, hi = np.percentile(arr, [2.5, 97.5], axis=0)
         ci = {nm: (float(a), float(b)) for nm, a, b in zip(names, lo, hi, strict=True)}
         se = arr.std(axis=0, ddof=1)
-        notes.append(f"intervals: percentile, {bootstrap} moving-block bootstrap refits "
-                     f"(blocks of {block} samples)")
+        what = (f"percentile, {bootstrap} moving-block bootstrap refits (blocks of {block} "
+                f"samples{'' if block_s is not None else ', the HAC lag'})")
+    notes.append(f"intervals: {what}; residual lag-1 autocorrelation {rho:.2f}")
+    unknown = _undetermined(names, est, ci)
+    if bootstrap > 0:
+        other = _undetermined(names, est, ci_ref)
+        for nm in ("m", "n"):
+            if (nm in unknown) != (nm in other):
+                ref_name = "Jacobian" if interval == "jacobian" else "HAC"
+                notes.append(
+                    f"{nm}: the bootstrap interval ({_rel(ci, est, nm)}) and the {ref_name} one "
+                    f"({_rel(ci_ref, est, nm)}) fall on either side of the ±{REL_CI_MAX:.0%} "
+                    f"threshold; the verdict follows the bootstrap, whose intervals are printed")
     sims = _simulate(theta, chans, dt)
     logged = np.concatenate([c.omega[s0 + 1:s1] for c in chans for s0, s1 in c.segs])
     ss_tot = float(((logged - logged.mean()) ** 2).sum())
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else float("nan")
     nrmse = float(np.sqrt(np.mean(resid**2)) / logged.std()) if logged.std() > 0 else float(
         "inf")
-    est = dict(zip(names, theta.tolist(), strict=True))
-    sed = dict(zip(names, se.tolist(), strict=True))
-    unknown: list[str] = []
-    for nm in names:
-        half = (ci[nm][1] - ci[nm][0]) / 2
-        v = abs(est[nm])
-        if nm in ("m", "n"):
-            if not np.isfinite(half) or half > REL_CI_MAX * v:
-                unknown.append(nm)
-        elif nm.split(".")[-1].startswith("d@"):
-            continue  # knots of a drifting load: judged by the fit as a whole
-        elif not np.isfinite(half) or half > max(LOAD_CI_MAX, REL_CI_MAX * v):
-            unknown.append(nm)
+    sed = dict(zip(names, np.asarray(se).tolist(), strict=True))
     for i, a_name in enumerate(names):
         for j in range(i + 1, len(names)):
-            if abs(corr[i, j]) > 0.999 and not (a_name.startswith("d@")
-                                                 and names[j].startswith("d@")):
+            if abs(corr_iid[i, j]) > 0.999 and not (a_name.startswith("d@")
+                                                     and names[j].startswith("d@")):
                 notes.append(f"{a_name} and {names[j]} are nearly collinear in this log "
-                             f"(correlation {corr[i, j]:+.4f}): only a combination of them is "
+                             f"(correlation {corr_iid[i, j]:+.4f}): only a combination of them is "
                              "determined")
                 unknown += [x for x in (a_name, names[j]) if x not in unknown]
     if np.isfinite(r2) and r2 < R2_MIN:
@@ -431,16 +504,29 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
         unknown = sorted(set(unknown) | {"m", "n"}, key=names.index)
     elif "m" in unknown or "n" in unknown:
         verdict = "not-excited"
-        notes.append("the log does not excite the drive enough to determine "
-                     f"{' and '.join(x for x in ('m', 'n') if x in unknown)}; excitation score "
-                     f"(condition number) {cond:.3g}")
+        which = [x for x in ("m", "n") if x in unknown]
+        ci_white = intervals(names, theta, se_iid)
+        white = _undetermined(names, est, ci_white)
+        if rho > RHO_COLOURED and not any(x in white for x in which):
+            notes.append(
+                f"{' and '.join(which)} not determined: the 95 % interval of "
+                f"{' and '.join(f'{x} is {_rel(ci, est, x)}' for x in which)} (more than "
+                f"±{REL_CI_MAX:.0%}) because the residuals are coloured (lag-1 autocorrelation "
+                f"{rho:.2f}) — the load model leaves something out; with white residuals it "
+                f"would be {', '.join(_rel(ci_white, est, x) for x in which)}"
+                f" (condition number {cond:.3g})")
+        else:
+            notes.append("the log does not excite the drive enough to determine "
+                         f"{' and '.join(which)}; condition number {cond:.3g} of the "
+                         "regressors (lower is better)")
     else:
         verdict = "ok"
     known = {nm: (None if nm in unknown else est[nm]) for nm in names}
     load = {nm: known[nm] for nm in names[2:]}
     return SideFit(label, known["m"], known["n"], load, est, sed, ci, tuple(names), corr,
                    r2, nrmse, cond, verdict, tuple(unknown), tuple(notes), n_samples,
-                   method, ls_vals, sims[0] if len(sims) == 1 else None)
+                   method, ls_vals, sims[0] if len(sims) == 1 else None,
+                   float(np.sqrt(np.mean(resid**2))))
 
 
 def _num_jac(theta: np.ndarray, chans: Sequence[_Channel], dt: float) -> np.ndarray:
@@ -454,67 +540,14 @@ def _num_jac(theta: np.ndarray, chans: Sequence[_Channel], dt: float) -> np.ndar
     return jac
 
 
-def identify_drive(
-    run: FieldRun,
-    side: str = "both",
-    load_model: str = "coulomb",
-    method: str = "ls+oe",
-    *,
-    window: tuple[float, float] | None = None,
-    moving_only: bool = False,
-    min_speed: float = 0.05,
-    pooled: bool = False,
-    loss: str = "linear",
-    bootstrap: int = 0,
-    block_s: float = 0.5,
-    seed: int = 0,
-    u_max: float | None = None,
-) -> DriveFit:
-    """Identify m, n and the load per side (module docstring).
-
-    Args:
-        side: ``"left"``, ``"right"`` or ``"both"``.
-        load_model: a key of `LOAD_MODELS`.
-        method: ``"ls"`` (stage 1 only) or ``"ls+oe"``.
-        window: (t0, t1) [s] of the run to use.
-        moving_only: use only samples where both tracks turn faster than ``min_speed`` [rad/s].
-        pooled: also fit one (m, n) shared by both sides (each side keeps its own load).
-        loss: least_squares loss for the output-error stage (``"soft_l1"``, ``"huber"``, …).
-        bootstrap: number of block-bootstrap refits for the intervals (0: Jacobian intervals).
-        u_max: the command limit, for the saturation check (default: the largest |u| logged).
-    """
-    if load_model not in LOAD_MODELS:
-        raise IdentificationError(f"load_model must be one of {list(LOAD_MODELS)}, got "
-                                  f"{load_model!r}")
-    if method not in ("ls", "ls+oe"):
-        raise IdentificationError(f"method must be 'ls' or 'ls+oe', got {method!r}")
-    sides = list(SIDES) if side == "both" else [side]
-    if any(s not in SIDES for s in sides):
-        raise IdentificationError(f"side must be left, right or both, got {side!r}")
-    dt = run.dt
+def _channels(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]],
+              sel: np.ndarray, load_model: str, u_max: float | None = None
+              ) -> tuple[dict[str, _Channel], dict[str, list[str]], dict[str, bool]]:
+    """The fit's channels per side for one load model, with their notes and saturation."""
     t = run.t
-    sel = np.ones(t.size, dtype=bool)
-    if window is not None:
-        t0, t1 = window
-        sel &= (t >= t0) & (t <= t1)
-        if not sel.any():
-            raise IdentificationError(f"{run.meta.source}: window {t0:g}:{t1:g} s holds no samples "
-                                      f"(the run spans {t[0]:g}–{t[-1]:g} s)")
-    data = {}
-    for s in sides:
-        for sig in ("omega", "u"):
-            if f"{s}.{sig}" not in run.data.columns:
-                raise IdentificationError(f"{run.meta.source}: no {s}.{sig} signal; identification "
-                                          "needs the speed and the voltage of each side")
-        data[s] = (run.data[f"{s}.omega"].to_numpy(np.float64),
-                   run.data[f"{s}.u"].to_numpy(np.float64))
-    if moving_only:
-        for s in SIDES:
-            col = f"{s}.omega"
-            if col in run.data.columns:
-                sel &= np.abs(run.data[col].to_numpy(np.float64)) > min_speed
     terms = LOAD_MODELS[load_model]
-    body = _body_accel(run) if any(t in _BODY_TERMS for t in terms) else None
+    body = _body_accel(run) if any(x in _BODY_TERMS for x in terms) else None
+    sides = list(data)
     chans: dict[str, _Channel] = {}
     side_notes: dict[str, list[str]] = {}
     sat: dict[str, bool] = {}
@@ -553,11 +586,123 @@ def identify_drive(
         st = _expand(st, t)
         chans[s] = _Channel(s, w, u, segs, tuple(st), _basis(np.nan_to_num(w), st, body, t))
         side_notes[s] = notes
+    return chans, side_notes, sat
+
+
+def _hint(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]], sel: np.ndarray,
+          load_model: str, fits: Mapping[str, SideFit], dt: float, loss: str,
+          u_max: float | None) -> dict[str, str]:
+    """side → a note naming the load model whose output-error residual RMS is lowest, when it
+    beats the fitted model's by at least `HINT_CUT` (a model that needs body signals the run
+    lacks is skipped). The candidates are fitted without intervals."""
+    best: dict[str, tuple[float, str]] = {}
+    for cand in LOAD_MODELS:
+        if cand == load_model:
+            continue
+        if any(x in _BODY_TERMS for x in LOAD_MODELS[cand]) and not all(
+                col in run.data.columns for col in _BODY_TERMS.values()):
+            continue
+        try:
+            chans, _, _ = _channels(run, data, sel, cand, u_max)
+        except IdentificationError:
+            continue
+        for s, c in chans.items():
+            theta_ls, _, _ = _ls([c], dt)
+            nom = DriveParams.nominal()
+            start = theta_ls if theta_ls is not None else np.concatenate(
+                [[nom.m, nom.n], np.zeros(len(c.terms))])
+            rms = float(np.sqrt(np.mean(_oe(start, [c], dt, loss).fun ** 2)))
+            if s not in best or rms < best[s][0]:
+                best[s] = (rms, cand)
+    out = {}
+    for s, (rms, cand) in best.items():
+        base = fits[s].resid_rms
+        if np.isfinite(base) and base > 0 and rms <= (1 - HINT_CUT) * base:
+            out[s] = (f"--load-model {cand} cuts the residual by {1 - rms / base:.0%} (RMS "
+                      f"{base:.3g} → {rms:.3g} rad/s): the {load_model!r} load leaves out part "
+                      "of what drives this log; consider it")
+    return out
+
+
+def identify_drive(
+    run: FieldRun,
+    side: str = "both",
+    load_model: str = "coulomb",
+    method: str = "ls+oe",
+    *,
+    window: tuple[float, float] | None = None,
+    moving_only: bool = False,
+    min_speed: float = 0.05,
+    pooled: bool = False,
+    loss: str = "linear",
+    bootstrap: int = 0,
+    block_s: float | None = None,
+    seed: int = 0,
+    u_max: float | None = None,
+    interval: str = "hac",
+    hint: bool = True,
+) -> DriveFit:
+    """Identify m, n and the load per side (module docstring).
+
+    Args:
+        side: ``"left"``, ``"right"`` or ``"both"``.
+        load_model: a key of `LOAD_MODELS`.
+        method: ``"ls"`` (stage 1 only) or ``"ls+oe"``.
+        window: (t0, t1) [s] of the run to use.
+        moving_only: use only samples where both tracks turn faster than ``min_speed`` [rad/s].
+        pooled: also fit one (m, n) shared by both sides (each side keeps its own load).
+        loss: least_squares loss for the output-error stage (``"soft_l1"``, ``"huber"``, …).
+        bootstrap: number of moving-block bootstrap refits for the intervals (0: the
+            ``interval`` method).
+        block_s: bootstrap block length [s] (default: the HAC lag, so that both methods assume
+            the same memory of the residuals).
+        interval: ``"hac"`` (default: Newey–West sandwich, honest with coloured residuals) or
+            ``"jacobian"`` (``s²·(JᵀJ)⁻¹``, valid only for white residuals).
+        hint: fit the other load models too and note one that cuts the residual RMS by at
+            least `HINT_CUT`.
+        u_max: the command limit, for the saturation check (default: the largest |u| logged).
+    """
+    if load_model not in LOAD_MODELS:
+        raise IdentificationError(f"load_model must be one of {list(LOAD_MODELS)}, got "
+                                  f"{load_model!r}")
+    if interval not in INTERVALS:
+        raise IdentificationError(f"interval must be one of {list(INTERVALS)}, got {interval!r}")
+    if method not in ("ls", "ls+oe"):
+        raise IdentificationError(f"method must be 'ls' or 'ls+oe', got {method!r}")
+    sides = list(SIDES) if side == "both" else [side]
+    if any(s not in SIDES for s in sides):
+        raise IdentificationError(f"side must be left, right or both, got {side!r}")
+    dt = run.dt
+    t = run.t
+    sel = np.ones(t.size, dtype=bool)
+    if window is not None:
+        t0, t1 = window
+        sel &= (t >= t0) & (t <= t1)
+        if not sel.any():
+            raise IdentificationError(f"{run.meta.source}: window {t0:g}:{t1:g} s holds no samples "
+                                      f"(the run spans {t[0]:g}–{t[-1]:g} s)")
+    data = {}
+    for s in sides:
+        for sig in ("omega", "u"):
+            if f"{s}.{sig}" not in run.data.columns:
+                raise IdentificationError(f"{run.meta.source}: no {s}.{sig} signal; identification "
+                                          "needs the speed and the voltage of each side")
+        data[s] = (run.data[f"{s}.omega"].to_numpy(np.float64),
+                   run.data[f"{s}.u"].to_numpy(np.float64))
+    if moving_only:
+        for s in SIDES:
+            col = f"{s}.omega"
+            if col in run.data.columns:
+                sel &= np.abs(run.data[col].to_numpy(np.float64)) > min_speed
+    chans, side_notes, sat = _channels(run, data, sel, load_model, u_max)
     fits = {s: _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
-                    list(side_notes[s]), s, sat[s]) for s in sides}
+                    list(side_notes[s]), s, sat[s], interval) for s in sides}
+    if hint:
+        for s, note in _hint(run, data, sel, load_model, fits, dt, loss, u_max).items():
+            fits[s] = replace(fits[s], notes=(*fits[s].notes, note))
     pooled_fit = None
     if pooled and len(sides) == 2:
         pooled_fit = _fit([chans[s] for s in sides], dt, method, loss, bootstrap, block_s,
                           seed, [f"{s}: {x}" for s in sides for x in side_notes[s]], "pooled",
-                          any(sat.values()))
+                          any(sat.values()), interval)
     return DriveFit(fits, dt, load_model, window, pooled_fit)

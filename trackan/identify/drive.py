@@ -54,7 +54,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -407,7 +407,7 @@ def _rel(ci: Mapping[str, tuple[float, float]], est: Mapping[str, float], nm: st
 
 def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: int,
          block_s: float | None, seed: int, notes: list[str], label: str, sat: bool,
-         interval: str = "hac") -> SideFit:
+         interval: str = "hac", alt: _Alt | None = None, load_model: str = "") -> SideFit:
     names = _names(chans)
     n_samples = sum(s1 - s0 for c in chans for s0, s1 in c.segs)
     theta_ls, cond, coef = _ls(chans, dt)
@@ -465,6 +465,20 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
         what = (f"percentile, {bootstrap} moving-block bootstrap refits (blocks of {block} "
                 f"samples{'' if block_s is not None else ', the HAC lag'})")
     notes.append(f"intervals: {what}; residual lag-1 autocorrelation {rho:.2f}")
+    rms = float(np.sqrt(np.mean(resid**2)))
+    if alt is not None and rms > 0 and alt.rms <= (1 - HINT_CUT) * rms:
+        notes.append(f"--load-model {alt.model} cuts the residual by {1 - alt.rms / rms:.0%} "
+                     f"(RMS {rms:.3g} → {alt.rms:.3g} rad/s): the {load_model!r} load leaves out "
+                     f"part of what drives this log; consider it (there m = {alt.m:.4g}, "
+                     f"n = {alt.n:.4g})")
+        if interval != "jacobian":
+            ci = dict(ci)
+            for nm, v in (("m", alt.m), ("n", alt.n)):
+                half = (ci[nm][1] - ci[nm][0]) / 2
+                wide = math.hypot(half, est[nm] - v)
+                ci[nm] = (est[nm] - wide, est[nm] + wide)
+            notes.append(f"m and n intervals widened by their shift under {alt.model!r} (added "
+                         "in quadrature): the model error is part of the uncertainty")
     unknown = _undetermined(names, est, ci)
     if bootstrap > 0:
         other = _undetermined(names, est, ci_ref)
@@ -526,7 +540,7 @@ def _fit(chans: list[_Channel], dt: float, method: str, loss: str, bootstrap: in
     return SideFit(label, known["m"], known["n"], load, est, sed, ci, tuple(names), corr,
                    r2, nrmse, cond, verdict, tuple(unknown), tuple(notes), n_samples,
                    method, ls_vals, sims[0] if len(sims) == 1 else None,
-                   float(np.sqrt(np.mean(resid**2))))
+                   rms)
 
 
 def _num_jac(theta: np.ndarray, chans: Sequence[_Channel], dt: float) -> np.ndarray:
@@ -589,13 +603,25 @@ def _channels(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]],
     return chans, side_notes, sat
 
 
-def _hint(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]], sel: np.ndarray,
-          load_model: str, fits: Mapping[str, SideFit], dt: float, loss: str,
-          u_max: float | None) -> dict[str, str]:
-    """side → a note naming the load model whose output-error residual RMS is lowest, when it
-    beats the fitted model's by at least `HINT_CUT` (a model that needs body signals the run
-    lacks is skipped). The candidates are fitted without intervals."""
-    best: dict[str, tuple[float, str]] = {}
+@dataclass(frozen=True)
+class _Alt:
+    """The best other load model of a side: its name, residual RMS [rad/s] and (m, n)."""
+
+    model: str
+    rms: float
+    m: float
+    n: float
+
+
+def _alternatives(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                  sel: np.ndarray, load_model: str, dt: float, u_max: float | None
+                  ) -> dict[str, _Alt]:
+    """side → the other load model with the lowest residual RMS among those that determine
+    m and n (verdict ok). The candidates are fitted by stage 1 alone (``method="ls"``, their
+    residual that of the simulated speed like the main fit's): cheap, and if anything it
+    overstates their residual, so a hint is never due to the shortcut. A model that needs body
+    signals the run lacks is skipped."""
+    best: dict[str, _Alt] = {}
     for cand in LOAD_MODELS:
         if cand == load_model:
             continue
@@ -603,25 +629,16 @@ def _hint(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]], sel:
                 col in run.data.columns for col in _BODY_TERMS.values()):
             continue
         try:
-            chans, _, _ = _channels(run, data, sel, cand, u_max)
+            chans, _, sat = _channels(run, data, sel, cand, u_max)
         except IdentificationError:
             continue
         for s, c in chans.items():
-            theta_ls, _, _ = _ls([c], dt)
-            nom = DriveParams.nominal()
-            start = theta_ls if theta_ls is not None else np.concatenate(
-                [[nom.m, nom.n], np.zeros(len(c.terms))])
-            rms = float(np.sqrt(np.mean(_oe(start, [c], dt, loss).fun ** 2)))
-            if s not in best or rms < best[s][0]:
-                best[s] = (rms, cand)
-    out = {}
-    for s, (rms, cand) in best.items():
-        base = fits[s].resid_rms
-        if np.isfinite(base) and base > 0 and rms <= (1 - HINT_CUT) * base:
-            out[s] = (f"--load-model {cand} cuts the residual by {1 - rms / base:.0%} (RMS "
-                      f"{base:.3g} → {rms:.3g} rad/s): the {load_model!r} load leaves out part "
-                      "of what drives this log; consider it")
-    return out
+            f = _fit([c], dt, "ls", "linear", 0, None, 0, [], s, sat[s])
+            if f.verdict != "ok" or f.m is None or f.n is None:
+                continue
+            if s not in best or f.resid_rms < best[s].rms:
+                best[s] = _Alt(cand, f.resid_rms, f.m, f.n)
+    return best
 
 
 def identify_drive(
@@ -695,11 +712,10 @@ def identify_drive(
             if col in run.data.columns:
                 sel &= np.abs(run.data[col].to_numpy(np.float64)) > min_speed
     chans, side_notes, sat = _channels(run, data, sel, load_model, u_max)
+    alts = _alternatives(run, data, sel, load_model, dt, u_max) if hint else {}
     fits = {s: _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
-                    list(side_notes[s]), s, sat[s], interval) for s in sides}
-    if hint:
-        for s, note in _hint(run, data, sel, load_model, fits, dt, loss, u_max).items():
-            fits[s] = replace(fits[s], notes=(*fits[s].notes, note))
+                    list(side_notes[s]), s, sat[s], interval, alts.get(s), load_model)
+            for s in sides}
     pooled_fit = None
     if pooled and len(sides) == 2:
         pooled_fit = _fit([chans[s] for s in sides], dt, method, loss, bootstrap, block_s,

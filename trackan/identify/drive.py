@@ -333,7 +333,7 @@ def _residuals(theta: np.ndarray, chans: Sequence[_Channel], dt: float,
 
 
 def _oe(theta0: np.ndarray, chans: Sequence[_Channel], dt: float, loss: str,
-        targets: Sequence[np.ndarray] | None = None) -> Any:
+        targets: Sequence[np.ndarray] | None = None, tr_solver: str = "exact") -> Any:
     from scipy.optimize import least_squares
 
     lo = np.full(theta0.size, -np.inf)
@@ -347,7 +347,7 @@ def _oe(theta0: np.ndarray, chans: Sequence[_Channel], dt: float, loss: str,
         f_scale = max(mad, 1e-9)
     return least_squares(_residuals, x0, bounds=(lo, np.full(theta0.size, np.inf)),
                          args=(chans, dt, targets), loss=loss, f_scale=f_scale,
-                         x_scale="jac", method="trf")
+                         x_scale="jac", method="trf", tr_solver=tr_solver)
 
 
 def _block_bootstrap(resid: np.ndarray, block: int, rng: np.random.Generator) -> np.ndarray:
@@ -614,14 +614,16 @@ class _Alt:
 
 
 def _alternatives(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                  sel: np.ndarray, load_model: str, dt: float, u_max: float | None
-                  ) -> dict[str, _Alt]:
+                  sel: np.ndarray, load_model: str, fits: Mapping[str, SideFit], dt: float,
+                  loss: str, u_max: float | None) -> dict[str, _Alt]:
     """side → the other load model with the lowest residual RMS among those that determine
-    m and n (verdict ok). The candidates are fitted by stage 1 alone (``method="ls"``, their
-    residual that of the simulated speed like the main fit's): cheap, and if anything it
-    overstates their residual, so a hint is never due to the shortcut. A model that needs body
-    signals the run lacks is skipped."""
-    best: dict[str, _Alt] = {}
+    m and n, when it beats the fitted model's by `HINT_CUT`.
+
+    The candidates are ranked by stage 1 alone (``method="ls"``; the residual is still that of
+    the simulated speed, so it can only overstate theirs); the winner is then refitted by
+    output error, whose m, n and residual are the ones reported (stage 1 is biased by speed
+    noise and quantisation). A model that needs body signals the run lacks is skipped."""
+    rank: dict[str, tuple[float, str, _Channel]] = {}
     for cand in LOAD_MODELS:
         if cand == load_model:
             continue
@@ -634,11 +636,21 @@ def _alternatives(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray
             continue
         for s, c in chans.items():
             f = _fit([c], dt, "ls", "linear", 0, None, 0, [], s, sat[s])
-            if f.verdict != "ok" or f.m is None or f.n is None:
-                continue
-            if s not in best or f.resid_rms < best[s].rms:
-                best[s] = _Alt(cand, f.resid_rms, f.m, f.n)
-    return best
+            if f.verdict == "ok" and (s not in rank or f.resid_rms < rank[s][0]):
+                rank[s] = (f.resid_rms, cand, c)
+    out: dict[str, _Alt] = {}
+    for s, (rms_ls, cand, c) in rank.items():
+        base = fits[s].resid_rms
+        if not (np.isfinite(base) and base > 0 and rms_ls <= (1 - HINT_CUT) * base):
+            continue
+        theta_ls, _, _ = _ls([c], dt)
+        if theta_ls is None:
+            continue
+        # lsmr: no dense SVD per step (the candidate is only a reference, not the reported fit)
+        sol = _oe(theta_ls, [c], dt, loss, tr_solver="lsmr")
+        out[s] = _Alt(cand, float(np.sqrt(np.mean(sol.fun**2))), float(sol.x[0]),
+                      float(sol.x[1]))
+    return out
 
 
 def identify_drive(
@@ -712,10 +724,14 @@ def identify_drive(
             if col in run.data.columns:
                 sel &= np.abs(run.data[col].to_numpy(np.float64)) > min_speed
     chans, side_notes, sat = _channels(run, data, sel, load_model, u_max)
-    alts = _alternatives(run, data, sel, load_model, dt, u_max) if hint else {}
     fits = {s: _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
-                    list(side_notes[s]), s, sat[s], interval, alts.get(s), load_model)
-            for s in sides}
+                    list(side_notes[s]), s, sat[s], interval) for s in sides}
+    if hint:
+        # refit with the alternative in hand: its note, and the m, n intervals widened by it
+        alts = _alternatives(run, data, sel, load_model, fits, dt, loss, u_max)
+        for s, alt in alts.items():
+            fits[s] = _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
+                           list(side_notes[s]), s, sat[s], interval, alt, load_model)
     pooled_fit = None
     if pooled and len(sides) == 2:
         pooled_fit = _fit([chans[s] for s in sides], dt, method, loss, bootstrap, block_s,

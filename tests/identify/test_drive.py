@@ -150,15 +150,62 @@ def test_bench_sample_recovers_the_simulators_plant(tmp_path: Path) -> None:
 
 def test_field_samples_identify_the_effective_drive() -> None:
     """On a driving log the track also accelerates the body: the drive sees
-    m_eff = m + G·M·r_s/2 (0.043 + 0.024 for the TR400-like vehicle) and n unchanged."""
+    m_eff = m + G·M·r_s/2 (0.043 + 0.024 for the TR400-like vehicle) and n unchanged. The
+    terrain load changes along the run, which the constant model lacks: its residual is coloured,
+    so the honest (HAC) interval of m is wider than ±25 % (m not determined, issue 14 §5) while
+    the estimate stays within 10 % of m_eff, whose interval holds it, and the fit points to the
+    drift model. n's interval is not checked against 1.025: the terrain load depends on the
+    speed, so part of it is n to first order (benchmarks/bench_coverage.py lists the figures)."""
     vp = VehicleParams()
     m_eff = 0.043 + vp.load_gain * vp.mass * vp.sprocket_radius / 2
     run = ta.FieldRun.read_parquet(SAMPLES / "field_U_dry_sand_aitsm.parquet")
     fit = identify_drive(run, load_model="constant")
     for s in SIDES:
-        assert fit[s].verdict == "ok"
-        assert fit[s].m == pytest.approx(m_eff, rel=0.1), s
-        assert fit[s].n == pytest.approx(1.025, rel=0.05), s
+        f = fit[s]
+        assert f.verdict == "not-excited" and f.m is None and f.n is not None, s
+        assert f.estimate["m"] == pytest.approx(m_eff, rel=0.1), s
+        assert f.n == pytest.approx(1.025, rel=0.05), s
+        assert f.ci["m"][0] <= m_eff <= f.ci["m"][1], s
+        assert any(x.startswith("--load-model drift cuts the residual by") for x in f.notes)
+
+
+def test_bench_sample_default_fit_is_honest_and_points_to_drift() -> None:
+    """Issue 14 §5: the coulomb fit of the bench sample said ok with intervals that excluded the
+    truth; now its intervals hold the truth, m is not determined, the bootstrap agrees, and the
+    note names the drift model, under which m is within 1 % and determined."""
+    run = ta.FieldRun.read_parquet(SAMPLES / "bench_mixed_aitsm.parquet")
+    fit = identify_drive(run)
+    boot = identify_drive(run, side="left", bootstrap=30)["left"]
+    for s in SIDES:
+        f = fit[s]
+        true = BENCH_PLANT[s]
+        assert f.ci["m"][0] <= true.m <= f.ci["m"][1], s
+        assert f.ci["n"][0] <= true.n <= f.ci["n"][1], s
+        assert f.verdict == "not-excited" and f.m is None, s
+        assert any("residuals are coloured" in x for x in f.notes), s
+        hint = [x for x in f.notes if x.startswith("--load-model drift cuts the residual by")]
+        assert hint, f.notes
+        assert f"m = {true.m:.2g}" in hint[0] or f"m = {true.m * 0.99:.3g}"[:8] in hint[0], hint
+    assert boot.verdict == fit["left"].verdict
+    assert any("moving-block bootstrap" in x and "the HAC lag" in x for x in boot.notes)
+
+
+def test_condition_number_is_named_so_and_the_old_name_still_works() -> None:
+    f = identify_drive(_bench(2, 10.0), side="left", load_model="constant")["left"]
+    with pytest.warns(DeprecationWarning, match="condition_number"):
+        assert f.condition == f.condition_number
+    d = f.to_dict()
+    assert d["condition_number"] == d["condition"] == f.condition_number
+    res = CliRunner().invoke(app, ["identify", str(SAMPLES / "bench_mixed_aitsm.parquet")])
+    assert "condition number" in res.output and "excitation" not in res.output
+
+
+def test_jacobian_intervals_on_coloured_residuals_say_so() -> None:
+    run = ta.FieldRun.read_parquet(SAMPLES / "bench_mixed_aitsm.parquet")
+    f = identify_drive(run, side="left", interval="jacobian", hint=False)["left"]
+    assert any("Jacobian intervals are too narrow" in x for x in f.notes)
+    with pytest.raises(ta.TrackanError, match="interval must be one of"):
+        identify_drive(run, interval="magic")
 
 
 # -- soil ---------------------------------------------------------------------------------------

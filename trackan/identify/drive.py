@@ -29,12 +29,34 @@ Two stages (``method="ls+oe"``):
    so the simulation stays linear and runs as one IIR filter), started from stage 1. ``loss``
    may be any of least_squares' robust losses.
 
-Uncertainty: standard errors from the Jacobian, ``cov = s²·(JᵀJ)⁻¹`` with ``s²`` the residual
-variance, and 95 % intervals ±1.96·se; or, with ``bootstrap=B``, percentile intervals of B
-refits on a moving-block residual bootstrap (blocks of ``block_s`` seconds, which keeps the
-residuals' correlation). The correlation matrix, R² and NRMSE (RMS of simulated − logged ω over
-the std of ω) of the fit, and the excitation score (condition number of the column-normalised
-regressor matrix) come with it.
+Uncertainty (``interval``, default ``"hac"``). The output-error residuals of a log are rarely
+white: a load the model lacks (terrain that changes along the run, a brake that wanders) leaves
+a slow, smooth residual, and ``s²·(JᵀJ)⁻¹`` then understates the spread of m and n several
+times over (issue 14: the bench sample's coulomb fit gave m ± 5 % around an estimate 7 % off).
+So the default is the Newey–West HAC sandwich (`_intervals.hac_covariance`): ``B·S·B`` with the
+long-run covariance S of the scores ``J_k·r_k`` summed with Bartlett weights up to Andrews'
+plug-in lag, the lags kept inside contiguous segments, and the fixed-b critical value of Kiefer
+& Vogelsang for that lag instead of 1.96. Chosen over the moving-block bootstrap as the
+default because it costs one matrix product instead of B output-error refits, needs no seed,
+and its lag is chosen from the data; with white residuals the lag is ~0 and it reduces to the
+heteroscedasticity-robust form of the old rule. ``interval="jacobian"`` keeps the old rule (only
+for white residuals; a note says when they are not). ``bootstrap=B`` gives percentile
+intervals of B refits on a moving-block residual bootstrap whose blocks default to the same
+HAC lag, so both methods assume the same memory of the residuals; the verdict follows the
+intervals printed, and when the bootstrap and the HAC intervals fall on either side of the
+threshold a note says so.
+
+Model error is part of the uncertainty too (``hint=True``): every other load model is fitted
+(stage 1 to rank them, the winner by output error); when one that determines m and n cuts the
+residual RMS by at least `HINT_CUT`, a note names it (``--load-model drift cuts the residual
+by 95 %``), and the m and n intervals are widened by their shift under it, in quadrature
+(``half' = hypot(half, θ − θ_alt)``). Without that term a slowly varying load that partly
+mimics n·ω (a terrain patch met at a steady speed) leaves n's interval too narrow
+(`benchmarks/bench_coverage.py`: 63 % → 90 % coverage on field-like runs).
+
+The correlation matrix, R² and NRMSE (RMS of simulated − logged ω over the std of ω) of the
+fit, and the condition number of the column-normalised stage-1 regressor matrix
+(``condition_number``; lower is better — shown before as "excitation score") come with it.
 
 What the data cannot determine is said, not returned as a number:
 
@@ -724,14 +746,17 @@ def identify_drive(
             if col in run.data.columns:
                 sel &= np.abs(run.data[col].to_numpy(np.float64)) > min_speed
     chans, side_notes, sat = _channels(run, data, sel, load_model, u_max)
-    fits = {s: _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
+    # with the hint, a first pass without the bootstrap gives the residual to compare against;
+    # the fit is then redone with the alternative in hand (its note, the widened m, n intervals)
+    fits = {s: _fit([chans[s]], dt, method, loss, 0 if hint else bootstrap, block_s, seed,
                     list(side_notes[s]), s, sat[s], interval) for s in sides}
     if hint:
-        # refit with the alternative in hand: its note, and the m, n intervals widened by it
         alts = _alternatives(run, data, sel, load_model, fits, dt, loss, u_max)
-        for s, alt in alts.items():
-            fits[s] = _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
-                           list(side_notes[s]), s, sat[s], interval, alt, load_model)
+        for s in sides:
+            if s in alts or bootstrap > 0:
+                fits[s] = _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,
+                               list(side_notes[s]), s, sat[s], interval, alts.get(s),
+                               load_model)
     pooled_fit = None
     if pooled and len(sides) == 2:
         pooled_fit = _fit([chans[s] for s in sides], dt, method, loss, bootstrap, block_s,

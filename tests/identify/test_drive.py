@@ -217,3 +217,16 @@ def test_bad_options_are_one_line_errors() -> None:
         res = CliRunner().invoke(app, ["identify", p, *args])
         assert res.exit_code == 2, (args, res.output)
         assert "Traceback" not in res.output
+
+
+def test_auto_load_model_takes_the_hint() -> None:
+    run = ta.FieldRun.read_parquet(SAMPLES / "bench_mixed_aitsm.parquet")
+    fit = identify_drive(run, load_model="auto")
+    assert fit.load_model == "drift"
+    for s in SIDES:
+        assert fit[s].verdict == "ok" and fit[s].notes[0].startswith(
+            "load model chosen automatically: 'drift' cuts the residual by"), fit[s].notes
+        assert fit[s].m == pytest.approx(BENCH_PLANT[s].m, rel=0.02), s
+        assert fit[s].ci["m"][0] <= BENCH_PLANT[s].m <= fit[s].ci["m"][1], s
+    white = identify_drive(_bench(3, 10.0), side="left", load_model="auto")
+    assert white.load_model == "coulomb" and white["left"].verdict == "ok"

@@ -39,7 +39,8 @@ def identify_cmd(
     window: str | None = typer.Option(None, "--window", help="T0:T1 [s] of the run to use."),
     load_model: str = typer.Option("coulomb", "--load-model",
                                    help="constant, coulomb, paper, coulomb+paper, traction, "
-                                        "drift."),
+                                        "drift, or auto (coulomb unless another model cuts "
+                                        "the residual by 30 % or more)."),
     method: str = typer.Option("ls+oe", "--method", help="ls or ls+oe."),
     moving_only: bool = typer.Option(False, "--moving-only",
                                      help="Use only samples where both tracks move."),

@@ -76,7 +76,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -116,6 +116,7 @@ RHO_COLOURED = 0.5  # lag-1 residual autocorrelation above which the residuals c
 #: the load-model hint: another model whose residual RMS is at least this much lower
 HINT_CUT = 0.3
 INTERVALS = ("hac", "jacobian")
+AUTO_BASE = "coulomb"  # load_model="auto": start here, switch to an alternative HINT_CUT better
 
 
 @dataclass(frozen=True)
@@ -675,6 +676,25 @@ def _alternatives(run: FieldRun, data: Mapping[str, tuple[np.ndarray, np.ndarray
     return out
 
 
+def _auto_refit(run: FieldRun, fits: Mapping[str, SideFit], alts: Mapping[str, _Alt],
+                **kw: Any) -> DriveFit:
+    """``load_model="auto"``: the fit under the alternative that cuts the residual most (summed
+    over the sides), with a note that says so."""
+    cut: dict[str, float] = {}
+    for s, a in alts.items():
+        cut[a.model] = cut.get(a.model, 0.0) + (1 - a.rms / fits[s].resid_rms)
+    chosen = max(cut, key=lambda k: cut[k])
+    out = identify_drive(run, load_model=chosen, hint=False, **kw)
+    notes = {s: f"load model chosen automatically: {chosen!r} "
+                + (f"cuts the residual by {1 - alts[s].rms / fits[s].resid_rms:.0%} against "
+                   f"{AUTO_BASE!r}" if s in alts and alts[s].model == chosen else
+                   f"(for the other side; against {AUTO_BASE!r} here it is not "
+                   f"{HINT_CUT:.0%} better)")
+             for s in out.sides}
+    sides = {s: replace(f, notes=(notes[s], *f.notes)) for s, f in out.sides.items()}
+    return replace(out, sides=sides)
+
+
 def identify_drive(
     run: FieldRun,
     side: str = "both",
@@ -697,7 +717,8 @@ def identify_drive(
 
     Args:
         side: ``"left"``, ``"right"`` or ``"both"``.
-        load_model: a key of `LOAD_MODELS`.
+        load_model: a key of `LOAD_MODELS`, or ``"auto"``: `AUTO_BASE` unless another model
+            cuts its residual by `HINT_CUT` or more (the one that cuts most; a note says so).
         method: ``"ls"`` (stage 1 only) or ``"ls+oe"``.
         window: (t0, t1) [s] of the run to use.
         moving_only: use only samples where both tracks turn faster than ``min_speed`` [rad/s].
@@ -713,9 +734,12 @@ def identify_drive(
             least `HINT_CUT`.
         u_max: the command limit, for the saturation check (default: the largest |u| logged).
     """
-    if load_model not in LOAD_MODELS:
-        raise IdentificationError(f"load_model must be one of {list(LOAD_MODELS)}, got "
-                                  f"{load_model!r}")
+    if load_model != "auto" and load_model not in LOAD_MODELS:
+        raise IdentificationError(f"load_model must be 'auto' or one of {list(LOAD_MODELS)}, "
+                                  f"got {load_model!r}")
+    auto = load_model == "auto"
+    if auto:
+        load_model, hint = AUTO_BASE, True
     if interval not in INTERVALS:
         raise IdentificationError(f"interval must be one of {list(INTERVALS)}, got {interval!r}")
     if method not in ("ls", "ls+oe"):
@@ -752,6 +776,11 @@ def identify_drive(
                     list(side_notes[s]), s, sat[s], interval) for s in sides}
     if hint:
         alts = _alternatives(run, data, sel, load_model, fits, dt, loss, u_max)
+        if auto and alts:
+            return _auto_refit(run, fits, alts, side=side, method=method, window=window,
+                               moving_only=moving_only, min_speed=min_speed, pooled=pooled,
+                               loss=loss, bootstrap=bootstrap, block_s=block_s, seed=seed,
+                               u_max=u_max, interval=interval)
         for s in sides:
             if s in alts or bootstrap > 0:
                 fits[s] = _fit([chans[s]], dt, method, loss, bootstrap, block_s, seed,

@@ -1,8 +1,10 @@
-"""Uncertainty of a least-squares fit: the one rule every fit in trackan uses.
+"""Uncertainty of a least-squares fit.
 
-``cov = s²·(JᵀJ)⁻¹`` with ``s² = Σr²/(N − p)`` the residual variance (pseudo-inverse when JᵀJ
-is singular), standard errors from its diagonal, the correlation matrix, and intervals
-``θ ± z·se`` (95 % by default: z = `Z95`).
+`jacobian_covariance`: ``cov = s²·(JᵀJ)⁻¹`` with ``s² = Σr²/(N − p)`` the residual variance
+(pseudo-inverse when JᵀJ is singular) — right for white residuals only. `hac_covariance`: the
+Newey–West sandwich for autocorrelated residuals (Bartlett kernel, Andrews' lag), used by the
+drive fit, with `fixed_b_critical` for its critical value. Both give standard errors, the
+correlation matrix, and intervals ``θ ± z·se`` (`intervals`; 95 %: z = `Z95`).
 """
 
 from __future__ import annotations

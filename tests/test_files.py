@@ -23,7 +23,8 @@ def test_gains_file_round_trip_for_every_controller(name: str, tmp_path: Path) -
 def test_params_file_round_trip(tmp_path: Path) -> None:
     from trackan.simulate import drive_bench_run
 
-    fit = ta.identify_drive(drive_bench_run(20.0, seed=1))
+    # the bench's wandering load is not coulomb: auto picks the model that determines m
+    fit = ta.identify_drive(drive_bench_run(20.0, seed=1), load_model="auto")
     p = tmp_path / "params.toml"
     p.write_text(params_toml(fit), encoding="utf-8")
     plants, warnings = read_params(p)

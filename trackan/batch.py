@@ -483,7 +483,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
                              method=opts.get("sweep_method", "lhs"), n=opts.get("sweep_n", 256))
     an = analyse(p, preset=opts.get("preset"), signal_map=opts.get("signal_map"),
                  vehicle=opts.get("vehicle"), identify="identify" in steps,
-                 load_model=opts.get("load_model", "coulomb"),
+                 load_model=opts.get("load_model", "auto"),
                  controllers=tuple(opts.get("controllers", ("aitsm", "smc", "pid")))
                  if "replay" in steps else (), sweep=sweep)
     run = an.run
@@ -551,7 +551,7 @@ def run_batch(
     signal_map: str | Path | None = None,
     vehicle: str | Path | None = None,
     controllers: Sequence[str] = ("aitsm", "smc", "pid"),
-    load_model: str = "coulomb",
+    load_model: str = "auto",
     sweep_space: Mapping[str, Any] | None = None,
     sweep_controller: str = "aitsm",
     sweep_n: int = 256,

@@ -132,7 +132,7 @@ def analyse(
     signal_map: Any = None,
     vehicle: Any = None,
     identify: bool = True,
-    load_model: str = "coulomb",
+    load_model: str = "auto",
     controllers: Sequence[str] = ("aitsm", "smc", "pid"),
     gains: str | Mapping[str, Any] | None = "auto",
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
@@ -146,7 +146,8 @@ def analyse(
         preset, signal_map, vehicle: how to read a raw log (`trackan.io.open_run`).
         identify: identify the drive (needs ω and u on both sides; a run that cannot be
             identified gets a note, not an error).
-        load_model: the identification's load model.
+        load_model: the identification's load model (default ``"auto"``: coulomb unless
+            another model explains the log much better, `trackan.identify.identify_drive`).
         controllers: the controllers to replay (none: no replay).
         gains: ``"auto"``, ``"paper"`` or controller → gains for the replays (`choose_gains`;
             None is ``"auto"``).

@@ -601,7 +601,7 @@ def _identification(rep: _Report, run: FieldRun, fit: Any, soil: Mapping[str, An
                      if f.m is not None else "not determined",
                      "n": f.n, "n 95 %": f"[{f.ci['n'][0]:.4g}, {f.ci['n'][1]:.4g}]"
                      if f.n is not None else "not determined",
-                     "R²": f.r2, "NRMSE": f.nrmse, "condition": f.condition})
+                     "R²": f.r2, "NRMSE": f.nrmse, "condition": f.condition_number})
     rep.raw(_table(pd.DataFrame(rows), caption="drive fit per side (model CONTROLLERS.md)",
                    labels={"m": "m [V·s²/rad]", "n": "n [V·s/rad]", "NRMSE": "NRMSE [–]",
                            "condition": "condition number (lower: better excited)"}))

@@ -22,7 +22,7 @@ def batch_cmd(
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Replayed controllers."),
-    load_model: str = typer.Option("coulomb", "--load-model", help="Load model of identify."),
+    load_model: str = typer.Option("auto", "--load-model", help="Load model of identify (auto: coulomb unless another explains the log much better)."),  # noqa: E501
     space_path: Path | None = typer.Option(None, "--space", help="Space TOML for the sweep step."),  # noqa: B008
     samples: int = typer.Option(256, "--samples", help="Gain sets per file for the sweep step."),
     force: bool = typer.Option(False, "--force", help="Redo files already done."),

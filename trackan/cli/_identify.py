@@ -37,7 +37,7 @@ def identify_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
     side: str = typer.Option("both", "--side", help="left, right or both."),
     window: str | None = typer.Option(None, "--window", help="T0:T1 [s] of the run to use."),
-    load_model: str = typer.Option("coulomb", "--load-model",
+    load_model: str = typer.Option("auto", "--load-model",
                                    help="constant, coulomb, paper, coulomb+paper, traction, "
                                         "drift, or auto (coulomb unless another model cuts "
                                         "the residual by 30 % or more)."),

@@ -16,6 +16,7 @@ from trackan._version import __version__
 _EXPORTS: dict[str, str] = {
     "TABLE1_ASSUMPTIONS": "trackan.control",
     "AITSMGains": "trackan.control",
+    "ArduPilotWRCGains": "trackan.control",
     "CONTROLLERS": "trackan.control",
     "ControllerSpec": "trackan.control",
     "PIDGains": "trackan.control",
@@ -64,6 +65,7 @@ __all__ = [
     "CONTROLLERS",
     "TABLE1_ASSUMPTIONS",
     "AITSMGains",
+    "ArduPilotWRCGains",
     "ConfigError",
     "ControllerSpec",
     "DriveFit",
@@ -125,6 +127,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         CONTROLLERS,
         TABLE1_ASSUMPTIONS,
         AITSMGains,
+        ArduPilotWRCGains,
         ControllerSpec,
         PIDGains,
         SMCGains,

@@ -21,7 +21,10 @@ from trackan.simulate import SensorModel, SoilPatches, simulate_field_run, wave_
 #: gains that drive the simulator at 100 Hz (Table 1's AITSM and PID do not)
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": {},
-         "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
+         "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01},
+         "ardupilot-wrc": {"WRC_RATE_FF": 4.0, "WRC_RATE_P": 8.0, "WRC_RATE_I": 60.0,
+                           "WRC_RATE_IMAX": 100.0, "WRC_RATE_D": 0.04, "WRC_RATE_FLTD": 20.0,
+                           "WRC_RATE_MAX": 20.0}}
 
 
 def test_every_registered_controller_has_a_case() -> None:

@@ -12,10 +12,11 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-from trackan.control import aitsm, pid, smc
+from trackan.control import aitsm, ardupilot_wrc, pid, smc
 from trackan.control._gains import gains_from_mapping
 from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport, Step
 from trackan.control.aitsm import TABLE1_ASSUMPTIONS, AITSMGains
+from trackan.control.ardupilot_wrc import ArduPilotWRCGains
 from trackan.control.pid import PIDGains
 from trackan.control.smc import SMCGains
 from trackan.control.stability import predict_stability, predict_stability_table
@@ -26,6 +27,7 @@ __all__ = [
     "CONTROLLERS",
     "TABLE1_ASSUMPTIONS",
     "AITSMGains",
+    "ArduPilotWRCGains",
     "ControllerSpec",
     "PIDGains",
     "SMCGains",
@@ -41,7 +43,7 @@ __all__ = [
 
 #: name → spec, the registry.
 CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType({
-    s.name: s for s in (aitsm.SPEC, smc.SPEC, pid.SPEC)
+    s.name: s for s in (aitsm.SPEC, smc.SPEC, pid.SPEC, ardupilot_wrc.SPEC)
 })
 
 

@@ -2,7 +2,8 @@
 
     python benchmarks/bench_replay.py [--sets 10000] [--seconds 600] [--repeat 3]
 
-For AITSM and PID, on the same 100 Hz reference and load:
+For AITSM, PID and ardupilot-wrc (ArduPilot's wheel-rate controller; no python-control
+model of it), on the same 100 Hz reference and load:
 
 * plain Python: a lean loop of the same step over lists (one gain set, metrics only, the
   power forms of `trackan.control._pow`), written out here as a user would;
@@ -73,6 +74,25 @@ def _plain_pid(g: Any, ref: list[float], dref: list[float], dist: list[float], a
     return se
 
 
+def _plain_wrc(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,
+               b: float, dt: float, u_max: float) -> float:
+    """AC_PID as AP_WheelRateControl runs it, filters off (FLTT = FLTE = FLTD = 0)."""
+    w = ref[0]
+    integ, se, limited = 0.0, 0.0, False
+    k_v = g.battery_v / 100.0
+    for k in range(len(ref)):
+        t = min(max(ref[k], -g.WRC_RATE_MAX), g.WRC_RATE_MAX)
+        e = t - w
+        if not limited or (integ > 0 > e) or (integ < 0 < e):
+            integ = min(max(integ + e * g.WRC_RATE_I * dt, -g.WRC_RATE_IMAX), g.WRC_RATE_IMAX)
+        out = g.WRC_RATE_P * e + integ + g.WRC_RATE_FF * t
+        limited = out >= 100 or out <= -100
+        u = min(max(out * k_v, -u_max), u_max)
+        w = a * w + b * (u - dist[k])
+        se += e * e
+    return se
+
+
 def _control_system(name: str, g: Any, plant: ta.DriveParams, dt: float, ref: np.ndarray,
                     dref: np.ndarray) -> Any:
     import control as ct
@@ -139,6 +159,15 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
         table = pd.DataFrame({"k1": rng.uniform(0.1, 2.0, sets), "k2": rng.uniform(0.5, 4, sets),
                               "lambda0": rng.uniform(1, 10, sets), "eta2": 10.0})
         ref_loop = _plain_aitsm
+    elif name == "ardupilot-wrc":
+        g = ta.ArduPilotWRCGains(WRC_RATE_FF=4.0, WRC_RATE_P=8.0, WRC_RATE_I=60.0,
+                                 WRC_RATE_IMAX=100.0, WRC_RATE_D=0.0, WRC_RATE_MAX=20.0)
+        rng = np.random.default_rng(0)
+        table = pd.DataFrame({"WRC_RATE_P": rng.uniform(1, 20, sets),
+                              "WRC_RATE_I": rng.uniform(0, 80, sets),
+                              "WRC_RATE_FF": rng.uniform(2, 6, sets), "WRC_RATE_D": 0.0,
+                              "WRC_RATE_IMAX": 100.0, "WRC_RATE_MAX": 20.0})
+        ref_loop = _plain_wrc
     else:
         g = ta.PIDGains(kd=0.0)
         rng = np.random.default_rng(0)
@@ -154,12 +183,13 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
     # python-control on a short span
     import control as ct
 
-    n_ct = min(2_000, n)
-    sys, x0 = _control_system(name, g, plant, dt, ref, dref)
-    U = np.vstack([load[:n_ct], np.arange(n_ct, dtype=float)])
-    T = t[:n_ct]
-    out["python-control input_output_response (1 set)"] = n_ct / timed(
-        lambda: ct.input_output_response(sys, T, U, x0), max(1, repeat - 1))
+    if name != "ardupilot-wrc":
+        n_ct = min(2_000, n)
+        sys, x0 = _control_system(name, g, plant, dt, ref, dref)
+        U = np.vstack([load[:n_ct], np.arange(n_ct, dtype=float)])
+        T = t[:n_ct]
+        out["python-control input_output_response (1 set)"] = n_ct / timed(
+            lambda: ct.input_output_response(sys, T, U, x0), max(1, repeat - 1))
     # trackan, one set with traces
     kw = dict(disturbance={"left": load}, noise={"left": zeros}, sides="left")
     ta.replay(run.window(0, 1), controllers=[name], gains={name: g},
@@ -186,7 +216,7 @@ def main() -> None:
 
     print(f"numba {numba.__version__}, threads {numba.get_num_threads()}; "
           f"{args.sets} sets × {round(args.seconds / 0.01)} steps; medians of {args.repeat}")
-    for name in ("aitsm", "pid"):
+    for name in ("aitsm", "pid", "ardupilot-wrc"):
         res = bench(name, args.sets, args.seconds, args.repeat)
         base = res["plain Python loop (1 set)"]
         print(f"\n{name.upper()}  (controller-steps/s, ratio to the plain-Python loop)")

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import shutil
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -234,6 +235,12 @@ class RoverOutputs:
     pwm: tuple[int, int, int] = (1000, 1500, 2000)
     reversed_right: bool = False
     battery_v: float | None = None
+    #: more parameters to write after the servo ones (e.g. the WRC_* gains)
+    extra_params: Mapping[str, float] | None = None
+    #: the wheel-rate controller's terms per side (``target, actual`` [rad/s], ``ff, p, i,
+    #: d`` [%], one value a sample): written as PID_TUNING axes 7/8 (tlog) and PIDW (DataFlash,
+    #: the left wheel, as ArduPilot logs it)
+    wheel_pid: Mapping[str, Mapping[str, np.ndarray]] | None = None
 
     def params(self) -> dict[str, float]:
         out: dict[str, float] = {}
@@ -242,6 +249,7 @@ class RoverOutputs:
             out[f"SERVO{ch}_MIN"], out[f"SERVO{ch}_TRIM"], out[f"SERVO{ch}_MAX"] = map(
                 float, self.pwm)
             out[f"SERVO{ch}_REVERSED"] = float(rev)
+        out.update({k: float(v) for k, v in (self.extra_params or {}).items()})
         return out
 
 
@@ -306,10 +314,16 @@ def _write_tlog_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: 
             put(us, m.MAVLink_servo_output_raw_message(boot & 0xFFFFFFFF, 0, *servos))
             put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000), -1,
                                                  -1, 0, 0, 0, 0, 0, 0))
-            put(us, m.MAVLink_pid_tuning_message(7, float(sig["ref_l"][k]),
-                                                 float(sig["w_l"][k]), 0, 0, 0, 0))
-            put(us, m.MAVLink_pid_tuning_message(8, float(sig["ref_r"][k]),
-                                                 float(sig["w_r"][k]), 0, 0, 0, 0))
+            for axis, side, ref_w in ((7, "left", ("ref_l", "w_l")),
+                                      (8, "right", ("ref_r", "w_r"))):
+                wp = (out.wheel_pid or {}).get(side)
+                if wp is not None:
+                    put(us, m.MAVLink_pid_tuning_message(
+                        axis, *(float(wp[c][k]) for c in ("target", "actual", "ff", "p", "i",
+                                                          "d"))))
+                else:
+                    put(us, m.MAVLink_pid_tuning_message(axis, float(sig[ref_w[0]][k]),
+                                                         float(sig[ref_w[1]][k]), 0, 0, 0, 0))
             if k % slow_every == 0:
                 put(us, m.MAVLink_gps_raw_int_message(
                     boot, 3, round(sig["lat"][k] * 1e7), round(sig["lon"][k] * 1e7), 0,
@@ -330,14 +344,18 @@ _ROVER_DF = {  # type id, name, format, labels
     "GPS": (206, "QBBLLf", "TimeUS,I,Status,Lat,Lng,Spd"),
     "ESC": (207, "QBf", "TimeUS,Instance,Curr"),
 }
+#: AP_Logger's Write_PID layout, written only when `RoverOutputs.wheel_pid` has the left wheel
+_ROVER_PIDW = (208, "QffffffffffB", "TimeUS,Tar,Act,Err,P,I,D,FF,DFF,Dmod,SRate,Flags")
 
 
 def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: int) -> Path:
     """DataFlash: PARM first; per sample WENC, RCOU, BAT, THR, STER, ESC (when currents are
     logged); every ``slow_every``-th sample GPS."""
     sig = _rover_signals(run, out)
+    pidw = (out.wheel_pid or {}).get("left")
+    fmts = {**_ROVER_DF, "PIDW": _ROVER_PIDW} if pidw is not None else _ROVER_DF
     packers = {n: (tid, struct.Struct("<" + f.replace("N", "16s").replace("L", "i")))
-               for n, (tid, f, _) in _ROVER_DF.items()}
+               for n, (tid, f, _) in fmts.items()}
     has_i = bool(np.isfinite(sig["i_l"]).any() or np.isfinite(sig["i_r"]).any())
 
     def rec(name: str, *vals: Any) -> bytes:
@@ -346,7 +364,7 @@ def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: i
 
     with path.open("wb") as fh:
         fh.write(_df_fmt(128, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns", 89))
-        for name, (tid, f, labels) in _ROVER_DF.items():
+        for name, (tid, f, labels) in fmts.items():
             fh.write(_df_fmt(tid, name, f, labels, 3 + packers[name][1].size))
         for name, val in out.params().items():
             fh.write(rec("PARM", 0, name.encode(), val))
@@ -361,6 +379,11 @@ def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: i
             fh.write(rec("THR", us, 0, 0.0, sig["des_speed"][k], sig["v"][k], 0.0))
             fh.write(rec("STER", us, 0, 0.0, 0.0, 0.0, sig["des_turn"][k],
                          np.degrees(sig["yaw_rate"][k])))
+            if pidw is not None:
+                tar, act = float(pidw["target"][k]), float(pidw["actual"][k])
+                terms = [float(pidw[c][k]) for c in ("p", "i", "d", "ff")]
+                lim = abs(sum(terms)) >= 100.0
+                fh.write(rec("PIDW", us, tar, act, tar - act, *terms, 0.0, 1.0, 0.0, int(lim)))
             if has_i:
                 fh.write(rec("ESC", us, out.left - 1, np.nan_to_num(sig["i_l"][k])))
                 fh.write(rec("ESC", us, out.right - 1, np.nan_to_num(sig["i_r"][k])))

@@ -9,6 +9,7 @@ from typing import Any
 import typer
 
 from trackan._text import clean
+from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, log_wrc_gains, write_emitted
 from trackan.cli._common import (
     check_count,
     check_rate,
@@ -56,12 +57,15 @@ def replay_cmd(
                              help="Load from the log: reconstructed (smoothed), exact (the "
                                   "residual that replays the log as itself) or none."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
+    node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
 ) -> None:
     """Replay controllers on LOG's references against the plant and the logged load; the
     log's own metrics come first, as controller 'logged'."""
     from trackan.engine import replay
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
+    emit = check_emit(emit_params, names)
     if load not in ("reconstructed", "exact", "none"):
         raise ConfigError(f"--load must be reconstructed, exact or none, got {load!r}")
     check_rate(rate_hz)
@@ -75,6 +79,7 @@ def replay_cmd(
         pl = read_params_file(params)
     g = read_gains_file(gains) if gains is not None else None
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    g, wrc_lines = log_wrc_gains(run_path, names, g)
     if rate_hz is not None:
         steps = math.floor(run.duration * rate_hz) + 1
         need = _replay_bytes(steps, max(len(names), 1))
@@ -87,13 +92,17 @@ def replay_cmd(
                  window=parse_window(window), noise=noise or None, seed=seed, rate_hz=rate_hz,
                  disturbance=load)
     records = _records(res.metrics)
+    wrote = write_emitted(emit, dict(res.gains), node_name, f"trackan replay of {run_path}")
     if as_json:
         stab = _records(res.stability)
-        print_json({"metrics": records, "stability": stab, "notes": list(res.notes),
+        print_json({"metrics": records, "stability": stab,
+                    "notes": list(res.notes) + wrc_lines + ([wrote] if wrote else []),
                     "run": str(run_path), "rate_hz": res.rate_hz, "load": res.disturbance,
                     "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()}})
         return
     _print_table(run_path, res, records)
+    for line in [*wrc_lines, *([wrote] if wrote else [])]:
+        print(clean(line))
 
 
 def _records(df: Any) -> list[dict[str, Any]]:

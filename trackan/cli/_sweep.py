@@ -8,6 +8,7 @@ from typing import Any
 import typer
 
 from trackan._atomic import atomic_write_text
+from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, write_emitted
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -47,10 +48,13 @@ def sweep_cmd(
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
+    node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
 ) -> None:
     """Replay many gain sets and rank them; print the best and the Pareto front."""
     from trackan.tune import Space, parse_grid, sweep
 
+    emit = check_emit(emit_params, [controller])
     if (space_path is None) == (not grid):
         raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
     if plant is not None and params is not None:
@@ -74,10 +78,17 @@ def sweep_cmd(
         res.to_parquet(out)
     if emit_gains is not None:
         atomic_write_text(emit_gains, res.gains_toml())
+    wrote = None
+    if emit is not None and res.best is not None:
+        wrote = write_emitted(emit, {controller: res.gains_of(res.best)}, node_name,
+                              f"trackan sweep of {run_path}: best row {res.best}, "
+                              f"{res.objective} {float(res.table['objective'].iloc[res.best]):.4g}")
     if as_json:
         print_json(res.summary(str(out) if out is not None else None))
         return
     _print(res, top, out, emit_gains)
+    if wrote:
+        print(wrote)
 
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:

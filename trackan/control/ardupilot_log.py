@@ -198,7 +198,8 @@ def self_check(terms: Mapping[str, np.ndarray], gains: ArduPilotWRCGains, side: 
         got[k - 1] = ctl.used
     logged = np.column_stack([np.asarray(terms[k], dtype=np.float64)[1:] for k in TERMS])
     diff = np.abs(got - logged).max(axis=0) if n > 1 else np.zeros(4)
-    return SelfCheck(side, n, dt, *(float(x) for x in diff), largest=float(diff.max()),
+    return SelfCheck(side, n, dt, ff=float(diff[0]), p=float(diff[1]), i=float(diff[2]),
+                     d=float(diff[3]), largest=float(diff.max()),
                      scale=float(np.abs(logged).max()) if n > 1 else 0.0)
 
 

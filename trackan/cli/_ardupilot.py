@@ -1,0 +1,81 @@
+"""What ``replay`` and ``sweep`` add for an ArduPilot rover: the log's own wheel-rate gains, the
+self-check against the logged terms, and ``--emit-params``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from trackan._atomic import atomic_write_text
+from trackan.cli._common import check_output
+from trackan.errors import ConfigError
+
+__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_gains", "write_emitted"]
+
+EMIT_HELP = ("FORMAT PATH: the gains back to the robot — ardupilot (Mission Planner .param, "
+             "WRC_RATE_* and WRC2_RATE_*) or ros2 (a ROS 2 parameters YAML).")
+NODE_HELP = "Node name of --emit-params ros2."
+
+
+def check_emit(emit: tuple[str, str] | None, controllers: list[str]
+               ) -> tuple[str, Path] | None:
+    """``--emit-params FORMAT PATH`` checked before any work (None when not given)."""
+    if emit is None:
+        return None
+    from trackan.control.emit import EMIT_FORMATS
+
+    fmt, path = emit
+    if fmt not in EMIT_FORMATS:
+        raise ConfigError(f"--emit-params {fmt!r}: choose from {', '.join(EMIT_FORMATS)}")
+    if fmt == "ardupilot" and "ardupilot-wrc" not in controllers:
+        raise ConfigError("--emit-params ardupilot needs the ardupilot-wrc controller "
+                          f"(have {', '.join(controllers)}); use ros2 for the others")
+    check_output(Path(path), "--emit-params")
+    return fmt, Path(path)
+
+
+def log_wrc_gains(run_path: Path, names: list[str], gains: dict[str, Any] | None
+                  ) -> tuple[dict[str, Any] | None, list[str]]:
+    """With ardupilot-wrc replayed on a DataFlash or tlog log and no gains given for it: the
+    log's own (WRC_* parameters, the median battery voltage as 100 % throttle), and lines
+    that say so, with the self-check where the log has the wheel-rate terms."""
+    if "ardupilot-wrc" not in names or (gains and "ardupilot-wrc" in gains):
+        return gains, []
+    from trackan.control.ardupilot_log import logged_terms, read_log_wrc, self_check
+
+    try:
+        info = read_log_wrc(run_path)
+    except (OSError, ValueError):
+        return gains, []
+    if info is None:
+        return gains, []
+    g = info.gains["left"]
+    lines = []
+    if info.found:
+        shown = ", ".join(f"{k} = {v:g}" for k, v in g.to_dict().items() if k != "battery_v")
+        lines.append(f"ardupilot-wrc: the log's own gains (instance 0, WRC_*): {shown}")
+    else:
+        lines.append("ardupilot-wrc: the log has no WRC_* parameters; ArduPilot's defaults")
+    vb = (f"{info.battery_v:.4g} V, the log's median battery voltage" if info.battery_v
+          else f"{g.battery_v:g} V (no battery voltage in the log)")
+    lines.append(f"ardupilot-wrc: 100 % throttle = {vb} (the ardupilot-rover preset's "
+                 "volts = throttle × battery)")
+    lines += [f"ardupilot-wrc: {n}" for n in info.notes]
+    for side, terms in logged_terms(run_path).items():
+        sc = self_check(terms, info.gains[side], side)
+        lines.append(f"self-check {side} (logged wheel-rate terms, {sc.n} samples at "
+                     f"{sc.dt * 1e3:.4g} ms): largest difference FF {sc.ff:.3g}, P {sc.p:.3g}, "
+                     f"I {sc.i:.3g}, D {sc.d:.3g} % (terms up to {sc.scale:.3g} %)")
+    return {**(gains or {}), "ardupilot-wrc": g}, lines
+
+
+def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_name: str,
+                  header: str) -> str | None:
+    """Write ``--emit-params`` and return the line that says so."""
+    if emit is None:
+        return None
+    from trackan.control.emit import emit_params
+
+    fmt, path = emit
+    atomic_write_text(path, emit_params(fmt, gains, node_name, header))
+    return f"wrote {path} ({fmt})"

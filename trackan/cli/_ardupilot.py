@@ -10,7 +10,8 @@ from trackan._atomic import atomic_write_text
 from trackan.cli._common import check_output
 from trackan.errors import ConfigError
 
-__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_gains", "write_emitted"]
+__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_fixed", "log_wrc_gains",
+           "write_emitted"]
 
 EMIT_HELP = ("FORMAT PATH: the gains back to the robot — ardupilot (Mission Planner .param, "
              "WRC_RATE_* and WRC2_RATE_*) or ros2 (a ROS 2 parameters YAML).")
@@ -79,3 +80,17 @@ def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_nam
     fmt, path = emit
     atomic_write_text(path, emit_params(fmt, gains, node_name, header))
     return f"wrote {path} ({fmt})"
+
+
+def log_wrc_fixed(run_path: Path, controller: str, swept: set[str]
+                  ) -> tuple[dict[str, Any], list[str]]:
+    """For a sweep of ardupilot-wrc on a rover log: the gains not swept fixed at the log's own
+    (its WRC_* parameters and battery voltage), and a line that says so."""
+    if controller != "ardupilot-wrc":
+        return {}, []
+    g, lines = log_wrc_gains(run_path, [controller], None)
+    if not lines or g is None:
+        return {}, []
+    fixed = {k: v for k, v in g[controller].to_dict().items() if k not in swept}
+    return fixed, ["ardupilot-wrc: gains not swept fixed at the log's: "
+                   + ", ".join(f"{k} = {v:.4g}" for k, v in fixed.items())]

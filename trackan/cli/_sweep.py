@@ -8,7 +8,13 @@ from typing import Any
 import typer
 
 from trackan._atomic import atomic_write_text
-from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, write_emitted
+from trackan.cli._ardupilot import (
+    EMIT_HELP,
+    NODE_HELP,
+    check_emit,
+    log_wrc_fixed,
+    write_emitted,
+)
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -64,10 +70,13 @@ def sweep_cmd(
     check_output(out, "-o")
     check_output(emit_gains, "--emit-gains")
     pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
+    wrc_lines: list[str] = []
     if space_path is not None:
         space = Space.from_toml(space_path, controller)
     else:
-        space = Space(controller, tuple(parse_grid(g) for g in grid))
+        axes = tuple(parse_grid(g) for g in grid)
+        fixed, wrc_lines = log_wrc_fixed(run_path, controller, {a.name for a in axes})
+        space = Space(controller, axes, fixed)
     if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
         space.size(method, samples)  # before the run is read or anything allocated
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
@@ -87,8 +96,8 @@ def sweep_cmd(
         print_json(res.summary(str(out) if out is not None else None))
         return
     _print(res, top, out, emit_gains)
-    if wrote:
-        print(wrote)
+    for line in [*wrc_lines, *([wrote] if wrote else [])]:
+        print(line)
 
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:

@@ -31,7 +31,7 @@ def main() -> None:
     args.out_dir.mkdir(parents=True, exist_ok=True)
     run = simulate_field_run("L", "sandy-loam", "ardupilot-wrc", gains=FLOWN, seed=10,
                              follower=sample_follower("L"), u_max=BATTERY_V)
-    rover = RoverOutputs(battery_v=BATTERY_V, extra_params=to_params(FLOWN),
+    rover = RoverOutputs(battery_v=BATTERY_V, extra_params=tuple(to_params(FLOWN).items()),
                          wheel_pid=wheel_pid_of(run, FLOWN))
     for fmt in ("bin", "tlog"):
         print(write_run(run, args.out_dir / f"rover_L_sandy_loam_wrc.{fmt}", fmt,

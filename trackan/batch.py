@@ -60,7 +60,7 @@ import pandas as pd
 
 from trackan._atomic import atomic_write
 from trackan._toml import file_kind
-from trackan.errors import ConfigError, IdentificationError, OutputError
+from trackan.errors import ConfigError, OutputError
 from trackan.files import BatchLayout, Slot
 
 __all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "parse_scheduler",
@@ -491,19 +491,22 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
         run.to_parquet(sl.run)
     rep = run.meta.import_report
     base: dict[str, Any] = {"file": str(p), "format": run.meta.format,
-                            "duration_s": run.duration,
+                            "duration_s": run.duration, "plant_source": an.plant_source,
                             "import_warnings": len(rep.warnings) if rep is not None else 0}
     fits: dict[str, Any] = {}
     if an.fit is not None:
         atomic_write(sl.params, lambda t: t.write_text(params_toml(an.fit), encoding="utf-8"))
         fits = an.fit.sides
-    elif an.identify_error is not None:
-        raise IdentificationError(an.identify_error)
+    # a log that cannot be identified (no voltage, say) is still processed: what could not
+    # be done is in each row's notes, and the CLI's line for the file
+    base["notes"] = "; ".join(an.notes)
     rows: list[dict[str, Any]] = []
 
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
         f = fits.get(side)
         r = dict(base, side=side, controller=controller,
+                 gains_source="swept" if controller.endswith(":swept")
+                 else an.gains_source.get(controller, "the log's own"),
                  m=f.m if f is not None else math.nan, n=f.n if f is not None else math.nan,
                  identify_verdict=f.verdict if f is not None else None)
         r.update({k: (v.item() if hasattr(v, "item") else v) for k, v in metrics.items()})
@@ -765,7 +768,8 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                 json.dumps({"key": key, "rows": out}, default=_json_default),
                 encoding="utf-8"))
             processed.append(str(p))
-            msg = "ok"
+            said = out[0].get("notes") if out and isinstance(out[0], dict) else None
+            msg = f"ok ({said})" if said else "ok"
         else:
             if isinstance(out, dict):
                 msg = out["error"]

@@ -41,7 +41,7 @@ def flown() -> FieldRun:
 def _rover_log(run: FieldRun, path: Path, params: dict[str, float]) -> Path:
     g, _ = gains_from_params(params, 0, 14.75)
     return write_run(run, path, path.suffix[1:], preset="ardupilot-rover",
-                     rover=RoverOutputs(battery_v=14.75, extra_params=params,
+                     rover=RoverOutputs(battery_v=14.75, extra_params=tuple(params.items()),
                                         wheel_pid=wheel_pid_of(run, g)))
 
 

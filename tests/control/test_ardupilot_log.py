@@ -30,7 +30,7 @@ def rover_run() -> FieldRun:
 def test_logged_gains_and_the_self_check(fmt: str, rover_run: FieldRun, tmp_path: Path) -> None:
     terms = wheel_pid_of(rover_run, G)
     path = write_run(rover_run, tmp_path / f"rover.{fmt}", fmt, preset="ardupilot-rover",
-                     rover=RoverOutputs(battery_v=24.0, extra_params=to_params(G),
+                     rover=RoverOutputs(battery_v=24.0, extra_params=tuple(to_params(G).items()),
                                         wheel_pid=terms))
     info = read_log_wrc(path)
     assert info is not None and info.found

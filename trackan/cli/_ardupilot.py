@@ -3,14 +3,15 @@ self-check against the logged terms, and ``--emit-params``."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from trackan._atomic import atomic_write_text
 from trackan.cli._common import check_output
-from trackan.errors import ConfigError
+from trackan.errors import ConfigError, TrackanError
 
-__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_fixed", "log_wrc_gains",
+__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_base", "log_wrc_gains",
            "write_emitted"]
 
 EMIT_HELP = ("FORMAT PATH: the gains back to the robot — ardupilot (Mission Planner .param, "
@@ -35,18 +36,20 @@ def check_emit(emit: tuple[str, str] | None, controllers: list[str]
     return fmt, Path(path)
 
 
-def log_wrc_gains(run_path: Path, names: list[str], gains: dict[str, Any] | None
-                  ) -> tuple[dict[str, Any] | None, list[str]]:
-    """With ardupilot-wrc replayed on a DataFlash or tlog log and no gains given for it: the
-    log's own (WRC_* parameters, the median battery voltage as 100 % throttle), and lines
-    that say so, with the self-check where the log has the wheel-rate terms."""
-    if "ardupilot-wrc" not in names or (gains and "ardupilot-wrc" in gains):
+def log_wrc_gains(run_path: Path, names: list[str], gains: Any) -> tuple[Any, list[str]]:
+    """With ardupilot-wrc replayed on a DataFlash or tlog log and no gains given for it
+    (``gains`` ``None``, ``"auto"`` or a mapping without it; ``"paper"`` keeps ArduPilot's
+    defaults): the log's own (WRC_* parameters, the median battery voltage as 100 %
+    throttle) added to the mapping, and lines that say so, with the self-check where the log
+    has the wheel-rate terms."""
+    given = isinstance(gains, Mapping) and "ardupilot-wrc" in gains
+    if "ardupilot-wrc" not in names or given or gains == "paper":
         return gains, []
     from trackan.control.ardupilot_log import logged_terms, read_log_wrc, self_check
 
     try:
         info = read_log_wrc(run_path)
-    except (OSError, ValueError):
+    except (OSError, ValueError, TrackanError):  # an unreadable log is load_run's to report
         return gains, []
     if info is None:
         return gains, []
@@ -67,7 +70,8 @@ def log_wrc_gains(run_path: Path, names: list[str], gains: dict[str, Any] | None
         lines.append(f"self-check {side} (logged wheel-rate terms, {sc.n} samples at "
                      f"{sc.dt * 1e3:.4g} ms): largest difference FF {sc.ff:.3g}, P {sc.p:.3g}, "
                      f"I {sc.i:.3g}, D {sc.d:.3g} % (terms up to {sc.scale:.3g} %)")
-    return {**(gains or {}), "ardupilot-wrc": g}, lines
+    base = dict(gains) if isinstance(gains, Mapping) else {}
+    return {**base, "ardupilot-wrc": g}, lines
 
 
 def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_name: str,
@@ -82,15 +86,13 @@ def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_nam
     return f"wrote {path} ({fmt})"
 
 
-def log_wrc_fixed(run_path: Path, controller: str, swept: set[str]
-                  ) -> tuple[dict[str, Any], list[str]]:
-    """For a sweep of ardupilot-wrc on a rover log: the gains not swept fixed at the log's own
-    (its WRC_* parameters and battery voltage), and a line that says so."""
+
+def log_wrc_base(run_path: Path, controller: str) -> tuple[Any, list[str]]:
+    """For a sweep of ardupilot-wrc on a rover log: the log's own gains as the unswept ones
+    (its WRC_* parameters and battery voltage), and the lines that say so; (None, []) else."""
     if controller != "ardupilot-wrc":
-        return {}, []
+        return None, []
     g, lines = log_wrc_gains(run_path, [controller], None)
-    if not lines or g is None:
-        return {}, []
-    fixed = {k: v for k, v in g[controller].to_dict().items() if k not in swept}
-    return fixed, ["ardupilot-wrc: gains not swept fixed at the log's: "
-                   + ", ".join(f"{k} = {v:.4g}" for k, v in fixed.items())]
+    if not lines or not isinstance(g, Mapping):
+        return None, []
+    return g[controller], [ln for ln in lines if not ln.startswith("self-check")]

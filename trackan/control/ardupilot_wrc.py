@@ -226,6 +226,28 @@ def stability(g: ArduPilotWRCGains, a: float, b: float, dt: float) -> StabilityR
                            reason=why)
 
 
+def design(m: float, n: float, dt: float) -> tuple[ArduPilotWRCGains, str]:
+    """FF for the drive's steady state and PI by internal-model control, in percent of the
+    default battery voltage K = battery_v/100 [V/%]: ``FF = n/K``, ``P = m/(τc·K)``,
+    ``I = n/(τc·K)`` (the zero cancels the drive's pole, a first-order loop of time constant
+    τc), τc = 4·dt doubled until `stability` says stable; IMAX 50 %, D 0, filters off,
+    WRC_RATE_MAX and battery_v at their defaults."""
+    from trackan.model.drive import zoh
+
+    a, b = zoh(m, n, dt)
+    k = ArduPilotWRCGains().battery_v / 100.0
+    tau = 4.0 * dt
+    for _ in range(8):
+        g = ArduPilotWRCGains(WRC_RATE_FF=n / k, WRC_RATE_P=m / (tau * k),
+                              WRC_RATE_I=n / (tau * k), WRC_RATE_IMAX=50.0, WRC_RATE_D=0.0)
+        if stability(g, a, b, dt).stable:
+            break
+        tau *= 2.0
+    return g, (f"FF = n/K and PI by internal-model control (P = m/(τc·K), I = n/(τc·K), "
+               f"τc = {tau:.3g} s = {tau / dt:.3g} periods, K = {g.battery_v:g} V/100 %), "
+               "IMAX 50 %, D 0, filters off")
+
+
 def sample(rng: np.random.Generator) -> ArduPilotWRCGains:
     """A random gain set: filters on and off, I on and off, IMAX small (saturating) to wide."""
     def hz() -> float:
@@ -302,4 +324,5 @@ SPEC = ControllerSpec(
     kernel="trackan.engine.kernels.ardupilot_wrc",
     sample=sample,
     notes=_notes,
+    design=design,
 )

@@ -228,28 +228,29 @@ ROVER_HOME = (47.3769, 8.5417)
 class RoverOutputs:
     """Servo outputs of a written ArduPilot rover log: channels of ThrottleLeft (73) and
     ThrottleRight (74), their PWM range, reversal, and the battery voltage [V] (None: the
-    smallest whole voltage ≥ 12 V that keeps every |u| within full throttle)."""
+    smallest whole voltage ≥ 12 V that keeps every |u| within full throttle); ``log_battery``
+    False leaves the battery messages out (BAT, SYS_STATUS) and ``extra_params`` adds
+    parameters (e.g. ``BATT_ARM_VOLT``), for logs without a battery monitor."""
 
     left: int = 1
     right: int = 3
     pwm: tuple[int, int, int] = (1000, 1500, 2000)
     reversed_right: bool = False
     battery_v: float | None = None
-    #: more parameters to write after the servo ones (e.g. the WRC_* gains)
-    extra_params: Mapping[str, float] | None = None
+    log_battery: bool = True
+    extra_params: tuple[tuple[str, float], ...] = ()
     #: the wheel-rate controller's terms per side (``target, actual`` [rad/s], ``ff, p, i,
     #: d`` [%], one value a sample): written as PID_TUNING axes 7/8 (tlog) and PIDW (DataFlash,
     #: the left wheel, as ArduPilot logs it)
     wheel_pid: Mapping[str, Mapping[str, np.ndarray]] | None = None
 
     def params(self) -> dict[str, float]:
-        out: dict[str, float] = {}
+        out: dict[str, float] = dict(self.extra_params)
         for ch, fn, rev in ((self.left, 73, False), (self.right, 74, self.reversed_right)):
             out[f"SERVO{ch}_FUNCTION"] = float(fn)
             out[f"SERVO{ch}_MIN"], out[f"SERVO{ch}_TRIM"], out[f"SERVO{ch}_MAX"] = map(
                 float, self.pwm)
             out[f"SERVO{ch}_REVERSED"] = float(rev)
-        out.update({k: float(v) for k, v in (self.extra_params or {}).items()})
         return out
 
 
@@ -312,8 +313,9 @@ def _write_tlog_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: 
             servos[out.left - 1] = int(sig["pwm_l"][k])
             servos[out.right - 1] = int(sig["pwm_r"][k])
             put(us, m.MAVLink_servo_output_raw_message(boot & 0xFFFFFFFF, 0, *servos))
-            put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000), -1,
-                                                 -1, 0, 0, 0, 0, 0, 0))
+            if out.log_battery:
+                put(us, m.MAVLink_sys_status_message(0, 0, 0, 0, round(sig["vbat"][k] * 1000),
+                                                     -1, -1, 0, 0, 0, 0, 0, 0))
             for axis, side, ref_w in ((7, "left", ("ref_l", "w_l")),
                                       (8, "right", ("ref_r", "w_r"))):
                 wp = (out.wheel_pid or {}).get(side)
@@ -375,7 +377,8 @@ def _write_bin_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: i
             ch[out.left - 1] = int(sig["pwm_l"][k])
             ch[out.right - 1] = int(sig["pwm_r"][k])
             fh.write(rec("RCOU", us, *ch))
-            fh.write(rec("BAT", us, 0, sig["vbat"][k], 0.0))
+            if out.log_battery:
+                fh.write(rec("BAT", us, 0, sig["vbat"][k], 0.0))
             fh.write(rec("THR", us, 0, 0.0, sig["des_speed"][k], sig["v"][k], 0.0))
             fh.write(rec("STER", us, 0, 0.0, 0.0, 0.0, sig["des_turn"][k],
                          np.degrees(sig["yaw_rate"][k])))

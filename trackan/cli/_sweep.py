@@ -9,6 +9,7 @@ import typer
 
 from trackan._atomic import atomic_write_text
 from trackan._text import clean
+from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, log_wrc_base, write_emitted
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -50,10 +51,13 @@ def sweep_cmd(
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
+    node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
 ) -> None:
     """Replay many gain sets and rank them; print the best and the Pareto front."""
     from trackan.tune import Space, parse_grid, sweep
 
+    emit = check_emit(emit_params, [controller])
     if (space_path is None) == (not grid):
         raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
     if plant is not None and params is not None:
@@ -70,6 +74,7 @@ def sweep_cmd(
             raise ConfigError(f"--gains {gains}: no [{controller}] table (has "
                               f"{', '.join(table) or 'none'}); the sweep is for {controller}")
         base = table[controller]
+    wrc_base, wrc_lines = log_wrc_base(run_path, controller) if base is None else (None, [])
     if space_path is not None:
         space = Space.from_toml(space_path, controller)
     else:
@@ -82,7 +87,9 @@ def sweep_cmd(
     # one plant rule with replay and report: given, else identified when the log determines
     # it, else nominal; the unswept gains, when no file gives them, designed for that plant
     an = analyse(run, identify=pl is None, controllers=(), plant=pl)
-    if base is None:
+    if wrc_base is not None:
+        base, base_src = wrc_base, "the log's own (WRC_* parameters, battery voltage)"
+    elif base is None:
         designed, src = choose_gains((controller,), "auto", an.plant, run.dt)
         base, base_src = designed[controller], src[controller]
     else:
@@ -97,13 +104,18 @@ def sweep_cmd(
         res.to_parquet(out)
     if emit_gains is not None:
         atomic_write_text(emit_gains, res.gains_toml())
+    wrote = None
+    if emit is not None and res.best is not None:
+        wrote = write_emitted(emit, {controller: res.gains_of(res.best)}, node_name,
+                              f"trackan sweep of {run_path}: best row {res.best}, "
+                              f"{res.objective} {float(res.table['objective'].iloc[res.best]):.4g}")
     if as_json:
         doc = res.summary(str(out) if out is not None else None)
         doc.update(plant_source=an.plant_source, unswept_gains=base_src)
         print_json(doc)
         return
     _print(res, top, out, emit_gains)
-    for line in context:
+    for line in [*context, *wrc_lines, *([wrote] if wrote else [])]:
         typer.echo(clean(line))
 
 

@@ -11,7 +11,9 @@ load a sum of basis terms of the logged speed (``load_model``):
 * ``"traction"``: ``d = d0 + kv·dv/dt + kr·dr/dt`` with the logged body speed v and yaw rate r
   (the thrust that accelerates the body, reflected into the drive);
 * ``"drift"``: ``d(t)`` piecewise linear in time with knots every `DRIFT_S` seconds (a load
-  that changes along the run, as terrain does), parameters ``d@<t>s``.
+  that changes along the run, as terrain does), parameters ``d@<t>s``; a run longer than
+  `DRIFT_MAX_KNOTS` seconds gets `DRIFT_MAX_KNOTS` knots spread evenly (the fit's cost grows
+  with the square of the knot count: 600 knots took minutes on a 10-minute run).
 
 On a driving log the drive also accelerates the vehicle through the track: without slip that
 thrust is ``M/2·r_s·dω/dt`` per side and shows up as inertia, so what a driving log identifies is
@@ -103,6 +105,7 @@ LOAD_MODELS: Mapping[str, tuple[str, ...]] = {
     "drift": ("drift",),
 }
 DRIFT_S = 1.0  # knot spacing of the piecewise-linear load of the "drift" model [s]
+DRIFT_MAX_KNOTS = 64  # at most this many knots: a longer run spaces them further apart
 #: the body-acceleration terms of the ``traction`` model: (logged signal, SG window [s]).
 _BODY_TERMS = {"kv": "v", "kr": "yaw_rate"}
 BODY_WINDOW_S = 0.31
@@ -229,8 +232,9 @@ def _segments(ok: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _drift_knots(t: np.ndarray) -> np.ndarray:
-    n = max(2, math.ceil((t[-1] - t[0]) / DRIFT_S) + 1)
-    return np.linspace(t[0], t[0] + (n - 1) * DRIFT_S, n)
+    step = max(DRIFT_S, (t[-1] - t[0]) / (DRIFT_MAX_KNOTS - 1))
+    n = max(2, math.ceil((t[-1] - t[0]) / step - 1e-9) + 1)
+    return np.linspace(t[0], t[0] + (n - 1) * step, n)
 
 
 def _expand(terms: Sequence[str], t: np.ndarray) -> list[str]:

@@ -81,3 +81,15 @@ def test_replay_works_on_every_sample(path: Path) -> None:
     recs = {(m["controller"], m["side"]): m for m in json.loads(r.stdout)["metrics"]}
     assert recs[("aitsm", "left")]["verdict"] == "ok"
     assert recs[("aitsm", "left")]["rmse"] < 0.1
+
+
+def test_the_bundled_rover_sample_regenerates_byte_for_byte(tmp_path: Path) -> None:
+    """data_samples/rover_L_sandy_loam_wrc.bin is what tools/make_rover_sample.py writes."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, str(root / "tools" / "make_rover_sample.py"), str(tmp_path)],
+                   check=True, capture_output=True, timeout=600)
+    name = "rover_L_sandy_loam_wrc.bin"
+    assert (tmp_path / name).read_bytes() == (root / "data_samples" / name).read_bytes()

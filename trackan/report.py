@@ -780,6 +780,7 @@ def build_report(
             rep.raw("<ul>" + "".join(f"<li>{_esc(n)}</li>" for n in res.notes) + "</ul>")
     if an.fit is not None:
         _identification(rep, run, an.fit, soil)
+    _wheel_rate_check(rep, run)
     if an.sweep is not None:
         _sweep(rep, an.sweep.table)
     elif sweep is not None:
@@ -792,6 +793,38 @@ def build_report(
 
         atomic_write_text(out, text)
     return text
+
+
+def _wheel_rate_check(rep: _Report, run: FieldRun) -> None:
+    """For an ArduPilot rover log with the wheel-rate PID terms: ArduPilot's wheel-rate
+    controller (`trackan.control.ardupilot_wrc`) replayed with the log's own gains on the
+    logged target and measured rates, its FF, P, I, D terms against the logged ones."""
+    src = Path(run.meta.source)
+    if run.meta.format not in ("bin", "tlog") or not src.is_file():
+        return
+    from trackan.control.ardupilot_log import logged_terms, read_log_wrc, self_check
+    from trackan.errors import TrackanError
+
+    try:
+        info = read_log_wrc(src)
+        terms = logged_terms(src) if info is not None else {}
+    except (OSError, ValueError, TrackanError):
+        return
+    if info is None or not terms:
+        return
+    rows = []
+    for side, tm in terms.items():
+        sc = self_check(tm, info.gains[side], side)
+        rows.append({"side": side, "samples": sc.n, "period [ms]": sc.dt * 1e3,
+                     "FF [%]": sc.ff, "P [%]": sc.p, "I [%]": sc.i, "D [%]": sc.d,
+                     "largest [%]": sc.largest, "largest logged term [%]": sc.scale})
+    rep.h("ArduPilot wheel-rate controller: self-check against the log")
+    worst = max(r["largest [%]"] for r in rows)
+    whence = "found in its parameters" if info.found else "none in the log: ArduPilot defaults"
+    rep.p(f"The log's own WRC gains ({whence}), "
+          f"replayed on the logged desired and actual wheel rates, against the logged FF, P, "
+          f"I and D terms (percent of full throttle): the largest difference is {worst:.3g} %.")
+    rep.raw(_table(pd.DataFrame(rows), caption="largest |replayed − logged| per term"))
 
 
 def _read_sweep(p: Path) -> pd.DataFrame:

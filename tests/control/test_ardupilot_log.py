@@ -58,3 +58,21 @@ def test_a_log_without_wrc_parameters_says_so(rover_run: FieldRun, tmp_path: Pat
     # the plain writer's PID_TUNING has zero terms: the self-check with the defaults fails
     sc = self_check(logged_terms(path)["left"], info.gains["left"])
     assert sc.largest > 1.0
+
+
+def test_the_report_shows_the_self_check(rover_run: FieldRun, tmp_path: Path) -> None:
+    """Issue 15 item 3: the report of a rover log with the wheel-rate terms shows the
+    comparison and its largest difference."""
+    import re
+
+    from trackan.report import build_report
+
+    path = write_run(rover_run, tmp_path / "rover.tlog", "tlog", preset="ardupilot-rover",
+                     rover=RoverOutputs(battery_v=24.0, extra_params=tuple(to_params(G).items()),
+                                        wheel_pid=wheel_pid_of(rover_run, G)))
+    html = build_report(path, tmp_path / "r.html", preset="ardupilot-rover",
+                        controllers=("ardupilot-wrc",), identify=False)
+    text = html if isinstance(html, str) else (tmp_path / "r.html").read_text(encoding="utf-8")
+    assert "self-check against the log" in text
+    m = re.search(r"the largest difference is ([0-9.e+-]+) %", text)
+    assert m is not None and float(m.group(1)) < 1e-3

@@ -812,14 +812,15 @@ def _wheel_rate_check(rep: _Report, run: FieldRun) -> None:
         return
     if info is None or not terms:
         return
-    rows = []
+    rows: list[dict[str, Any]] = []
+    worst = 0.0
     for side, tm in terms.items():
         sc = self_check(tm, info.gains[side], side)
+        worst = max(worst, sc.largest)
         rows.append({"side": side, "samples": sc.n, "period [ms]": sc.dt * 1e3,
                      "FF [%]": sc.ff, "P [%]": sc.p, "I [%]": sc.i, "D [%]": sc.d,
                      "largest [%]": sc.largest, "largest logged term [%]": sc.scale})
     rep.h("ArduPilot wheel-rate controller: self-check against the log")
-    worst = max(r["largest [%]"] for r in rows)
     whence = "found in its parameters" if info.found else "none in the log: ArduPilot defaults"
     rep.p(f"The log's own WRC gains ({whence}), "
           f"replayed on the logged desired and actual wheel rates, against the logged FF, P, "

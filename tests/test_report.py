@@ -208,3 +208,23 @@ def test_sweep_section_names_metrics_flags_ties_and_keeps_reference_rows_apart(
     assert [d["label"] for d in dims] == ["k1", "k2", "log10 maxe"]
     assert max(dims[0]["values"]) == 2.0  # the Table 1 row (k1 = 20) is not on the axes
     assert "reference rows (not swept" in html
+
+
+def test_the_batch_index_summarises_each_file_and_filters(tmp_path: Path) -> None:
+    """Issue 14 §10: the index is no static wall of rows: one summary row per file (how the
+    run went, the best replay, the plant, the notes), then the campaign table; a filter box
+    and sortable headers (inline script, offline)."""
+    import pandas as pd
+
+    from trackan.report import build_index
+
+    rows = [{"file": f"/d/{f}", "side": s, "controller": c,
+             "rmse": r * (1.1 if s == "right" else 1), "plant_source": "identified", "notes": ""}
+            for f, base in (("a.bin", 0.1), ("b.bag", 0.2))
+            for s in ("left", "right")
+            for c, r in (("logged", base), ("aitsm", base / 2), ("pid", base * 2))]
+    page = build_index(tmp_path, {}, pd.DataFrame(rows), []).read_text(encoding="utf-8")
+    assert page.count("<tbody>") == 2 and 'id="flt"' in page and "addEventListener" in page
+    files = page.split("<h2>Files</h2>")[1].split("<h2>Campaign</h2>")[0]
+    assert files.count("<tr>") == 1 + 2  # header + one row per file
+    assert "aitsm" in files and "0.055" in files  # the best replay at its worst side

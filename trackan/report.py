@@ -839,7 +839,10 @@ def _read_sweep(p: Path) -> pd.DataFrame:
 
 def build_index(out_dir: str | Path, reports: Mapping[str, str], results: pd.DataFrame,
                 failures: Sequence[tuple[str, str]]) -> Path:
-    """``index.html`` of a batch: links to each file's report and the campaign table."""
+    """``index.html`` of a batch: one summary row per file (how its run went, the best
+    replayed controller, the plant used, what could not be done, its report), then the whole
+    campaign table; both tables filter as you type and sort by a click on a header (a few
+    lines of inline script: the page stays one offline file)."""
     o = Path(out_dir)
     links = "".join(f'<li><a href="{_esc(rel)}">{_esc(Path(f).name)}</a> '
                     f"<code>{_esc(f)}</code></li>" for f, rel in sorted(reports.items()))
@@ -849,17 +852,64 @@ def build_index(out_dir: str | Path, reports: Mapping[str, str], results: pd.Dat
     if "file" in table.columns:
         table["file"] = [Path(f).name for f in table["file"]]
     fails = "".join(f"<li><code>{_esc(f)}</code>: {_esc(e)}</li>" for f, e in failures)
+    summary = _index_summary(results, reports)
     page = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
             f"<title>trackan batch</title><style>table{{border-collapse:collapse}}"
-            f"th,td{{border:1px solid #ccc;padding:2px 6px}}</style></head><body>"
-            f"<h1>trackan batch: {len(reports)} report(s)</h1><ul>{links}</ul>"
-            f"<h2>Campaign</h2>{_table(table)}"
+            f"th,td{{border:1px solid #ccc;padding:2px 6px}}th{{cursor:pointer}}</style>"
+            f"</head><body>"
+            f"<h1>trackan batch: {summary.shape[0]} file(s), {len(reports)} report(s)</h1>"
+            f'<p><input id="flt" placeholder="filter rows (file, controller, verdict …)" '
+            f'size="50"> click a column header to sort</p>'
+            f"<h2>Files</h2>"
+            f"{_table(summary, caption='one row per file: rmse [rad/s] worst side')}"
+            f"<ul>{links}</ul>"
+            f"<h2>Campaign</h2>"
+            f"{_table(table, caption='every file × side × controller (results.parquet)')}"
             + (f"<h2>Failed files</h2><ul>{fails}</ul>" if fails else "")
-            + "</body></html>")
+            + f"<script>{_INDEX_JS}</script></body></html>")
     from trackan._atomic import atomic_write_text
     from trackan.files import BatchLayout
 
     return atomic_write_text(BatchLayout(o).index, page)
+
+
+_INDEX_JS = """
+document.getElementById('flt').addEventListener('input', e => {
+  const q = e.target.value.toLowerCase();
+  document.querySelectorAll('tbody tr').forEach(r => {
+    r.style.display = r.textContent.toLowerCase().includes(q) ? '' : 'none'; });
+});
+document.querySelectorAll('table').forEach(t => t.querySelectorAll('th').forEach((h, i) => {
+  h.addEventListener('click', () => {
+    const body = t.tBodies[0]; if (!body) return;
+    const rows = Array.from(body.rows), up = h.dataset.up !== '1'; h.dataset.up = up ? '1' : '0';
+    const key = r => { const s = r.cells[i] ? r.cells[i].textContent : '';
+                       const x = parseFloat(s); return isNaN(x) ? s : x; };
+    rows.sort((a, b) => { const x = key(a), y = key(b);
+      return (x < y ? -1 : x > y ? 1 : 0) * (up ? 1 : -1); });
+    rows.forEach(r => body.appendChild(r)); });
+}));
+"""
+
+
+def _index_summary(results: pd.DataFrame, reports: Mapping[str, str]) -> pd.DataFrame:
+    """One row per file: the logged run's worst-side RMSE, the best replayed controller by
+    worst-side RMSE and its value, the plant source and the notes."""
+    cols = ["file", "logged rmse", "best replay", "best rmse", "plant", "notes"]
+    if not len(results) or "file" not in results.columns:
+        return pd.DataFrame(columns=cols)
+    out = []
+    for f, grp in results.groupby("file", sort=True):
+        worst = (grp.groupby("controller")["rmse"].max() if "rmse" in grp.columns
+                 else pd.Series(dtype=float))
+        logged = worst.get("logged", math.nan)
+        rest = worst.drop(labels=["logged", ""], errors="ignore").dropna()
+        best = str(rest.idxmin()) if len(rest) else ""
+        out.append({"file": Path(str(f)).name, "logged rmse": logged, "best replay": best,
+                    "best rmse": float(rest.min()) if len(rest) else math.nan,
+                    "plant": grp["plant_source"].iloc[0] if "plant_source" in grp else "",
+                    "notes": grp["notes"].iloc[0] if "notes" in grp else ""})
+    return pd.DataFrame(out, columns=cols)
 
 
 def check_report_source(path: Path) -> None:

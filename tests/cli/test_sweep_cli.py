@@ -62,7 +62,7 @@ def test_sweep_cli_gains_file_alias_and_ties(tmp_path: Path) -> None:
                                  "--emit-gains", str(best)])
     assert r.exit_code == 0, r.output
     assert "tie: row(s) 3 have the same rmse and tv_rate as the best" in r.output
-    assert "your gains (--gains, row 1)" in r.output
+    assert f"unswept gains as they are (row 1, given ({gains}))" in r.output
     emitted = tomllib.loads(best.read_text())["aitsm"]
     assert emitted["eta2"] == 7.0 and emitted["lambda0"] == 5.0 and emitted["k1"] == 0.8
     j = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "aitsm", "--gains",

@@ -114,12 +114,13 @@ def sweep_cmd(
         doc.update(plant_source=an.plant_source, unswept_gains=base_src)
         print_json(doc)
         return
-    _print(res, top, out, emit_gains)
+    _print(res, top, out, emit_gains, base_src)
     for line in [*context, *wrc_lines, *([wrote] if wrote else [])]:
         typer.echo(clean(line))
 
 
-def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:
+def _print(res: Any, top: int, out: Path | None, emit: Path | None,
+           base_src: str = "given (--gains)") -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -160,7 +161,8 @@ def _print(res: Any, top: int, out: Path | None, emit: Path | None) -> None:
                   markup=False)
     if "gains" in set(t["origin"]):
         d = t[t["origin"] == "gains"].iloc[0]
-        con.print(f"your gains (--gains, row {d.name}): {res.objective} {d['objective']:.4g}, "
+        con.print(f"unswept gains as they are (row {d.name}, {base_src}): "
+                  f"{res.objective} {d['objective']:.4g}, "
                   f"{res.chatter} {d['chatter']:.4g}, verdicts "
                   f"{'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}", markup=False)
     con.print(f"Pareto front: {int(t['pareto'].sum())} set(s); "

@@ -111,10 +111,16 @@ def test_filter_step_responses_against_their_closed_forms(fc: float) -> None:
     for k in range(60):
         closed = r * (1.0 - (1.0 - al) ** k)
         assert cd.update(0.0, r * k * DT) == pytest.approx(closed, rel=1e-9, abs=1e-12), k
-    # time constant: 1/(2π·fc) seconds to reach about 1 − 1/e (exactly, as dt → 0)
-    n = round(1.0 / (2 * math.pi * fc) / DT)
-    if n >= 10:
-        assert 1 - (1 - al) ** n == pytest.approx(1 - math.exp(-1), abs=0.03)
+    # the continuous-time view: on a fast loop (1 kHz) the code's filtered error reaches
+    # 1 − 1/e after one time constant 1/(2π·fc), as a first-order lag does
+    dt = 0.001
+    fast = ArduPilotWRCStep(ArduPilotWRCGains(**{**OFF, "WRC_RATE_P": 1.0,
+                                                 "WRC_RATE_FLTE": fc}), dt, u_max=24.0)
+    fast.reset(0.0)
+    fast.update(0.0, 0.0)
+    n = round(1.0 / (2 * math.pi * fc) / dt)
+    out = [fast.update(0.0, 1.0) for _ in range(n)]
+    assert out[-1] == pytest.approx(1 - math.exp(-1), abs=0.03)
 
 
 def test_stability_matches_the_companion_matrix_of_the_loop() -> None:

@@ -33,6 +33,7 @@ __all__ = [
     "outputs_checked",
     "parse_plant",
     "parse_window",
+    "plant_line",
     "print_json",
     "read_gains_file",
     "read_params_file",
@@ -212,3 +213,17 @@ def print_json(doc: dict[str, Any]) -> None:
     """Print a JSON document on stdout (non-finite numbers as null; control characters are
     escaped by JSON itself, and strings longer than `JSON_TEXT_LIMIT` are cut)."""
     sys.stdout.write(json.dumps(_clean(doc), indent=2) + "\n")
+
+
+def plant_line(an: Any) -> str:
+    """Which plant the replays used, and why."""
+    src = an.plant_source
+    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in an.plant.items())
+    if src == "identified":
+        why = "identified from this log"
+    elif src == "given":
+        why = "given (--plant/--params)"
+    else:
+        why = "nominal TR400 drive" + (f" ({an.identify_error})" if an.identify_error else
+                                       " (the log does not determine m and n)")
+    return f"plant: {text} — {why}"

@@ -18,6 +18,7 @@ from trackan.cli._common import (
     load_run,
     parse_plant,
     parse_window,
+    plant_line,
     print_json,
     read_gains_file,
     read_params_file,
@@ -147,20 +148,6 @@ def _diverged_at(v: Any) -> float | None:
     return t if math.isfinite(t) else None
 
 
-def _plant_line(an: Any) -> str:
-    """Which plant the replays used, and why."""
-    src = an.plant_source
-    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in an.plant.items())
-    if src == "identified":
-        why = "identified from this log"
-    elif src == "given":
-        why = "given (--plant/--params)"
-    else:
-        why = "nominal TR400 drive" + (f" ({an.identify_error})" if an.identify_error else
-                                       " (the log does not determine m and n)")
-    return f"plant: {text} — {why}"
-
-
 def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: Any) -> None:
     from rich.console import Console
     from rich.markup import escape
@@ -189,7 +176,7 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: An
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
               "reversal_rate [1/s]", markup=False)
-    con.print(clean(_plant_line(an)), markup=False)
+    con.print(clean(plant_line(an)), markup=False)
     for c, src in an.gains_source.items():
         con.print(clean(f"gains {c}: {src}"), markup=False)
     for (c, s), row in res.stability.iterrows():

@@ -17,6 +17,7 @@ from trackan.cli._common import (
     load_run,
     parse_plant,
     parse_window,
+    plant_line,
     print_json,
     read_gains_file,
     read_params_file,
@@ -97,9 +98,7 @@ def sweep_cmd(
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed, plant=an.plant,
                 u_max=u_max, window=parse_window(window), base=base)
-    from trackan.cli._replay import _plant_line
-
-    context = [_plant_line(an), f"unswept gains: {base_src}"]
+    context = [plant_line(an), f"unswept gains: {base_src}"]
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:

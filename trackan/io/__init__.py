@@ -177,7 +177,7 @@ def _leaves(smap: SignalMap) -> dict[str, SourcePath]:
 
 def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> _Collected:
     """The mapped topics of a ROS-family log, read in bulk (`trackan.io._rosbulk`)."""
-    from trackan.io._rosbulk import RosSink
+    from trackan.io._rosbulk import RosSink, read_ros
 
     leaves = _leaves(smap)
     for sp in leaves.values():
@@ -185,18 +185,7 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> _Coll
             raise ConfigError(f"{sp}: row filters [FIELD=VALUE] apply to MAVLink and DataFlash "
                               "sources; ROS sources pick array elements by index or name")
     sink = RosSink(leaves, smap.time == "header")
-    if fmt == "mcap":
-        from trackan.io._mcap import read_mcap
-
-        read_mcap(path, sink, budget)
-    elif fmt == "bag":
-        from trackan.io._bag import read_bag
-
-        read_bag(path, sink, budget)
-    else:
-        from trackan.io._ros2 import read_ros2
-
-        read_ros2(path, sink, budget)
+    read_ros(fmt, path, sink, budget)
     series, per_topic, base_ns = sink.finish()
     warnings = list(sink.warnings)
     for key, f in sink.missing.items():

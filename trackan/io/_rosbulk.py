@@ -22,7 +22,24 @@ import numpy as np
 from trackan.io._limits import clean_text, cut_error
 from trackan.io.mapping import SourcePath
 
-__all__ = ["Channel", "RosSink", "TopicData"]
+__all__ = ["Channel", "RosSink", "TopicData", "read_ros"]
+
+
+def read_ros(fmt: str, path: Any, sink: Any, budget: Any) -> None:
+    """Feed the mapped channels of a ROS log (``fmt`` ``mcap``, ``bag`` or ``ros2``) to
+    ``sink`` through its format's bulk reader, within ``budget``."""
+    if fmt == "mcap":
+        from trackan.io._mcap import read_mcap
+
+        read_mcap(path, sink, budget)
+    elif fmt == "bag":
+        from trackan.io._bag import read_bag
+
+        read_bag(path, sink, budget)
+    else:
+        from trackan.io._ros2 import read_ros2
+
+        read_ros2(path, sink, budget)
 
 @dataclass
 class Channel:

@@ -174,19 +174,10 @@ def _joint_names(path: Path, fmt: str, topics: list[str], max_memory: int
     sink = First()
     budget = Budget(max_memory)
     damage: tuple[type[BaseException], ...] = (LogReadError, *library_errors())
+    from trackan.io._rosbulk import read_ros
+
     try:
-        if fmt == "mcap":
-            from trackan.io._mcap import read_mcap
-
-            read_mcap(path, sink, budget)
-        elif fmt == "bag":
-            from trackan.io._bag import read_bag
-
-            read_bag(path, sink, budget)
-        else:
-            from trackan.io._ros2 import read_ros2
-
-            read_ros2(path, sink, budget)
+        read_ros(fmt, path, sink, budget)
     except _DoneError:
         pass
     except damage:  # the import itself reports the damage

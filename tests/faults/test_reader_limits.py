@@ -43,7 +43,10 @@ def _child(args: list[str], tmp: Path) -> tuple[int, float, float, str, str]:
     def cap() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (AS_CAP, AS_CAP))
 
-    env = {**os.environ, "TMPDIR": str(tmp)}
+    # pytest's PYTEST_CURRENT_TEST holds the test id; an id can exceed the kernel's limit on one
+    # environment string (MAX_ARG_STRLEN, 128 KiB), and then exec fails with E2BIG
+    env = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
+    env["TMPDIR"] = str(tmp)
     o, e = tmp / ".child.out", tmp / ".child.err"
     with o.open("wb") as fo, e.open("wb") as fe:
         t0 = time.perf_counter()
@@ -411,7 +414,7 @@ def _pq_with_meta(tmp_path: Path, meta: bytes) -> Path:
     json.dumps({"dt": 0.01, "vehicle": {"sprocket_radius": -1}}).encode(),
     json.dumps({"dt": 0.01, "signal_map": [[1, 2, 3]]}).encode(),
     b"\xff\xfe not json",
-])
+], ids=["nested-1e5", "gaps", "seen", "dt-str", "vehicle", "signal-map", "not-utf8"])
 def test_malformed_parquet_metadata_is_one_line(tmp_path: Path, meta: bytes) -> None:
     p = _pq_with_meta(tmp_path, meta)
     for fn in (open_run, log_info):

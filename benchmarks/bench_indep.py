@@ -1,0 +1,113 @@
+"""Prediction audit on a robot model that is not trackan's (`indep_robot.py`).
+
+Each of AITSM (tuned), SMC (Table 1) and PID (tuned) really drives the same references on the
+same soil; every log then goes through what ``trackan replay LOG --gains G.toml`` does
+(`trackan.pipeline.analyse`: identify, choose the plant, replay all three), and each
+prediction is compared with the controller's own driven log. Printed: the median and worst
+relative error of the cross-controller RMSE, MAXE and tv_rate predictions, the self-replay
+error, the ranking per (log, side), the share of predictions within 20 % (RMSE) / 30 %
+(tv_rate) or inside their interval when the replay gives one, the intervals' median width, and
+the identified m, n of every log and side.
+
+    python benchmarks/bench_indep.py [--duration 40] [--soils firm,soft]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from indep_robot import Robot, drive, references  # noqa: E402
+
+from trackan.pipeline import analyse  # noqa: E402
+
+GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
+         "smc": {},  # Table 1
+         "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
+CTRLS = tuple(GAINS)
+SOILS = {"firm": Robot(), "soft": Robot(fmax=110.0, shear_k=0.045, c_rr=0.09)}
+
+
+def _rel(p: float, t: float) -> float:
+    return abs(p - t) / max(abs(t), 1e-12)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=40.0)
+    ap.add_argument("--soils", default="firm,soft")
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    err: dict[str, list[float]] = {"rmse": [], "maxe": [], "tv_rate": []}
+    selfe: list[float] = []
+    rank: list[bool] = []
+    ok: dict[str, list[bool]] = {"rmse": [], "tv_rate": []}
+    width: list[float] = []
+    worst = (0.0, "")
+    idents: list[str] = []
+    plants: set[str] = set()
+    for soil in a.soils.split(","):
+        rb = SOILS[soil]
+        ref = references(a.duration, rb=rb)
+        runs = {c: drive(c, GAINS[c], ref, rb=rb, seed=a.seed + i) for i, c in enumerate(CTRLS)}
+        an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS) for c in CTRLS}
+        truth = {c: an[c].result.metrics.loc["logged"] for c in CTRLS}
+        for logc in CTRLS:
+            res = an[logc].result
+            plants.add(f"{an[logc].plant_source}/{getattr(res, 'plant_model', 'one-track')}")
+            fit = an[logc].fit
+            if fit is not None:
+                for s in ("left", "right"):
+                    p = fit.params().get(s) if hasattr(fit, "params") else None
+                    if p is not None:
+                        idents.append(f"{soil:5s} {logc:6s} {s:5s} m {p.m:.4f} n {p.n:.4f}")
+            for side in ("left", "right"):
+                pr = sorted(CTRLS, key=lambda c: res.metrics.loc[(c, side), "rmse"])
+                tr = sorted(CTRLS, key=lambda c: truth[c].loc[side, "rmse"])
+                rank.append(pr == tr)
+                for c in CTRLS:
+                    row = res.metrics.loc[(c, side)]
+                    e = {k: _rel(float(row[k]), float(truth[c].loc[side, k])) for k in err}
+                    if c == logc:
+                        selfe.append(e["rmse"])
+                        continue
+                    for k in err:
+                        err[k].append(e[k])
+                    for k, lim in (("rmse", 0.2), ("tv_rate", 0.3)):
+                        inside = False
+                        if f"{k}_lo" in row.index and math.isfinite(float(row[f"{k}_lo"])):
+                            lo, hi = float(row[f"{k}_lo"]), float(row[f"{k}_hi"])
+                            inside = lo <= float(truth[c].loc[side, k]) <= hi
+                            width.append((hi - lo) / max(float(row[k]), 1e-12))
+                        ok[k].append(e[k] <= lim or inside)
+                    if e["rmse"] > worst[0]:
+                        worst = (e["rmse"], f"{soil} log {logc} → {c} {side}: predicted "
+                                 f"{float(row['rmse']):.4f}, drove "
+                                 f"{float(truth[c].loc[side, 'rmse']):.4f}")
+    print(f"bench_indep: soils {a.soils}, {a.duration:g} s, plants used {sorted(plants)} "
+          f"({time.perf_counter() - t0:.0f} s)")
+    for k in err:
+        print(f"  {k:8s} cross-controller error median {100 * np.median(err[k]):6.1f} %, "
+              f"worst {100 * np.max(err[k]):6.1f} %")
+    print(f"  self-replay RMSE error worst {100 * max(selfe):.2f} %")
+    print(f"  ranking right {sum(rank)} of {len(rank)} (log, side)")
+    for k, v in ok.items():
+        print(f"  {k:8s} within bar or inside interval: {sum(v)} of {len(v)}")
+    print(f"  interval median width: {100 * np.median(width):.0f} % of the value" if width
+          else "  intervals: none given")
+    print(f"  worst: {100 * worst[0]:.1f} % ({worst[1]})")
+    print("  identified (truth m 0.043, n 1.025 on both sides):")
+    for line in idents:
+        print("   ", line)
+
+
+if __name__ == "__main__":
+    main()

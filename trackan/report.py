@@ -746,7 +746,15 @@ def build_report(
     ``reference_path``: (N, 2) points [m] of the path the robot was to follow, drawn with the
     logged path (a log does not say which path was planned; for the bundled samples it is
     ``trackan.simulate.sample_follower(kind).path``).
-    ``sweep``: a sweep table or its Parquet path, shown when the Analysis holds none."""
+    ``sweep``: a sweep table or its Parquet path, shown when the Analysis holds none.
+    A `trackan.compare.Comparison` renders as the comparison page
+    (`trackan.compare_report.build_compare_report`)."""
+    from trackan.compare import Comparison
+
+    if isinstance(source, Comparison):
+        from trackan.compare_report import build_compare_report
+
+        return build_compare_report(source, out, title=title)
     from trackan.files import BatchLayout, read_soil_table
     from trackan.pipeline import Analysis, analyse
 

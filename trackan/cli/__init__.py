@@ -10,7 +10,7 @@ from typing import Any
 import typer
 
 from trackan._version import __version__
-from trackan.cli import _batch, _identify, _io, _replay, _report, _sweep
+from trackan.cli import _batch, _compare, _identify, _io, _replay, _report, _sweep
 from trackan.cli._common import check_output, outputs_checked
 
 __all__ = ["app", "main"]
@@ -46,6 +46,7 @@ app.command("identify")(_identify.identify_cmd)
 app.command("sweep")(_sweep.sweep_cmd)
 app.command("batch")(_batch.batch_cmd)
 app.command("report")(_report.report_cmd)
+app.command("compare")(_compare.compare_cmd)
 #: ROS 2 formats of ``simulate`` write a bag folder at ``-o``.
 _FOLDER_FORMATS = ("ros2", "ros2-mcap")
 

@@ -620,11 +620,11 @@ def compare_runs(
         if i not in measured:
             measured[i] = _measured_only(fr, opts)
     out_runs = []
-    for i, ((fr, why), (ctl, gs, src)) in enumerate(zip(loaded, made, strict=True)):
+    for i, ((fr, load_err), (ctl, gs, src)) in enumerate(zip(loaded, made, strict=True)):
         m = measured.get(i)
         out_runs.append(ComparedRun(
             name=names[i], label=labels[i], run=fr, controller=ctl, gains=gs,
-            controller_source=src, error=why, measured=m,
+            controller_source=src, error=load_err, measured=m,
             measured_note=None if m is not None or fr is None else
             "the log lacks a finite ω, ω_ref or u on a side"))
     with_metrics = [r for r in out_runs if r.measured is not None]

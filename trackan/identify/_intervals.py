@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 __all__ = ["Z95", "andrews_bandwidth", "fixed_b_critical", "hac_covariance", "intervals",
+           "iv_hac_covariance",
            "jacobian_covariance"]
 
 #: two-sided 95 % quantile of the standard normal
@@ -118,3 +119,27 @@ def fixed_b_critical(b: float) -> float:
     """
     b = min(max(b, 0.0), 1.0)
     return Z95 + 2.9694 * b + 0.4160 * b**2 - 0.5324 * b**3
+
+
+def iv_hac_covariance(z: np.ndarray, x: np.ndarray, resid: np.ndarray,
+                      bounds: Sequence[tuple[int, int]] | None = None, lag: int | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(cov, se, corr, lag) of a just-identified instrumental-variable fit
+    ``θ = (ZᵀX)⁻¹·Zᵀy`` with autocorrelated residuals: ``A⁻¹·S·A⁻ᵀ``, ``A = ZᵀX``, S the
+    Bartlett long-run covariance of the scores ``z_k·r_k`` (as `hac_covariance`; with Z = X it
+    is the same). Scaled by N/(N − p)."""
+    n, p = x.shape
+    bounds = list(bounds) if bounds is not None else [(0, n)]
+    g = z * resid[:, None]
+    big_l = andrews_bandwidth(g, bounds) if lag is None else lag
+    meat = _bartlett_meat(g, big_l, bounds)
+    a = z.T @ x
+    try:
+        ai = np.linalg.inv(a)
+    except np.linalg.LinAlgError:
+        ai = np.linalg.pinv(a)
+    cov = ai @ meat @ ai.T * (n / max(n - p, 1))
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    return cov, se, np.where(np.isfinite(corr), corr, 0.0), big_l

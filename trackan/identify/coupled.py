@@ -1,0 +1,469 @@
+"""Identifying the coupled plant (`trackan.model.plant.CoupledPlant`) from a driving log.
+
+The one-track fit (`trackan.identify.drive`) absorbs the body into each drive's inertia; here
+the drives, the body and the tracks' thrust are fitted jointly over both sides, in volts like
+the plant (its docstring). Two stages.
+
+**1. Drives and body, linear.** Adding the two drive equations and using the body's, and
+subtracting them and using the yaw equation, eliminates the thrust::
+
+    u_L + u_R = m_L·ω̇_L + m_R·ω̇_R + n_L·ω_L + n_R·ω_R + M·v̇ + R0·tanh(v/v_ε) + c_Σ
+    u_R − u_L = m_R·ω̇_R − m_L·ω̇_L + n_R·ω_R − n_L·ω_L + (2/B)·(I·ṙ + Mz0·μ(v, r)) + c_Δ
+
+with ``μ = tanh(r/r_ε)/(0.925 + 0.15·|v/r|/B)`` Wong's turning-resistance shape. Both are
+linear in θ = (m_L, m_R, n_L, n_R, M, I, R0, Mz0, c_Σ, c_Δ). Every signal goes through the same
+zero-phase low-pass (Butterworth, order 4, `FILTER_HZ`, forward–backward), derivatives are
+central differences of the filtered signals, and the command is the half-sample mean
+``(u[k−1] + u[k])/2`` that a central difference at k responds to (zero-order hold); a linear
+filter applied to both sides keeps the equations, so regressors and targets see the same filter.
+
+*Errors in variables.* v and r are noisy (a GNSS/odometry speed, σ ≈ 2 cm/s): the noise of v̇
+is of the order of v̇ itself, and ordinary least squares pulls M towards 0 and hands its share to
+m — with a spuriously small interval (m = 0.072 against 0.050, ±0.3 %, on a simulated log). So
+the fit is instrumental-variables: v̇ and ṙ are instrumented by the kinematic body speed and yaw
+rate from the wheels, ``r_s·(ω_L + ω_R)/2`` and ``r_s·(ω_R − ω_L)/B``, through a first-order lag
+of `INSTRUMENT_LAG_S` (the body follows the tracks through the slip, a few ms behind) — free
+of the body sensors' noise. Every other regressor is its own instrument (the wheel speeds'
+encoder noise is small after the filter). The covariance is the Newey–West HAC sandwich of the
+IV scores (`_intervals.iv_hac_covariance`, Bartlett lag by Andrews' rule, fixed-b critical
+values), so the filter's colouring of the residuals is accounted for.
+
+*What a log determines.* m and M separate only where ω moves faster than the body can follow
+(the slip dynamics: a chattering controller, sharp steps). On a smooth log r_s·ω̇ ≈ v̇ and they
+are collinear: the instrument is then weak, the interval of m wide, and the fit says "not
+determined" and gives what is determined, ``m_eff = m + M·r_s/2`` (the inertia a slow
+controller sees on a straight). A parameter is "ok" when its 95 % interval is within ±`REL_CI`
+(m, M, I: ±`REL_CI_INERTIA`, tighter because a weak instrument biases them towards the
+least-squares values) of its value.
+
+**2. Thrust on slip, nonlinear.** Per side the load left after the drive,
+``T_i = u_i − m_i·ω̇_i − n_i·ω_i``, against the slip of the filtered signals (the plant's
+formula) gives T_max and κ of ``T = T_max·sgn(s)·S(|s|·κ)`` (the plant's rational shape) by
+least squares in log-parameters, pooled over both sides, HAC intervals. Driving logs span a
+small range of slip: T_max and κ then trade off, and what is determined is the slip stiffness
+``T_max·κ/2``.
+
+Intervals are 90 % (`CoupledFit.ci`); `CoupledFit.draws` samples the parameters' uncertainty
+(multivariate normal of the HAC covariance, scaled to the fixed-b critical value, truncated to
+physical values: an undetermined direction is drawn over the range the data and physics allow).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from trackan.errors import IdentificationError
+from trackan.identify._intervals import Z95, fixed_b_critical, hac_covariance, iv_hac_covariance
+from trackan.model.drive import DriveParams
+from trackan.model.plant import CoupledPlant
+from trackan.run import SIDES, FieldRun
+
+__all__ = ["FILTER_HZ", "INSTRUMENT_LAG_S", "LINEAR_NAMES", "REL_CI", "REL_CI_INERTIA",
+           "CoupledFit", "identify_coupled"]
+
+FILTER_HZ = 8.0  # zero-phase low-pass applied to every signal [Hz]
+INSTRUMENT_LAG_S = 0.02  # lag of the kinematic instruments for v̇ and ṙ [s]
+REL_CI = 0.25  # a 95 % half-width above this share of the value: not determined
+REL_CI_INERTIA = 0.05  # the same for m, M, I
+#: (filter cut-off, instrument lag) multipliers of the model-error variants
+SPEC_VARIANTS = ((0.625, 1.0), (1.5, 1.0), (1.0, 0.5), (1.0, 2.5))
+MIN_SAMPLES = 300
+SATURATED_SHARE = 0.5
+EDGE_S = 0.25  # trimmed at each end of the filtered record [s]
+V_EPS = 0.2  # slip regularisation [m/s] (the plant's default)
+R_EPS = 0.02  # yaw-rate smoothing of the turning resistance [rad/s]
+Z90 = 1.6448536269514722
+#: the linear stage's parameters
+LINEAR_NAMES = ("left.m", "right.m", "left.n", "right.n", "body_mass", "body_inertia",
+                "rolling", "turning", "offset_sum", "offset_diff")
+THRUST_NAMES = ("thrust_max", "slip_scale")
+_INERTIA = ("left.m", "right.m", "body_mass", "body_inertia")
+
+
+@dataclass(frozen=True)
+class CoupledFit:
+    """The identified coupled plant (module docstring).
+
+    Attributes:
+        plant: the point plant (undetermined parameters at their estimate, clipped to > 0).
+        estimate: name → raw estimate (LINEAR_NAMES, THRUST_NAMES, ``slip_stiffness``,
+            ``<side>.m_eff``). Units: m [V·s²/rad], n [V·s/rad], body_mass [V·s²/m],
+            body_inertia [V·s²·m], rolling [V], turning [V·m], thrust_max [V], slip_scale [–].
+        ci: name → 90 % interval. status: name → ``"ok"`` | ``"not determined"``.
+        verdict: ``"ok"`` (m, n of both sides determined), ``"not-excited"`` (some are not:
+            see m_eff), ``"saturated"``.
+        names, corr: the linear stage's names and correlation matrix.
+        m_eff: side → (m + M·r_s/2, its 90 % interval).
+    """
+
+    plant: CoupledPlant
+    estimate: dict[str, float]
+    ci: dict[str, tuple[float, float]]
+    status: dict[str, str]
+    verdict: str
+    names: tuple[str, ...]
+    corr: np.ndarray
+    m_eff: dict[str, tuple[float, tuple[float, float]]]
+    notes: tuple[str, ...]
+    n_samples: int
+    dt: float
+    filter_hz: float
+    window: tuple[float, float] | None = None
+    cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    thrust_cov: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    scale: float = 1.0  # draws: covariance × scale² gives the printed 90 % intervals
+
+    def value(self, name: str) -> float | None:
+        """The estimate of ``name`` when it is determined, else None."""
+        return self.estimate[name] if self.status.get(name) == "ok" else None
+
+    def draws(self, n: int, seed: int = 0) -> list[CoupledPlant]:
+        """``n`` plants sampled from the parameters' uncertainty (module docstring)."""
+        rng = np.random.default_rng(seed)
+        th0 = np.array([self.estimate[k] for k in LINEAR_NAMES])
+        lt0 = np.log([self.estimate[k] for k in THRUST_NAMES])
+        out: list[CoupledPlant] = []
+        tries = 0
+        p = self.plant
+        while len(out) < n:
+            tries += 1
+            th = rng.multivariate_normal(th0, self.cov * self.scale**2, method="svd")
+            lt = rng.multivariate_normal(lt0, self.thrust_cov * self.scale**2, method="svd")
+            phys = th[0] > 0 and th[1] > 0 and th[2] > 0 and th[3] > 0 and th[4] > 0 \
+                and th[5] > 0
+            if not phys and tries < 50 * n:
+                continue
+            th = np.where(np.isin(np.arange(th.size), [0, 1, 2, 3, 4, 5]),
+                          np.maximum(th, 1e-3 * np.abs(th0) + 1e-9), th)
+            out.append(p.with_(left=DriveParams(float(th[0]), float(th[2])),
+                               right=DriveParams(float(th[1]), float(th[3])),
+                               body_mass=float(th[4]), body_inertia=float(th[5]),
+                               thrust_max=float(math.exp(lt[0])),
+                               slip_scale=float(math.exp(lt[1]))))
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``trackan identify --model coupled --json`` shape."""
+        params = {k: {"estimate": v, "ci90": list(self.ci[k]), "status": self.status[k]}
+                  for k, v in self.estimate.items()}
+        return {
+            "model": "coupled", "verdict": self.verdict, "params": params,
+            "m_eff": {s: {"estimate": v, "ci90": list(c)} for s, (v, c) in self.m_eff.items()},
+            "corr": {"names": list(self.names), "matrix": self.corr.tolist()},
+            "plant": {"left": {"m": self.plant.left.m, "n": self.plant.left.n},
+                      "right": {"m": self.plant.right.m, "n": self.plant.right.n},
+                      "thrust_max": self.plant.thrust_max, "slip_scale": self.plant.slip_scale,
+                      "body_mass": self.plant.body_mass,
+                      "body_inertia": self.plant.body_inertia,
+                      "sprocket_radius": self.plant.sprocket_radius,
+                      "track_gauge": self.plant.track_gauge},
+            "n_samples": self.n_samples, "dt": self.dt, "filter_hz": self.filter_hz,
+            "window": list(self.window) if self.window is not None else None,
+            "notes": list(self.notes),
+        }
+
+    def describe(self) -> list[str]:
+        """Text lines for the CLI."""
+        lines = [f"coupled plant: verdict {self.verdict}  ({self.n_samples} samples, "
+                 f"filter {self.filter_hz:g} Hz; 90 % intervals)"]
+        for k, v in self.estimate.items():
+            lo, hi = self.ci[k]
+            st = "" if self.status[k] == "ok" else "   (not determined)"
+            lines.append(f"  {k} = {v:.4g}  [{lo:.4g}, {hi:.4g}]{st}")
+        lines += [f"  note: {x}" for x in self.notes]
+        return lines
+
+
+# -- signal preparation -------------------------------------------------------------------------
+
+
+def _lowpass(dt: float, fc: float) -> Any:
+    from scipy.signal import butter
+
+    nyq = 0.5 / dt
+    if not 0 < fc < 0.8 * nyq:
+        raise IdentificationError(f"filter_hz must lie in (0, {0.8 * nyq:g}) Hz at dt = {dt:g} s, "
+                                  f"got {fc!r}")
+    return butter(4, fc / nyq)
+
+
+def _longest_finite(ok: np.ndarray) -> tuple[int, int]:
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    if edges.size == 0:
+        return 0, 0
+    starts, stops = edges[::2], edges[1::2]
+    i = int(np.argmax(stops - starts))
+    return int(starts[i]), int(stops[i])
+
+
+def _lag(x: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    from scipy.signal import lfilter
+
+    a = math.exp(-dt / tau)
+    return np.asarray(lfilter([1 - a], [1.0, -a], x, zi=[a * x[0]])[0])
+
+
+def _shape(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x * (x + 3.0) / (x * x + 4.0 * x + 6.0))
+
+
+def _slip(w: np.ndarray, vs: np.ndarray, rs: float) -> np.ndarray:
+    vt = rs * w
+    return np.asarray((vt - vs) / np.maximum(np.maximum(np.abs(vt), np.abs(vs)), V_EPS))
+
+
+@dataclass(frozen=True)
+class _Linear:
+    theta: np.ndarray
+    cov: np.ndarray
+    se: np.ndarray
+    corr: np.ndarray
+    lag: int
+    k: int
+    keep: slice
+    dw: tuple[np.ndarray, np.ndarray]
+    fw: tuple[np.ndarray, np.ndarray]
+    uf: tuple[np.ndarray, np.ndarray]
+    fv: np.ndarray
+    fr: np.ndarray
+
+
+def _held(u: np.ndarray) -> np.ndarray:
+    """The half-sample mean (u[k−1] + u[k])/2 a central difference at k responds to."""
+    return np.concatenate([[u[0]], (u[1:] + u[:-1]) / 2])
+
+
+def _linear(sig: dict[str, np.ndarray], a: int, b: int, dt: float, rs: float, gauge: float,
+            filter_hz: float, tau: float, edge: int, src: str) -> _Linear:
+    """Stage 1 (module docstring) on samples [a, b)."""
+    from scipy.signal import filtfilt
+
+    fb, fa = _lowpass(dt, filter_hz)
+    pad = min(3 * round(1 / (filter_hz * dt)), b - a - 1)
+
+    def filt(x: np.ndarray) -> np.ndarray:
+        return np.asarray(filtfilt(fb, fa, x, padlen=pad))
+
+    def deriv(x: np.ndarray) -> np.ndarray:
+        return np.asarray(np.gradient(filt(x), dt))
+
+    wl, wr = sig["left.omega"][a:b], sig["right.omega"][a:b]
+    ul, ur = sig["left.u"][a:b], sig["right.u"][a:b]
+    v, yr = sig["v"][a:b], sig["yaw_rate"][a:b]
+    dwl, dwr, dv, dr = deriv(wl), deriv(wr), deriv(v), deriv(yr)
+    fwl, fwr, fv, fr = filt(wl), filt(wr), filt(v), filt(yr)
+    zv = deriv(_lag(rs * (wl + wr) / 2, dt, tau))
+    zr = deriv(_lag(rs * (wr - wl) / gauge, dt, tau))
+    radius = np.abs(v) / np.maximum(np.abs(yr), 1e-9)
+    tv = filt(np.tanh(v / V_EPS))
+    mu = filt(np.tanh(yr / R_EPS) / (0.925 + 0.15 * radius / gauge))
+    zero, one = np.zeros(b - a), np.ones(b - a)
+    x_sum = np.c_[dwl, dwr, fwl, fwr, dv, zero, tv, zero, one, zero]
+    x_dif = np.c_[-dwl, dwr, -fwl, fwr, zero, 2 / gauge * dr, zero, 2 / gauge * mu, zero, one]
+    z_sum = x_sum.copy()
+    z_sum[:, 4] = zv
+    z_dif = x_dif.copy()
+    z_dif[:, 5] = 2 / gauge * zr
+    ufl, ufr = filt(_held(ul)), filt(_held(ur))
+    keep = slice(edge, b - a - edge)
+    k = b - a - 2 * edge
+    X = np.concatenate([x_sum[keep], x_dif[keep]])
+    Z = np.concatenate([z_sum[keep], z_dif[keep]])
+    Y = np.concatenate([(ufl + ufr)[keep], (ufr - ufl)[keep]])
+    norms = np.linalg.norm(X, axis=0)
+    norms[norms == 0] = 1.0
+    zx = (Z / norms).T @ (X / norms)
+    try:
+        theta = np.linalg.solve(zx, (Z / norms).T @ Y) / norms
+    except np.linalg.LinAlgError as err:
+        raise IdentificationError(f"{src}: the coupled regressors are singular (no speed "
+                                  "variation, or no turning): the model cannot be fitted") from err
+    resid = Y - X @ theta
+    cov, se, corr, lag = iv_hac_covariance(Z, X, resid, [(0, k), (k, 2 * k)])
+    return _Linear(theta, cov, se, corr, lag, k, keep, (dwl, dwr), (fwl, fwr), (ufl, ufr), fv,
+                   fr)
+
+
+# -- the fit ------------------------------------------------------------------------------------
+
+
+def _thrust_fit(slip: np.ndarray, load: np.ndarray, bounds: Sequence[tuple[int, int]]
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+    """log(T_max), log(κ), their HAC covariance and lag."""
+    from scipy.optimize import least_squares
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        tm, kap = np.exp(p)
+        return np.asarray(tm * np.sign(slip) * _shape(np.abs(slip) * kap) - load)
+
+    # start: the slope through the origin as stiffness, the largest load as T_max
+    tmax0 = max(1.5 * float(np.percentile(np.abs(load), 99)), 1e-3)
+    k0 = float(slip @ load / max(slip @ slip, 1e-12))
+    kap0 = max(2 * k0 / tmax0, 1e-2)
+    sol = least_squares(resid, np.log([tmax0, kap0]), method="lm")
+    cov, _, _, lag = hac_covariance(sol.jac, sol.fun, bounds)
+    return np.asarray(sol.x), cov, lag
+
+
+def identify_coupled(
+    run: FieldRun,
+    *,
+    window: tuple[float, float] | None = None,
+    filter_hz: float = FILTER_HZ,
+    instrument_lag: float = INSTRUMENT_LAG_S,
+    u_max: float | None = None,
+) -> CoupledFit:
+    """Identify the coupled plant of ``run`` (module docstring).
+
+    Args:
+        window: (t0, t1) [s] of the run to use.
+        filter_hz: cut-off of the common zero-phase low-pass [Hz].
+        instrument_lag: time constant of the kinematic instruments of v̇ and ṙ [s].
+        u_max: the command limit, for the saturation check (default: the largest |u| logged).
+    """
+    src = run.meta.source
+    need = [f"{s}.{x}" for s in SIDES for x in ("omega", "u")] + ["v", "yaw_rate"]
+    missing = [c for c in need if c not in run.data.columns]
+    if missing:
+        raise IdentificationError(f"{src}: the coupled model needs {', '.join(missing)}, which "
+                                  "the run does not have (use --model one-track)")
+    if not (math.isfinite(instrument_lag) and instrument_lag > 0):
+        raise IdentificationError(f"instrument_lag must be > 0 s, got {instrument_lag!r}")
+    dt = run.dt
+    t = run.t
+    sel = np.ones(t.size, dtype=bool)
+    if window is not None:
+        sel &= (t >= window[0]) & (t <= window[1])
+    sig = {c: run.data[c].to_numpy(np.float64) for c in need}
+    ok = sel & np.logical_and.reduce([np.isfinite(x) for x in sig.values()])
+    a, b = _longest_finite(ok)
+    edge = max(1, round(EDGE_S / dt))
+    if b - a - 2 * edge < MIN_SAMPLES:
+        raise IdentificationError(f"{src}: {max(b - a - 2 * edge, 0)} usable contiguous samples "
+                                  f"with ω, u, v and yaw rate, fewer than {MIN_SAMPLES}")
+    notes: list[str] = []
+    if b - a < int(sel.sum()):
+        notes.append(f"fitted on the longest gap-free stretch, {t[a]:.3g}–{t[b - 1]:.3g} s "
+                     f"({b - a} of {int(sel.sum())} samples)")
+    geo = run.meta.vehicle
+    rs, gauge = float(geo.sprocket_radius), float(geo.track_gauge)
+    half = gauge / 2
+    ul, ur = sig["left.u"], sig["right.u"]
+    lim = u_max if u_max is not None else float(max(np.abs(ul[a:b]).max(), np.abs(ur[a:b]).max()))
+    sat_share = float(np.mean((np.abs(ul[a:b]) >= 0.99 * lim) | (np.abs(ur[a:b]) >= 0.99 * lim)))
+    saturated = lim > 0 and sat_share > SATURATED_SHARE
+    if saturated:
+        notes.append(f"a command is at its limit {sat_share:.0%} of the time: the drives' "
+                     "response is not observed")
+    lin = _linear(sig, a, b, dt, rs, gauge, filter_hz, instrument_lag, edge, src)
+    theta, cov, se, corr, lag, k = lin.theta, lin.cov, lin.se, lin.corr, lin.lag, lin.k
+    bounds = [(0, k), (k, 2 * k)]
+    z95 = fixed_b_critical(lag / max(k, 1))
+    z90 = z95 * Z90 / Z95
+    # model error: the spread of the estimates over nearby filter cut-offs and instrument lags
+    # (the IV is consistent only as far as the equations hold; a small deterministic residual,
+    # e.g. at a stepped turn, moves a weakly identified m–M split) widens the intervals
+    variants = []
+    for fmul, tmul in SPEC_VARIANTS:
+        fc2 = filter_hz * fmul
+        if fc2 >= 0.8 * 0.5 / dt:
+            continue
+        try:
+            variants.append(_linear(sig, a, b, dt, rs, gauge, fc2, instrument_lag * tmul, edge,
+                                    src).theta)
+        except IdentificationError:
+            continue
+    spread = (np.ptp(np.array([*variants, theta]), axis=0) if variants
+              else np.zeros_like(theta))
+    names = LINEAR_NAMES
+    est = {nm: float(x) for nm, x in zip(names, theta, strict=True)}
+    half90 = np.hypot(z90 * se, spread)
+    ci = {nm: (est[nm] - float(h), est[nm] + float(h)) for nm, h in zip(names, half90, strict=True)}
+    status: dict[str, str] = {}
+    for nm, h in zip(names, half90, strict=True):
+        rel = REL_CI_INERTIA if nm in _INERTIA else REL_CI
+        good = math.isfinite(h) and h * Z95 / Z90 <= rel * abs(est[nm]) and (
+            est[nm] > 0 or nm not in (*_INERTIA, "left.n", "right.n"))
+        if nm in ("rolling", "turning", "offset_sum", "offset_diff"):
+            good = math.isfinite(h)  # loads: a value near 0 is a fine answer
+        status[nm] = "ok" if good else "not determined"
+    # m_eff = m + M·r_s/2: a linear combination, its variance from the covariance
+    m_eff: dict[str, tuple[float, tuple[float, float]]] = {}
+    for i, s in enumerate(SIDES):
+        g = np.zeros(len(names))
+        g[i], g[4] = 1.0, rs / 2
+        val = float(g @ theta)
+        half_w = math.hypot(z90 * math.sqrt(max(float(g @ cov @ g), 0.0)),
+                            float(np.ptp([g @ x for x in [*variants, theta]])))
+        m_eff[s] = (val, (val - half_w, val + half_w))
+        est[f"{s}.m_eff"] = val
+        ci[f"{s}.m_eff"] = m_eff[s][1]
+        status[f"{s}.m_eff"] = "ok" if Z95 / Z90 * half_w <= REL_CI_INERTIA * abs(val) else \
+            "not determined"
+    i_m = names.index("body_mass")
+    if status["left.m"] != "ok" or status["right.m"] != "ok":
+        notes.append(
+            f"m and the body mass M are not separated by this log (correlation "
+            f"{corr[0, i_m]:+.2f} left, {corr[1, i_m]:+.2f} right): ω hardly moves faster than "
+            "the body follows; what is determined is m_eff = m + M·r_s/2 "
+            f"(left {m_eff['left'][0]:.4g}, right {m_eff['right'][0]:.4g})")
+    # stage 2: the thrust on slip, pooled over both sides
+    slips, loads = [], []
+    keep = lin.keep
+    for i, s in enumerate(SIDES):
+        dw, fw, u_f = lin.dw[i], lin.fw[i], lin.uf[i]
+        vs = lin.fv + (half if s == "right" else -half) * lin.fr
+        loads.append((u_f - theta[i] * dw - theta[2 + i] * fw)[keep])
+        slips.append(_slip(fw, vs, rs)[keep])
+    slip, load = np.concatenate(slips), np.concatenate(loads)
+    lt, tcov, tlag = _thrust_fit(slip, load, bounds)
+    zt95 = fixed_b_critical(tlag / max(k, 1))
+    zt90 = zt95 * Z90 / Z95
+    tse = np.sqrt(np.clip(np.diag(tcov), 0.0, None))
+    for j, nm in enumerate(THRUST_NAMES):
+        est[nm] = float(math.exp(lt[j]))
+        ci[nm] = (float(math.exp(lt[j] - zt90 * tse[j])), float(math.exp(lt[j] + zt90 * tse[j])))
+        status[nm] = "ok" if zt95 * tse[j] <= math.log1p(REL_CI) else "not determined"
+    gk = np.array([1.0, 1.0])  # log(T_max·κ/2) = log T_max + log κ − log 2
+    lk = float(gk @ lt) - math.log(2)
+    sk = z90 * math.sqrt(max(float(gk @ tcov @ gk), 0.0)) * zt90 / z90
+    est["slip_stiffness"] = math.exp(lk)
+    ci["slip_stiffness"] = (math.exp(lk - sk), math.exp(lk + sk))
+    status["slip_stiffness"] = "ok" if sk * zt95 / zt90 <= math.log1p(REL_CI) else \
+        "not determined"
+    notes.append(f"slip seen {np.percentile(slip, 1):+.3g} … {np.percentile(slip, 99):+.3g} "
+                 "(1–99 %)" + ("" if status["thrust_max"] == status["slip_scale"] == "ok" else
+                               ": T_max and κ trade off over it; the slip stiffness T_max·κ/2 is "
+                               "what the log determines"))
+    for nm in ("left.n", "right.n", "left.m", "right.m"):
+        if est[nm] <= 0:
+            notes.append(f"{nm} estimate {est[nm]:.3g} is not physical; the point plant clips it")
+    if est["body_mass"] <= 0 or est["body_inertia"] <= 0:
+        notes.append("the body mass or inertia estimate is not positive: the log does not "
+                     "determine it; the point plant clips it")
+    notes.append(f"intervals: instrumental-variables Newey–West HAC, Bartlett lag {lag} "
+                 f"({lag * dt:.3g} s), ±{z90:.3g}·se (90 %, fixed-b), widened in quadrature "
+                 f"by the spread over {len(variants)} nearby filter/instrument settings")
+
+    def pos(x: float, ref: float) -> float:
+        return x if x > 0 else max(1e-3 * abs(ref), 1e-6)
+
+    me_l, me_r = m_eff["left"][0], m_eff["right"][0]
+    plant = CoupledPlant(
+        left=DriveParams(pos(est["left.m"], me_l), pos(est["left.n"], 1.0)),
+        right=DriveParams(pos(est["right.m"], me_r), pos(est["right.n"], 1.0)),
+        thrust_max=est["thrust_max"], slip_scale=est["slip_scale"],
+        body_mass=pos(est["body_mass"], 2 * max(me_l, me_r) / rs),
+        body_inertia=pos(est["body_inertia"], gauge**2 * max(me_l, me_r) / rs),
+        sprocket_radius=rs, track_gauge=gauge, slip_eps=V_EPS,
+        notes=("identified by trackan.identify.identify_coupled",))
+    m_n = ("left.m", "right.m", "left.n", "right.n")
+    verdict = "saturated" if saturated else (
+        "ok" if all(status[x] == "ok" for x in m_n) else "not-excited")
+    return CoupledFit(plant, est, ci, status, verdict, names, corr, m_eff, tuple(notes), k, dt,
+                      filter_hz, window, cov, tcov, z90 / Z90)

@@ -39,7 +39,11 @@ least-squares values) of its value.
 **2. Thrust on slip, nonlinear.** Per side the load left after the drive,
 ``T_i = u_i − m_i·ω̇_i − n_i·ω_i``, against the slip of the filtered signals (the plant's
 formula) gives T_max and κ of ``T = T_max·sgn(s)·S(|s|·κ)`` (the plant's rational shape) by
-least squares in log-parameters, pooled over both sides, HAC intervals. Driving logs span a
+least squares in log-parameters, pooled over both sides, HAC intervals. The slip is the small
+difference of two speeds, and the body speed's noise is of its order: the thrust stage filters
+further (`THRUST_HZ`; the slip of driving changes over turns of seconds), which leaves an
+errors-in-variables attenuation of the slip stiffness on noisy logs (known limit: −20…−40 % at
+σ_v = 2 cm/s on the simulator; exact on a noise-free log to the shape's approximation). Driving logs span a
 small range of slip: T_max and κ then trade off, and what is determined is the slip stiffness
 ``T_max·κ/2``.
 
@@ -67,11 +71,12 @@ __all__ = ["FILTER_HZ", "INSTRUMENT_LAG_S", "LINEAR_NAMES", "REL_CI", "REL_CI_IN
            "CoupledFit", "identify_coupled"]
 
 FILTER_HZ = 8.0  # zero-phase low-pass applied to every signal [Hz]
+THRUST_HZ = 1.0  # the thrust stage's low-pass: slip from a noisy v needs a narrower band [Hz]
 INSTRUMENT_LAG_S = 0.02  # lag of the kinematic instruments for v̇ and ṙ [s]
 REL_CI = 0.25  # a 95 % half-width above this share of the value: not determined
 REL_CI_INERTIA = 0.05  # the same for m, M, I
 #: (filter cut-off, instrument lag) multipliers of the model-error variants
-SPEC_VARIANTS = ((0.625, 1.0), (1.5, 1.0), (1.0, 0.5), (1.0, 2.5))
+SPEC_VARIANTS = ((0.5, 1.0), (2.0, 1.0), (1.0, 0.5), (1.0, 2.5))
 MIN_SAMPLES = 300
 SATURATED_SHARE = 0.5
 EDGE_S = 0.25  # trimmed at each end of the filtered record [s]
@@ -127,13 +132,20 @@ class CoupledFit:
         rng = np.random.default_rng(seed)
         th0 = np.array([self.estimate[k] for k in LINEAR_NAMES])
         lt0 = np.log([self.estimate[k] for k in THRUST_NAMES])
+        cov = (self.cov + self.cov.T) / 2 * self.scale**2
+        tcov = self.thrust_cov
+        if not np.isfinite(tcov).all():
+            # T_max and κ not determined at all (the fit ran to a bound): a factor of 2 each way,
+            # about the estimate, with the slip stiffness kept (anti-correlated logs)
+            tcov = np.array([[1.0, -0.9], [-0.9, 1.0]]) * math.log(2.0) ** 2
+        tcov = (tcov + tcov.T) / 2 * self.scale**2
         out: list[CoupledPlant] = []
         tries = 0
         p = self.plant
         while len(out) < n:
             tries += 1
-            th = rng.multivariate_normal(th0, self.cov * self.scale**2, method="svd")
-            lt = rng.multivariate_normal(lt0, self.thrust_cov * self.scale**2, method="svd")
+            th = rng.multivariate_normal(th0, cov, method="svd", check_valid="ignore")
+            lt = rng.multivariate_normal(lt0, tcov, method="svd", check_valid="ignore")
             phys = th[0] > 0 and th[1] > 0 and th[2] > 0 and th[3] > 0 and th[4] > 0 \
                 and th[5] > 0
             if not phys and tries < 50 * n:
@@ -305,7 +317,13 @@ def _thrust_fit(slip: np.ndarray, load: np.ndarray, bounds: Sequence[tuple[int, 
     tmax0 = max(1.5 * float(np.percentile(np.abs(load), 99)), 1e-3)
     k0 = float(slip @ load / max(slip @ slip, 1e-12))
     kap0 = max(2 * k0 / tmax0, 1e-2)
-    sol = least_squares(resid, np.log([tmax0, kap0]), method="lm")
+    cap = math.log(max(20 * float(np.abs(load).max()), 1e-3))
+    x0 = np.clip(np.log([tmax0, kap0]), [-12.0, math.log(0.1)], [cap - 1e-3, math.log(1e3)])
+    sol = least_squares(resid, x0, bounds=([-12.0, math.log(0.1)], [cap, math.log(1e3)]),
+                        method="trf")
+    if np.any(np.isclose(sol.x, [-12.0, math.log(0.1)], atol=1e-3)) or np.any(
+            np.isclose(sol.x, [cap, math.log(1e3)], atol=1e-3)):
+        return np.asarray(sol.x), np.full((2, 2), np.inf), 0
     cov, _, _, lag = hac_covariance(sol.jac, sol.fun, bounds)
     return np.asarray(sol.x), cov, lag
 
@@ -316,6 +334,7 @@ def identify_coupled(
     window: tuple[float, float] | None = None,
     filter_hz: float = FILTER_HZ,
     instrument_lag: float = INSTRUMENT_LAG_S,
+    thrust_hz: float = THRUST_HZ,
     u_max: float | None = None,
 ) -> CoupledFit:
     """Identify the coupled plant of ``run`` (module docstring).
@@ -324,6 +343,7 @@ def identify_coupled(
         window: (t0, t1) [s] of the run to use.
         filter_hz: cut-off of the common zero-phase low-pass [Hz].
         instrument_lag: time constant of the kinematic instruments of v̇ and ṙ [s].
+        thrust_hz: the (lower) cut-off of the thrust stage's filter [Hz].
         u_max: the command limit, for the saturation check (default: the largest |u| logged).
     """
     src = run.meta.source
@@ -415,13 +435,40 @@ def identify_coupled(
     # stage 2: the thrust on slip, pooled over both sides
     slips, loads = [], []
     keep = lin.keep
+    from scipy.signal import filtfilt
+
+    tb, ta = _lowpass(dt, min(thrust_hz, filter_hz))
+    tpad = min(3 * round(1 / (min(thrust_hz, filter_hz) * dt)), lin.fv.size - 1)
+
+    def slow(x: np.ndarray) -> np.ndarray:
+        return np.asarray(filtfilt(tb, ta, x, padlen=tpad))
+
+    fv, fr = slow(lin.fv), slow(lin.fr)
     for i, s in enumerate(SIDES):
-        dw, fw, u_f = lin.dw[i], lin.fw[i], lin.uf[i]
-        vs = lin.fv + (half if s == "right" else -half) * lin.fr
+        dw, fw, u_f = slow(lin.dw[i]), slow(lin.fw[i]), slow(lin.uf[i])
+        vs = fv + (half if s == "right" else -half) * fr
         loads.append((u_f - theta[i] * dw - theta[2 + i] * fw)[keep])
         slips.append(_slip(fw, vs, rs)[keep])
     slip, load = np.concatenate(slips), np.concatenate(loads)
+    # errors in variables: the slip's noise variance from the white noise of ω, v and r (second
+    # differences: 6σ² for white noise) in the thrust band, against the slip's variance
+    band = 2 * min(thrust_hz, filter_hz) * dt
+
+    def white(x: np.ndarray) -> float:
+        return float(np.var(np.diff(x[a:b], 2)) / 6)
+
+    s_v = white(sig["v"]) + half**2 * white(sig["yaw_rate"])
+    den = np.concatenate([np.maximum(np.maximum(np.abs(rs * lin.fw[i]), np.abs(lin.fv)),
+                                     V_EPS)[keep] for i in range(2)])
+    s_noise = band * float(np.mean((s_v + rs**2 * (white(sig["left.omega"])
+                                                   + white(sig["right.omega"])) / 2) / den**2))
+    atten = max(1.0 - s_noise / max(float(np.var(slip)), 1e-18), 0.2)
     lt, tcov, tlag = _thrust_fit(slip, load, bounds)
+    lt = lt.copy()
+    lt[1] -= math.log(atten)  # T(s_obs) ≈ T(λ·s): stretch κ back by 1/λ
+    notes.append(f"slip noise (from the speeds' white noise in the {min(thrust_hz, filter_hz):g} Hz "
+                 f"band) is {s_noise / max(float(np.var(slip)), 1e-18):.0%} of the slip's "
+                 f"variance: κ corrected by 1/{atten:.3g} for the attenuation")
     zt95 = fixed_b_critical(tlag / max(k, 1))
     zt90 = zt95 * Z90 / Z95
     tse = np.sqrt(np.clip(np.diag(tcov), 0.0, None))

@@ -33,8 +33,11 @@ values), so the filter's colouring of the residuals is accounted for.
 are collinear: the instrument is then weak, the interval of m wide, and the fit says "not
 determined" and gives what is determined, ``m_eff = m + M·r_s/2`` (the inertia a slow
 controller sees on a straight). A parameter is "ok" when its 95 % interval is within ±`REL_CI`
-(m, M, I: ±`REL_CI_INERTIA`, tighter because a weak instrument biases them towards the
-least-squares values) of its value.
+(m, M, I: ±`REL_CI_INERTIA`, tighter: the m–M split rests on millivolts of slip dynamics, and a
+small deterministic residual — the stepped turns of a simulated log — moves it by 5–10 % where
+the HAC interval says ±2 %) of its value. That model error is made part of the interval: it is
+widened in quadrature by the range of the estimates over `SPEC_VARIANTS` (filter cut-off × 0.5,
+× 2; instrument lag × 0.5, × 2.5).
 
 **2. Thrust on slip, nonlinear.** Per side the load left after the drive,
 ``T_i = u_i − m_i·ω̇_i − n_i·ω_i``, against the slip of the filtered signals (the plant's
@@ -42,10 +45,11 @@ formula) gives T_max and κ of ``T = T_max·sgn(s)·S(|s|·κ)`` (the plant's ra
 least squares in log-parameters, pooled over both sides, HAC intervals. The slip is the small
 difference of two speeds, and the body speed's noise is of its order: the thrust stage filters
 further (`THRUST_HZ`; the slip of driving changes over turns of seconds), which leaves an
-errors-in-variables attenuation of the slip stiffness on noisy logs (known limit: −20…−40 % at
-σ_v = 2 cm/s on the simulator; exact on a noise-free log to the shape's approximation). Driving logs span a
-small range of slip: T_max and κ then trade off, and what is determined is the slip stiffness
-``T_max·κ/2``.
+errors-in-variables attenuation of the slip (−35 % of the stiffness at σ_v = 2 cm/s on the
+simulator). It is corrected: the slip's noise variance, from the white noise of ω, v and r (their
+second differences) in the band, against the slip's variance, stretches κ back (the correction's
+own uncertainty is not in the interval). Driving logs span a small range of slip: T_max and κ
+then trade off, and what is determined is the slip stiffness ``T_max·κ/2``.
 
 Intervals are 90 % (`CoupledFit.ci`); `CoupledFit.draws` samples the parameters' uncertainty
 (multivariate normal of the HAC covariance, scaled to the fixed-b critical value, truncated to
@@ -466,8 +470,9 @@ def identify_coupled(
     lt, tcov, tlag = _thrust_fit(slip, load, bounds)
     lt = lt.copy()
     lt[1] -= math.log(atten)  # T(s_obs) ≈ T(λ·s): stretch κ back by 1/λ
-    notes.append(f"slip noise (from the speeds' white noise in the {min(thrust_hz, filter_hz):g} Hz "
-                 f"band) is {s_noise / max(float(np.var(slip)), 1e-18):.0%} of the slip's "
+    band_hz = min(thrust_hz, filter_hz)
+    notes.append(f"slip noise (the speeds' white noise in the {band_hz:g} Hz band) is "
+                 f"{s_noise / max(float(np.var(slip)), 1e-18):.0%} of the slip's "
                  f"variance: κ corrected by 1/{atten:.3g} for the attenuation")
     zt95 = fixed_b_critical(tlag / max(k, 1))
     zt90 = zt95 * Z90 / Z95

@@ -7,6 +7,8 @@ rational shape approximates Janosi's within 2.5 %); m_eff = m + M·r_s/2.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -166,3 +168,29 @@ def test_missing_body_signals_is_one_line() -> None:
         identify_coupled(bare)
     with pytest.raises(IdentificationError, match="usable contiguous samples"):
         identify_coupled(run, window=(0.0, 2.0))
+
+
+def test_cli_model_choice(tmp_path: object) -> None:
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from trackan.cli import app
+
+    p = Path(str(tmp_path)) / "smc.parquet"
+    _run("smc", ref=wave_reference(8.0)).to_parquet(p)
+    res = CliRunner().invoke(app, ["identify", str(p)])  # auto: the log has v and yaw_rate
+    assert res.exit_code == 0, res.output
+    assert "coupled plant" in res.output and "left.m_eff" in res.output
+    js = json.loads(CliRunner().invoke(app, ["identify", str(p), "--json"]).output)
+    assert js["model"] == "coupled" and js["params"]["left.n"]["status"] == "ok"
+    assert all(v is None or math.isfinite(v) for q in js["params"].values()
+               for v in (q["estimate"], *q["ci90"]))
+    one = CliRunner().invoke(app, ["identify", str(p), "--model", "one-track"])
+    assert one.exit_code == 0 and "m_eff = m + M·r_s/2" in one.output
+    js1 = json.loads(CliRunner().invoke(app, ["identify", str(p), "--model", "one-track",
+                                              "--json"]).output)
+    assert js1["model"] == "one-track" and "m_eff" in js1["absorbs"] and "left" in js1
+    bad = CliRunner().invoke(app, ["identify", str(p), "--model", "magic"])
+    assert bad.exit_code == 2 and "--model must be one of" in bad.output

@@ -23,6 +23,18 @@ __all__ = ["identify_cmd"]
 
 #: Most block-bootstrap refits (each is a full output-error fit).
 MAX_BOOTSTRAP = 10_000
+MODELS = ("auto", "coupled", "one-track")
+
+
+def _coupled(run: Any, window: tuple[float, float] | None, as_json: bool) -> None:
+    from trackan.identify import identify_coupled
+
+    fit = identify_coupled(run, window=window)
+    if as_json:
+        print_json(fit.to_dict())
+        return
+    for line in fit.describe():
+        echo(line)
 
 
 def _pm(v: float | None, ci: tuple[float, float] | list[float] | None) -> str:
@@ -61,19 +73,39 @@ def identify_cmd(
     out: Path | None = typer.Option(None, "-o", "--output",  # noqa: B008
                                     help="Write params TOML for `trackan replay --params`."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    model: str = typer.Option("auto", "--model",
+                              help="coupled (drives + thrust on slip + body, needs v and "
+                                   "yaw_rate), one-track (per side, the body absorbed into m), "
+                                   "or auto (coupled when the log has v and yaw_rate)."),
 ) -> None:
-    """Identify m, n and the load of each track's drive, with 95 % intervals and a verdict."""
+    """Identify the plant: the coupled drives, thrust and body (90 % intervals), or each track's
+    drive alone (m, n and the load, 95 % intervals), with verdicts."""
     from trackan.identify import identify_drive
 
     if side not in ("left", "right", "both"):
         raise ConfigError(f"--side must be left, right or both, got {side!r}")
+    if model not in MODELS:
+        raise ConfigError(f"--model must be one of {', '.join(MODELS)}, got {model!r}")
     check_count(bootstrap, "--bootstrap", 0, MAX_BOOTSTRAP)
     check_output(out, "-o")
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    has_body = all(c in run.data.columns for c in ("v", "yaw_rate"))
+    if model == "auto":
+        # the one-track options (a params file, the soil, pooled or bootstrap fits, one side)
+        # belong to the one-track fit
+        one_track_only = (out is not None or soil or pooled or bootstrap > 0 or side != "both")
+        model = "coupled" if has_body and not one_track_only else "one-track"
+    if model == "coupled":
+        _coupled(run, parse_window(window), as_json)
+        return
     fit = identify_drive(run, side=side, load_model=load_model, method=method,
                          window=parse_window(window), moving_only=moving_only, pooled=pooled,
                          loss=loss, bootstrap=bootstrap, interval=interval, hint=hint)
     doc: dict[str, Any] = fit.to_dict()
+    absorbs = ("one-track model: each m is the effective inertia m_eff = m + M·r_s/2 (the "
+               "body's mass reaches the drive through the track)")
+    if has_body:
+        absorbs += "; --model coupled separates them"
     soil_fit = None
     if soil:
         from trackan.identify.soil import identify_soil_from_run
@@ -86,8 +118,9 @@ def identify_cmd(
 
         atomic_write_text(out, params_toml(fit, soil_fit))
     if as_json:
-        print_json(doc)
+        print_json({**doc, "model": "one-track", "absorbs": absorbs})
         return
+    echo(absorbs)
     for s, f in doc.items():
         if s == "soil":
             continue

@@ -165,11 +165,15 @@ class CoupledFit:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``trackan identify --model coupled --json`` shape."""
-        params = {k: {"estimate": v, "ci90": list(self.ci[k]), "status": self.status[k]}
-                  for k, v in self.estimate.items()}
+        def fin(x: float) -> float | None:
+            return x if math.isfinite(x) else None
+
+        params = {k: {"estimate": fin(v), "ci90": [fin(x) for x in self.ci[k]],
+                      "status": self.status[k]} for k, v in self.estimate.items()}
         return {
             "model": "coupled", "verdict": self.verdict, "params": params,
-            "m_eff": {s: {"estimate": v, "ci90": list(c)} for s, (v, c) in self.m_eff.items()},
+            "m_eff": {s: {"estimate": fin(v), "ci90": [fin(x) for x in c]}
+                      for s, (v, c) in self.m_eff.items()},
             "corr": {"names": list(self.names), "matrix": self.corr.tolist()},
             "plant": {"left": {"m": self.plant.left.m, "n": self.plant.left.n},
                       "right": {"m": self.plant.right.m, "n": self.plant.right.n},

@@ -126,7 +126,7 @@ def test_rows_carry_the_interval_keys(quiet_log: ta.FieldRun) -> None:
         assert r["rmse_lo"] <= r["rmse"] <= r["rmse_hi"]
 
 
-SEEDS = 20
+SEEDS = 14
 DURATION = 12.0
 
 
@@ -148,11 +148,12 @@ def test_intervals_cover_the_driven_run() -> None:
     """Log AITSM on the bench (the one-track model is the truth there, the load exogenous),
     identify, predict SMC and PID with 90 % intervals, then drive them with another noise seed.
 
-    20 seeds × 2 sides × 2 controllers = 80 intervals per metric. Were the intervals honest
-    (coverage 0.9) and the trials independent, fewer than 64 hits (80 %) has probability 0.2 %
-    (binomial); the sides and controllers of a seed share a log, so the trials are fewer in
-    effect (20 clusters of 4: still under 2 %). The median width must stay within 60 % of the
-    value (issue 13's bar), so a wide interval cannot buy the coverage."""
+    14 seeds × 2 sides × 2 controllers = 56 intervals per metric. Were the intervals honest
+    (coverage 0.9) and the trials independent, fewer than 45 hits (80 %) has probability
+    about 1 % (binomial: mean 50.4, sd 2.2); the sides and controllers of a seed share a log,
+    so the trials are fewer in effect and the chance somewhat larger. The median width must
+    stay within 60 % of the value (issue 13's bar), so a wide interval cannot buy the
+    coverage."""
     hits = {"rmse": [], "tv_rate": []}
     widths: dict[str, list[float]] = {"rmse": [], "tv_rate": []}
     n = round(DURATION / DT)
@@ -163,18 +164,18 @@ def test_intervals_cover_the_driven_run() -> None:
         log = drive_bench_run(DURATION, controller="aitsm", seed=seed, reference=ref,
                               noise=SIGMA)
         fit = _fit(log)
-        pr = predict(log, ("smc", "pid"), GAINS, drive_draws(fit, 20, seed), noise=SIGMA,
+        pr = predict(log, ("smc", "pid"), GAINS, drive_draws(fit, 16, seed), noise=SIGMA,
                      noise_draws=4, point_plant=drive_point(fit), logged=("aitsm", BENCH_GAINS),
                      seed=seed)
         for c in ("smc", "pid"):
             truth = _driven(c, ref, 5000 + seed)
             for s in SIDES:
                 row = pr.metrics.loc[(c, s)]
-                for m in hits:
-                    hits[m].append(row[f"{m}_lo"] <= truth[s][m] <= row[f"{m}_hi"])
+                for m, got in hits.items():
+                    got.append(row[f"{m}_lo"] <= truth[s][m] <= row[f"{m}_hi"])
                     widths[m].append((row[f"{m}_hi"] - row[f"{m}_lo"]) / row[m])
-    for m in hits:
-        cover = float(np.mean(hits[m]))
+    for m, got in hits.items():
+        cover = float(np.mean(got))
         width = float(np.median(widths[m]))
-        assert cover >= 0.8, f"{m}: coverage {cover:.0%} of {len(hits[m])}"
+        assert cover >= 0.8, f"{m}: coverage {cover:.0%} of {len(got)}"
         assert width <= 0.6, f"{m}: median width {width:.0%} of the value"

@@ -47,9 +47,11 @@ draws disagree about a verdict or divergence (then the metric's interval mixes t
 What is not covered: a load that would change because the controller drives differently (the
 replay re-applies the logged load; the coupled plant addresses it), references a path follower
 would have changed, and quantisation (the noise is Gaussian σ). Cost: ``1 + N + K`` replays
-(+1 for a logged controller not among ``controllers``) of every controller; the engine's
-``replay`` is looped, which on a 60 s log at 100 Hz runs 3 controllers in ~25 ms
-(`benchmarks/bench_predict.py` measures it against `replay_batch`).
+(+1 for a logged controller not among ``controllers``) of every controller. The engine's
+``replay`` is looped: one call of 3 controllers on a 60 s log at 100 Hz costs 25–70 ms (idle
+to loaded 2-core machine), about half of three `replay_batch` calls of one gain set each
+(`benchmarks/bench_predict.py` prints the ratio); the kernels share a block's load row, so
+draws whose loads differ cannot share one kernel call.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -96,7 +98,8 @@ class Prediction:
             the rule (module docstring; log units, i.e. relative half-widths) and lo, hi.
         result: the point replay (`trackan.engine.ReplayResult`).
         level: the intervals' coverage (0.9: 90 %).
-        n_draws: plant draws; noise_draws: noise realisations (0 without a noise level).
+        n_draws: plant draws; noise_draws: the draws replayed again with the log's noise
+            doubled (term 2; 0 without a noise level or a load from the log).
         notes: what the intervals include and leave out, one line each.
     """
 
@@ -111,7 +114,8 @@ class Prediction:
     def rows(self) -> list[dict[str, Any]]:
         """The ``--json`` metrics rows: controller, side, every column, NaN as None."""
         out = []
-        for (c, s), row in self.metrics.iterrows():
+        for key, row in self.metrics.iterrows():
+            c, s = cast(tuple[str, str], key)
             rec: dict[str, Any] = {"controller": c, "side": s}
             for k, v in row.items():
                 rec[str(k)] = (None if isinstance(v, float) and math.isnan(v) else
@@ -195,7 +199,7 @@ def _clock(run: FieldRun, rate_hz: float | None) -> int:
     t = run.t
     if rate_hz is None:
         return int(t.size)
-    return math.floor((t[-1] - t[0]) * rate_hz + 1e-9) + 1
+    return int((t[-1] - t[0]) * rate_hz + 1e-9) + 1  # floor: the span is >= 0
 
 
 def _noise(sides: Sequence[str], n: int, sigma: float, seed: int, k: int
@@ -209,7 +213,7 @@ def _values(res: ReplayResult, controllers: Sequence[str], sides: Sequence[str]
     out = {}
     for c in controllers:
         for s in sides:
-            row = res.metrics.loc[(c, s)]
+            row = cast("pd.Series[Any]", res.metrics.loc[(c, s)])
             out[(c, s)] = {**{m: float(row[m]) for m in INTERVAL_METRICS},
                            "verdict": str(row["verdict"]),
                            "diverged": bool(row["verdict"] == "diverged")}

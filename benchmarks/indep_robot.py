@@ -61,6 +61,9 @@ class Robot:
     v_noise: float = 0.01  # [m/s]
     gyro_noise: float = 0.004  # [rad/s]
     h: float = 0.00025  # integration step [s]
+    #: "counts": ω from encoder counts differenced per period (the mean over the last period);
+    #: "sampled": the instantaneous ω rounded to the same count grid
+    encoder: str = "counts"
     u_max: float = 24.0
     notes: tuple[str, ...] = field(default=())
 
@@ -144,10 +147,12 @@ def drive(controller: str, gains: object, ref: dict[str, np.ndarray], *, rb: Rob
         meas = {}
         for i, s in enumerate(("left", "right")):
             counts[s] = math.floor(angle[s] / q)
-            w_enc = (counts[s] - prev_counts[s]) * q / dt if k else 0.0
+            if rb.encoder == "counts":
+                w_enc = (counts[s] - prev_counts[s]) * q / dt if k else 0.0
+            else:
+                w_enc = round(x[i] * dt / q) * q / dt
             prev_counts[s] = counts[s]
             meas[s] = w_enc + rb.omega_noise * rng.standard_normal()
-            _ = i
         us = {}
         for s in ("left", "right"):
             if k == 0:

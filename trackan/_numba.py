@@ -7,7 +7,7 @@ user set one, else ``$XDG_CACHE_HOME/trackan/numba`` (``~/.cache/trackan/numba``
 folder in the system's temporary directory when the home cache is not writable; inside it, one
 folder per version of the compiled sources. numba checks a cached function against its own
 source file only, not against the helpers it inlines or the constants it reads (the kernels'
-gain columns), so the folder is named after a hash of every file the kernels are built from:
+gain columns, the coupled plant of model/plant.py), so the folder is named after a hash of every file the kernels are built from:
 an edit or an upgrade compiles afresh instead of loading stale code.
 """
 
@@ -27,9 +27,10 @@ _PKG = Path(__file__).resolve().parent
 
 
 def _sources_tag() -> str:
-    """A short hash of the files compiled code is built from (control/, engine/kernels/, io/)."""
+    """A short hash of the files compiled code is built from (control/, engine/kernels/, io/,
+    model/: the kernels inline the coupled plant's step)."""
     h = hashlib.sha256()
-    for folder in (_PKG / "control", _PKG / "engine" / "kernels", _PKG / "io"):
+    for folder in (_PKG / "control", _PKG / "engine" / "kernels", _PKG / "io", _PKG / "model"):
         for f in sorted(folder.glob("*.py")):
             h.update(f.name.encode())
             h.update(f.read_bytes())

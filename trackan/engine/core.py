@@ -31,7 +31,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -42,7 +42,7 @@ from trackan._numba import announce_compile
 from trackan.control import CONTROLLERS, ControllerSpec, coerce_gains, spec
 from trackan.control._gains import gains_to_array
 from trackan.engine import kernels as kern
-from trackan.errors import FieldRunError, ReplayError
+from trackan.errors import FieldRunError, ReplayError, TrackanError
 from trackan.metrics import (
     DEFAULT_THRESHOLDS,
     HF_FLOOR,
@@ -56,6 +56,7 @@ from trackan.metrics import (
     window_slice,
 )
 from trackan.model.drive import DriveParams, invert_load, reconstruct_load
+from trackan.model.plant import N_PLANT, CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
@@ -71,6 +72,12 @@ DEFAULT_OMEGA_BOUND = 1e3
 _FROM_LOG = ("reconstructed", "exact")
 #: The controller name of the log's own metrics.
 LOGGED = "logged"
+#: Body residuals a disturbance mapping may give on the coupled plant (besides the sides').
+_BODY = ("R", "Mz")
+#: The run's body signals the coupled plant needs (FieldRun vehicle columns).
+_BODY_SIGNALS = ("v", "yaw_rate")
+
+StateFilter = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +95,19 @@ class _Prepared:
     dt: float
     k0: int
     k1: int
+    coupled: CoupledPlant | None = None
+    body: np.ndarray | None = None  # (2, N): R, Mz on the coupled plant
+    x0: np.ndarray | None = None  # (2,): v, yaw rate at the first sample
+    shown: tuple[str, ...] = ()  # sides reported (the coupled plant runs both)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def plant_model(self) -> str:
+        return "one-track" if self.coupled is None else "coupled"
+
+    @property
+    def reported(self) -> tuple[str, ...]:
+        return self.shown or self.sides
 
 
 @dataclass(frozen=True)
@@ -104,9 +124,11 @@ class ReplayResult:
             and the verdict is ok or chattering (inside the predicted band), or predicted
             unstable and the verdict is diverged, chattering or saturated.
         gains: controller → gain set used.
-        plant: side → plant used.
+        plant: side → drive (m, n) used (on the coupled plant, its drives).
         dt: replay period [s]; rate_hz: its rate [Hz].
         notes: assumptions and observations worth reading.
+        plant_model: ``"coupled"`` (both sides and the body, `trackan.model.plant`) or
+            ``"one-track"`` (each side's drive alone under its load).
     """
 
     metrics: pd.DataFrame
@@ -120,6 +142,7 @@ class ReplayResult:
     window: tuple[float, float] | None
     disturbance: str
     notes: tuple[str, ...] = field(default=())
+    plant_model: str = "one-track"
 
     def trace(self, controller: str, side: str) -> pd.DataFrame:
         """The trace of one (controller, side)."""
@@ -176,14 +199,21 @@ def _side_array(name: str, side: str, values: Any, n: int) -> np.ndarray:
     return arr
 
 
-def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[str, Any]
-              ) -> tuple[FieldRun, str | None]:
+def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[str, Any] | None,
+              coupled: bool = False) -> tuple[FieldRun, str | None]:
     """The longest stretch of ``run`` where every signal the replay needs is finite, and a note
     saying what was skipped (None when nothing was). A replay cannot cross a gap: the plant and
     the controller states would have to jump over it."""
+    if coupled:
+        sides = SIDES
+        from_log = disturbance is None or disturbance == "exact"
+    else:
+        from_log = disturbance is None or disturbance in _FROM_LOG
     need = [f"{s}.omega_ref" for s in sides if s in SIDES]
-    if disturbance in _FROM_LOG:
+    if from_log:
         need += [f"{s}.{g}" for s in sides if s in SIDES for g in ("omega", "u")]
+        if coupled:
+            need += list(_BODY_SIGNALS)
     cols = [c for c in need if c in run.data.columns]
     if not cols or len(run.data) < 2:
         return run, None
@@ -206,39 +236,12 @@ def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[st
     return run.window(float(t[a]), float(t[b - 1])), note
 
 
-def _prepare(
-    run: FieldRun,
-    sides: Sequence[str],
-    plant: DriveParams | Mapping[str, DriveParams] | None,
-    disturbance: str | Mapping[str, Any],
-    noise: float | Mapping[str, Any] | None,
-    seed: int,
-    rate_hz: float | None,
-    window: tuple[float, float] | None,
-) -> tuple[_Prepared, str]:
-    bad = [s for s in sides if s not in SIDES]
-    if bad or not sides:
-        raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
-    need = [f"{s}.omega_ref" for s in sides]
-    if isinstance(disturbance, str):
-        if disturbance not in (*_FROM_LOG, "none"):
-            raise ReplayError(
-                f"disturbance must be 'reconstructed', 'exact', 'none' or a mapping "
-                f"side → array, got {disturbance!r}"
-            )
-        if disturbance in _FROM_LOG:
-            need += [f"{s}.{g}" for s in sides for g in ("omega", "u")]
-        dist_name = disturbance
-    else:
-        dist_name = "given"
-    try:
-        run.validate(need)
-    except FieldRunError as err:
-        raise ReplayError(f"cannot replay: {err}") from err
-    plants = _plants(plant, sides)
+def _clock(run: FieldRun, rate_hz: float | None, window: tuple[float, float] | None
+           ) -> tuple[float, np.ndarray, slice, np.ndarray]:
+    """The replay clock: period, times, the metric window's slice and, per replay sample, the
+    log sample held (for loads on a finer clock)."""
     t_log = run.t
     dt_log = run.dt
-    n_log = t_log.size
     if rate_hz is None:
         dt, t = dt_log, t_log
     else:
@@ -257,12 +260,76 @@ def _prepare(
             f"window {window[0]}:{window[1]} s holds no sample of the run "  # type: ignore[index]
             f"({t[0]:.6g} to {t[-1]:.6g} s)"
         )
-    hold = np.clip(np.floor((t - t_log[0]) / dt_log + 1e-9).astype(np.int64), 0, n_log - 1)
+    hold = np.clip(np.floor((t - t_log[0]) / dt_log + 1e-9).astype(np.int64), 0, t_log.size - 1)
+    return dt, t, sl, hold
+
+
+def _noise_of(noise: float | Mapping[str, Any] | None, seed: int, i: int, side: str, n: int
+              ) -> np.ndarray:
+    if noise is None or (isinstance(noise, int | float) and noise == 0):
+        return np.zeros(n)
+    if isinstance(noise, int | float):
+        if not (math.isfinite(noise) and noise > 0):
+            raise ReplayError(f"noise must be a finite standard deviation >= 0, got {noise!r}")
+        return float(noise) * np.random.default_rng([seed, i]).standard_normal(n)
+    if side not in noise:
+        raise ReplayError(f"noise mapping has no entry for side {side!r}")
+    return _side_array("noise", side, noise[side], n)
+
+
+def _refs(run: FieldRun, side: str, t: np.ndarray, dt: float, rate_hz: float | None
+          ) -> tuple[np.ndarray, np.ndarray]:
+    ref_log = run.side(side, "omega_ref")
+    ref = ref_log if rate_hz is None else np.interp(t, run.t, ref_log)
+    dref = np.gradient(ref, dt) if ref.size > 1 else np.zeros_like(ref)
+    return ref, dref
+
+
+def _prepare(
+    run: FieldRun,
+    sides: Sequence[str],
+    plant: DriveParams | Mapping[str, DriveParams] | CoupledPlant | None,
+    disturbance: str | Mapping[str, Any] | None,
+    noise: float | Mapping[str, Any] | None,
+    seed: int,
+    rate_hz: float | None,
+    window: tuple[float, float] | None,
+    state_filter: StateFilter | None = None,
+) -> tuple[_Prepared, str]:
+    bad = [s for s in sides if s not in SIDES]
+    if bad or not sides:
+        raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
+    if isinstance(plant, CoupledPlant):
+        return _prepare_coupled(run, sides, plant, disturbance, noise, seed, rate_hz, window,
+                                state_filter)
+    if state_filter is not None:
+        raise ReplayError("state_filter applies to the coupled plant's inversion; the plant "
+                          "here is one-track (pass plant=CoupledPlant(...))")
+    if disturbance is None:
+        disturbance = "reconstructed"
+    need = [f"{s}.omega_ref" for s in sides]
+    if isinstance(disturbance, str):
+        if disturbance not in (*_FROM_LOG, "none"):
+            raise ReplayError(
+                f"disturbance must be 'reconstructed', 'exact', 'none' or a mapping "
+                f"side → array, got {disturbance!r}"
+            )
+        if disturbance in _FROM_LOG:
+            need += [f"{s}.{g}" for s in sides for g in ("omega", "u")]
+        dist_name = disturbance
+    else:
+        dist_name = "given"
+    try:
+        run.validate(need)
+    except FieldRunError as err:
+        raise ReplayError(f"cannot replay: {err}") from err
+    plants = _plants(plant, sides)
+    dt_log = run.dt
+    n_log = run.t.size
+    dt, t, sl, hold = _clock(run, rate_hz, window)
     refs, drefs, dists, noises, w0s = [], [], [], [], []
     for i, side in enumerate(sides):
-        ref_log = run.side(side, "omega_ref")
-        ref = ref_log if rate_hz is None else np.interp(t, t_log, ref_log)
-        dref = np.gradient(ref, dt) if ref.size > 1 else np.zeros_like(ref)
+        ref, dref = _refs(run, side, t, dt, rate_hz)
         if isinstance(disturbance, str):
             if disturbance == "none":
                 d_log = np.zeros(n_log)
@@ -278,16 +345,7 @@ def _prepare(
                 raise ReplayError(f"disturbance mapping has no entry for side {side!r}")
             d_log = _side_array("disturbance", side, disturbance[side], n_log)
         dist = d_log if rate_hz is None else d_log[hold]
-        if noise is None or (isinstance(noise, int | float) and noise == 0):
-            nz = np.zeros(t.size)
-        elif isinstance(noise, int | float):
-            if not (math.isfinite(noise) and noise > 0):
-                raise ReplayError(f"noise must be a finite standard deviation >= 0, got {noise!r}")
-            nz = float(noise) * np.random.default_rng([seed, i]).standard_normal(t.size)
-        else:
-            if side not in noise:
-                raise ReplayError(f"noise mapping has no entry for side {side!r}")
-            nz = _side_array("noise", side, noise[side], t.size)
+        nz = _noise_of(noise, seed, i, side, t.size)
         cols = run.data.columns
         w0 = float(run.data[f"{side}.omega"].iloc[0]) if f"{side}.omega" in cols else ref[0]
         if not math.isfinite(w0):
@@ -302,6 +360,136 @@ def _prepare(
                      np.ascontiguousarray(np.stack(noises)), np.asarray(w0s, dtype=np.float64),
                      plants, dt, sl.start, sl.stop)
     return prep, dist_name
+
+
+def _logged_states(run: FieldRun, state_filter: StateFilter | None) -> np.ndarray:
+    """The logged states (N, 4): ω_L, ω_R, v, yaw rate, through ``state_filter`` if given."""
+    X = np.stack([run.side("left", "omega"), run.side("right", "omega"),
+                  run.data["v"].to_numpy(dtype=np.float64),
+                  run.data["yaw_rate"].to_numpy(dtype=np.float64)], axis=1)
+    if state_filter is None:
+        return X
+    try:
+        Y = np.asarray(state_filter(X.copy()), dtype=np.float64)
+    except Exception as err:  # a user's callable: say where it failed, keep the cause
+        raise ReplayError(f"state_filter failed: {type(err).__name__}: {err}") from err
+    if Y.shape != X.shape:
+        raise ReplayError(f"state_filter must return an array of shape {X.shape}, got "
+                          f"{Y.shape}")
+    if not np.isfinite(Y).all():
+        raise ReplayError("state_filter returned non-finite states")
+    return Y
+
+
+def _prepare_coupled(
+    run: FieldRun,
+    sides: Sequence[str],
+    plant: CoupledPlant,
+    disturbance: str | Mapping[str, Any] | None,
+    noise: float | Mapping[str, Any] | None,
+    seed: int,
+    rate_hz: float | None,
+    window: tuple[float, float] | None,
+    state_filter: StateFilter | None,
+) -> tuple[_Prepared, str]:
+    """The coupled plant's inputs: both sides always (they share the body; ``sides`` are the
+    ones reported), residuals d_L, d_R, R, Mz on the replay clock."""
+    if disturbance is None or disturbance == "exact":
+        kind = "exact"
+    elif disturbance == "none":
+        kind = "none"
+    elif isinstance(disturbance, str):
+        raise ReplayError(
+            f"on the coupled plant the disturbance must be 'exact' (the default: the residuals "
+            f"of the inverted model), 'none' or a mapping of left, right (and R, Mz) → array, "
+            f"got {disturbance!r}")
+    else:
+        kind = "given"
+    need = [f"{s}.omega_ref" for s in SIDES]
+    if kind == "exact":
+        need += [f"{s}.{g}" for s in SIDES for g in ("omega", "u")]
+        missing = [c for c in (*need, *_BODY_SIGNALS) if c not in run.data.columns]
+        if missing:
+            raise ReplayError(
+                f"cannot replay on the coupled plant: {run.meta.source} has no "
+                f"{', '.join(missing)} (it needs both sides' omega, u and the body's v and "
+                f"yaw_rate); replay on a one-track plant (a DriveParams) instead")
+        need += list(_BODY_SIGNALS)
+    elif state_filter is not None:
+        raise ReplayError("state_filter applies to the inversion of the logged states "
+                          "(disturbance='exact')")
+    try:
+        run.validate(need)
+    except FieldRunError as err:
+        raise ReplayError(f"cannot replay: {err}") from err
+    dt_log = run.dt
+    n_log = run.t.size
+    dt, t, sl, hold = _clock(run, rate_hz, window)
+    try:
+        plant.row(dt)
+        if rate_hz is not None:
+            plant.row(dt_log)
+    except TrackanError as err:
+        raise ReplayError(f"cannot replay on this plant: {err}") from err
+    notes: list[str] = []
+    cols = run.data.columns
+    if kind == "exact":
+        X = _logged_states(run, state_filter)
+        U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
+        D, defect = invert(X, U, plant, dt_log)
+        if not (defect < 1e-6):
+            raise ReplayError(
+                f"{run.meta.source}: the coupled plant cannot reproduce the logged states "
+                f"(inversion defect {defect:.3g}); check the plant's parameters and units")
+        x_start = X[0]
+    else:
+        if kind == "none":
+            D = np.zeros((n_log, 4))
+        else:
+            assert not isinstance(disturbance, str) and disturbance is not None
+            extra = [k for k in disturbance if k not in (*SIDES, *_BODY)]
+            if extra:
+                raise ReplayError(f"disturbance mapping: unknown key(s) {extra}; the coupled "
+                                  f"plant takes left, right, R, Mz")
+            D = np.zeros((n_log, 4))
+            for i, key in enumerate((*SIDES, *_BODY)):
+                if key in disturbance:
+                    D[:, i] = _side_array("disturbance", key, disturbance[key], n_log)
+                elif key in SIDES:
+                    raise ReplayError(f"disturbance mapping has no entry for side {key!r}")
+        w0 = []
+        for side in SIDES:
+            w = float(run.data[f"{side}.omega"].iloc[0]) if f"{side}.omega" in cols else math.nan
+            w0.append(w if math.isfinite(w) else float(run.side(side, "omega_ref")[0]))
+        # the body from the log when it has one, else rolling without slip
+        v0 = plant.sprocket_radius * (w0[0] + w0[1]) / 2.0
+        r0 = plant.sprocket_radius * (w0[1] - w0[0]) / plant.track_gauge
+        if "v" in cols and math.isfinite(float(run.data["v"].iloc[0])):
+            v0 = float(run.data["v"].iloc[0])
+        if "yaw_rate" in cols and math.isfinite(float(run.data["yaw_rate"].iloc[0])):
+            r0 = float(run.data["yaw_rate"].iloc[0])
+        x_start = np.array([w0[0], w0[1], v0, r0])
+    if rate_hz is not None:
+        D = D[hold]
+        if kind == "exact":
+            notes.append(f"the residuals are the log's at {1 / dt_log:g} Hz, held on the "
+                         f"{1 / dt:g} Hz clock: the logged controller replays as the log only "
+                         f"at the log's rate")
+    refs, drefs, noises = [], [], []
+    for i, side in enumerate(SIDES):
+        ref, dref = _refs(run, side, t, dt, rate_hz)
+        refs.append(ref)
+        drefs.append(dref)
+        noises.append(_noise_of(noise, seed, i, side, t.size))
+    prep = _Prepared(SIDES, t, np.ascontiguousarray(np.stack(refs)),
+                     np.ascontiguousarray(np.stack(drefs)), np.ascontiguousarray(D[:, :2].T),
+                     np.ascontiguousarray(np.stack(noises)),
+                     np.asarray(x_start[:2], dtype=np.float64),
+                     {"left": plant.left, "right": plant.right}, dt, sl.start, sl.stop,
+                     coupled=plant, body=np.ascontiguousarray(D[:, 2:].T),
+                     x0=np.asarray(x_start[2:], dtype=np.float64), shown=tuple(sides),
+                     notes=tuple(notes))
+    return prep, kind
 
 
 # -- kernels --------------------------------------------------------------------------------------
@@ -338,8 +526,15 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
         a, b = pr.plants[s].zoh(pr.dt)
         prow[3 * i:3 * i + 3] = (a, b, 0.0)
     P = np.ascontiguousarray(np.broadcast_to(prow, (G.shape[0], prow.size)))
+    if pr.coupled is not None:
+        C = np.ascontiguousarray(np.broadcast_to(pr.coupled.row(pr.dt), (G.shape[0], N_PLANT)))
+        body = np.ascontiguousarray(pr.body[None])
+        x0 = pr.x0
+    else:
+        C, body, x0 = np.zeros((1, N_PLANT)), np.zeros((1, 2, 1)), np.zeros(2)
     plant = kern.PlantInputs(P, np.ascontiguousarray(pr.dist[None]),
-                             np.zeros(G.shape[0], dtype=np.int64))
+                             np.zeros(G.shape[0], dtype=np.int64), C, body,
+                             np.asarray(x0, dtype=np.float64), pr.coupled is not None)
     drive = kern.DriveInputs(pr.ref, pr.dref, pr.noise, np.zeros(ns), pr.omega0)
     cfg = kern.AccConfig(float(pr.dt), float(u_max), float(omega_bound), int(k0), int(k1),
                          hb, ha, hzi, False)
@@ -474,8 +669,8 @@ def replay(
     run: FieldRun,
     controllers: Sequence[str] = ("aitsm", "smc", "pid"),
     gains: Mapping[str, Any] | None = None,
-    plant: DriveParams | Mapping[str, DriveParams] | None = None,
-    disturbance: str | Mapping[str, Any] = "reconstructed",
+    plant: DriveParams | Mapping[str, DriveParams] | CoupledPlant | None = None,
+    disturbance: str | Mapping[str, Any] | None = None,
     u_max: float = 24.0,
     window: tuple[float, float] | None = None,
     noise: float | Mapping[str, Any] | None = None,
@@ -487,6 +682,7 @@ def replay(
     cutoff_hz: float = 10.0,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
     logged: bool = True,
+    state_filter: StateFilter | None = None,
 ) -> ReplayResult:
     """Replay controllers on the logged references of ``run`` (see the module docstring).
 
@@ -495,8 +691,15 @@ def replay(
             load).
         controllers: names in the registry `trackan.control.CONTROLLERS`.
         gains: controller → gain dataclass or mapping of fields (defaults: the spec's).
-        plant: one DriveParams for both sides, or side → DriveParams (default nominal).
-        disturbance: ``"reconstructed"``, ``"exact"``, ``"none"`` or side → load array [V].
+        plant: one DriveParams for both sides, or side → DriveParams (default nominal): the
+            one-track plant; or a `trackan.model.plant.CoupledPlant`: both sides and the body
+            together (the run needs both sides' ω, u and the body's ``v``, ``yaw_rate``; both
+            sides always run, ``sides`` picks the ones reported).
+        disturbance: one-track: ``"reconstructed"`` (the default), ``"exact"``, ``"none"`` or
+            side → load array [V]. Coupled: ``"exact"`` (the default: the residuals d_L, d_R,
+            R, Mz of `trackan.model.plant.invert` on the logged states and commands), ``"none"``
+            or a mapping ``left``, ``right`` [V] (and optionally ``R`` [V], ``Mz`` [V·m]) →
+            array on the run's samples.
         u_max: command limit [V].
         window: (t0, t1) [s] for the metrics (the replay always runs the whole run).
         noise: measurement-noise standard deviation [rad/s] added to the ω the controller sees
@@ -509,6 +712,9 @@ def replay(
         thresholds: verdict thresholds.
         logged: put the log's own metrics first, as controller ``logged`` (when every side
             has ω and u).
+        state_filter: coupled plant only: a function applied to the (N, 4) logged states
+            (ω_L, ω_R, v, yaw rate) before the inversion, returning the same shape (e.g. a
+            sensor-noise estimator's smoother); None inverts the states as logged (exact).
     """
     _check_common(u_max, omega_bound)
     unknown = [c for c in controllers if c not in CONTROLLERS]
@@ -519,15 +725,20 @@ def replay(
     if extra:
         raise ReplayError(f"gains for unknown controller(s) {extra}")
     used = {c: coerce_gains(c, gains.get(c)) for c in controllers}
-    run, gap_note = _gap_free(run, _sides_of(sides), disturbance)
+    coupled = isinstance(plant, CoupledPlant)
+    run, gap_note = _gap_free(run, _sides_of(sides), disturbance, coupled)
     pr, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
-                             window)
+                             window, state_filter)
     log_cutoff, _ = fit_cutoff(cutoff_hz, run.dt)
-    rows: list[dict[str, Any]] = (_logged_rows(run, pr.sides, u_max, window, log_cutoff,
+    rows: list[dict[str, Any]] = (_logged_rows(run, pr.reported, u_max, window, log_cutoff,
                                                thresholds) if logged else [])
     stab_rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str], pd.DataFrame] = {}
     notes: list[str] = [gap_note] if gap_note else []
+    notes += pr.notes
+    if coupled:
+        notes.append("stability predictions use each side's drive (m, n) alone, not the "
+                     "coupled plant")
     cutoff_hz, cut_note = fit_cutoff(cutoff_hz, pr.dt)
     if cut_note:
         notes.append(cut_note)
@@ -541,6 +752,8 @@ def replay(
         if tr is None:  # pragma: no cover - record=True always returns traces
             raise RuntimeError("the kernel returned no trace")
         for sd, side in enumerate(pr.sides):
+            if side not in pr.reported:
+                continue
             m = per_side[side]
             rec: dict[str, Any] = {"controller": c, "side": side}
             rec.update({k: m[k][0] for k in METRIC_COLUMNS})
@@ -573,6 +786,7 @@ def replay(
         metrics=metrics, traces=traces, stability=stability, gains=used,
         plant=dict(pr.plants), dt=pr.dt, rate_hz=1.0 / pr.dt, u_max=u_max,
         window=window, disturbance=dist_name, notes=tuple(dict.fromkeys(notes)),
+        plant_model=pr.plant_model,
     )
 
 
@@ -581,8 +795,8 @@ def replay_batch(
     controller: str,
     gains_table: pd.DataFrame | Sequence[Any],
     side: str = "both",
-    plant: DriveParams | Mapping[str, DriveParams] | None = None,
-    disturbance: str | Mapping[str, Any] = "reconstructed",
+    plant: DriveParams | Mapping[str, DriveParams] | CoupledPlant | None = None,
+    disturbance: str | Mapping[str, Any] | None = None,
     u_max: float = 24.0,
     window: tuple[float, float] | None = None,
     noise: float | Mapping[str, Any] | None = None,
@@ -592,13 +806,16 @@ def replay_batch(
     omega_bound: float = DEFAULT_OMEGA_BOUND,
     cutoff_hz: float = 10.0,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
+    state_filter: StateFilter | None = None,
 ) -> pd.DataFrame:
     """Metrics of many gain sets of one controller, no traces (for sweeps).
 
     ``gains_table``: a DataFrame whose columns are field names of the controller's gain
     dataclass (absent columns take the defaults), or a list of gain dataclasses. Returns one row
     per gain set and side: ``set`` (row number), ``side``, every gain field, then the metric
-    columns of `replay` plus ``projection_share``.
+    columns of `replay` plus ``projection_share``. ``plant``, ``disturbance`` and
+    ``state_filter`` as in `replay` (a `trackan.model.plant.CoupledPlant` runs both sides of
+    every set together; ``side`` picks the rows returned).
     """
     _check_common(u_max, omega_bound)
     if controller not in CONTROLLERS:
@@ -611,16 +828,18 @@ def replay_batch(
     else:
         glist = [coerce_gains(controller, g) for g in gains_table]
         mat, glist = gains_to_array(sp.gains, None, glist)
-    run, gap_note = _gap_free(run, _sides_of(side), disturbance)
+    run, gap_note = _gap_free(run, _sides_of(side), disturbance,
+                              isinstance(plant, CoupledPlant))
     if gap_note:
         warnings.warn(gap_note, stacklevel=2)
-    pr, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window)
+    pr, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window,
+                     state_filter)
     cutoff_hz, _note = fit_cutoff(cutoff_hz, pr.dt)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
     per_side, _ = _metrics_for(sp, mat, glist, pr, u_max, omega_bound, cutoff_hz, thresholds,
                                False)
     frames = []
-    for s in pr.sides:
+    for s in pr.reported:
         m = per_side[s]
         df = pd.DataFrame({"set": np.arange(len(glist)), "side": s})
         df = pd.concat([df, gain_cols], axis=1)

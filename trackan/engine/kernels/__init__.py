@@ -10,16 +10,19 @@ the same signature::
   ``block_key`` and its residual row (the caller arranges and pads, see
   `trackan.engine.core`).
 * `DriveInputs`, `PlantInputs`, `AccConfig`: the run's per-side signals, the plant (one
-  parameter row per gain row, residual loads), the metric window and limits.
+  parameter row per gain row, residual loads; one-track or coupled), the metric window and
+  limits.
 * ``record``: write the traces of row 0 into ``tr`` (ns, len(spec.trace), N).
 * ``out`` (S, ns, N_ACC): the accumulators of `_common` per row and side.
 
 The shared pieces (lane layout, accumulators, sensor, plant step, divergence) live in
 `_common`; the power forms in `trackan.control._pow`. Semantics of step k, for each side:
 the controller sees ``ωm = Q(ω[k] + noise[k])``; computes ``u_raw[k]``, clipped to ``u[k]``; its
-states advance by forward Euler; the plant advances (`_common.drive_next`); the lane has
-diverged at ``t[k]`` when ``u_raw[k]`` is not finite, at ``t[k+1]`` when ``ω[k+1]`` or a
-controller state is not finite or ``|ω[k+1]| > omega_bound``.
+states advance by forward Euler; the plant advances (`_common.drive_next`, or on the coupled
+plant both sides and the body together, `_common.coupled_step`); the lane has diverged at
+``t[k]`` when ``u_raw[k]`` is not finite, at ``t[k+1]`` when ``ω[k+1]`` or a controller state
+is not finite or ``|ω[k+1]| > omega_bound`` (coupled: the pair diverges together, see
+`_common`).
 """
 
 from __future__ import annotations
@@ -67,11 +70,22 @@ class DriveInputs(NamedTuple):
 
 
 class PlantInputs(NamedTuple):
-    """The plant: one parameter row per gain row, and the residual loads they index."""
+    """The plant: one parameter row per gain row, and the residual loads they index.
 
-    P: np.ndarray  #: (S, len(PLANT_FIELDS)) per-row plant parameters
+    ``coupled`` chooses the plant (outside the kernels' inner loops): False, each side's drive
+    alone with ``P`` and the residual load ``res`` (`_common.drive_next`); True, both sides
+    (ns = 2, left then right) on the coupled plant of `trackan.model.plant` with the rows
+    ``C``, the residuals ``res`` (d_L, d_R) and ``body`` (R, Mz), from the body state ``x0``
+    (`_common.coupled_step`). The unused mode's arrays may be placeholders of any row count.
+    """
+
+    P: np.ndarray  #: (S, len(PLANT_FIELDS)) per-row one-track plant parameters
     res: np.ndarray  #: (R, ns, N) residual load of each side [V]
     ridx: np.ndarray  #: (S,) int64: the residual row of each gain row
+    C: np.ndarray  #: (S, N_PLANT) per-row coupled plant (`CoupledPlant.row`); S rows if coupled
+    body: np.ndarray  #: (R, 2, N) body residuals R [V], Mz [V·m] (coupled)
+    x0: np.ndarray  #: (2,) body state at the first sample: v [m/s], yaw rate [rad/s]
+    coupled: bool  #: run the coupled plant
 
 
 class AccConfig(NamedTuple):

@@ -13,13 +13,25 @@ Accumulator rows (copied to ``out[set, side, :]``): sample count, Σe², max|e|,
 reversals, Σy² (high-passed u), Σ(u−c), Σ(u−c)² (c = first in-window u), saturated count,
 projection-active count (AITSM), divergence sample (−1 = none).
 
-The plant of a lane (`drive_next`): the drive's exact ZOH step
+The one-track plant of a lane (`drive_next`): the drive's exact ZOH step
 ``ω[k+1] = a·ω[k] + b·(u[k] − r[k]) − bd·(u[k] − u[k−1])`` (``bd`` the share of the period's
 input that still comes from the previous command, for a motor lag; 0 in the plain drive) with
 ``r`` the residual load of the lane's side at k; a block shares its residual row, so that is one
 load per side and step (a per-lane gather costs a quarter of the speed). The kernels step it in
 the same loop as the law, accumulators and divergence check: separate passes over the lanes
 cost 8 % (measured), and the state of one block (`LANES` × ~70 rows) stays in L1.
+
+The coupled plant (`trackan.model.plant`, ``PlantInputs.coupled``): the two sides of a set
+share the body, so a step first runs the law over every lane of both sides (commands,
+accumulators, the controllers' next states), then one plant pass (`coupled_step`) advances,
+for every set j at once, lane j (left), lane ``BLOCK + j`` (right) and the set's body (v, r)
+by `trackan.model.plant.substep` — substeps outer, sets inner, branch-free, so the set loop
+vectorises — and marks divergence for the pair, then the kernel resets the states of lanes
+that died. A set diverges as one plant: a side whose command is not finite at k diverges at
+k, its partner at k + 1 (its sample k is valid, its next state is not); a non-finite state or
+|ω| > bound on either side, or a non-finite body state, ends both at k + 1. The residuals
+d_L, d_R, R, Mz are shared by a block (its residual row), the plant parameters are per set
+(one `trackan.model.plant.CoupledPlant.row` per gain row), the substep count per block.
 """
 
 from __future__ import annotations
@@ -27,6 +39,7 @@ from __future__ import annotations
 import math
 
 from trackan._numba import njit
+from trackan.model import plant as mp
 
 BLOCK = 32
 #: lanes of a block's state matrix: both sides' slots, always (a compile-time width keeps the
@@ -40,8 +53,12 @@ N_ACC = 13
 H_ALIVE, H_Z1, H_Z2, H_UPREV, H_LASTSG, H_C = range(13, 19)
 # plant rows: ω, applied u, previous applied u, a, b, bd
 P_W, P_U, P_UP, P_A, P_B, P_BD = range(19, 25)
+# coupled-plant rows (`coupled_step`): per lane, the command was finite, the controller's
+# states are; per set (lane j of set j): the body's v, r and the plant row's scalars
+(X_OKU, X_OKC, X_V, X_R, X_TMAX, X_KAP, X_M, X_I, X_HALF, X_RS, X_VEPS, X_H,
+ X_LAG) = range(25, 38)
 #: first controller-specific row
-R0 = 25
+R0 = 38
 
 #: Per-row plant parameters (columns of ``PlantInputs.P``).
 PLANT_FIELDS: tuple[str, ...] = ("a_left", "b_left", "bd_left", "a_right", "b_right",
@@ -161,3 +178,73 @@ def store_out(st, out, lo, ns):  # type: ignore[no-untyped-def]  # pragma: no co
         for j in range(BLOCK):
             for q in range(N_ACC):
                 out[lo + j, sd, q] = st[q, sd * BLOCK + j]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def init_coupled(st, C, x0, lo):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """A block's coupled plant: the drives' substep coefficients per lane, the other plant
+    parameters and the body's start state (v, r) per set, from the rows ``C[lo:lo+BLOCK]``."""
+    for j in range(BLOCK):
+        row = C[lo + j]
+        st[P_A, j] = row[mp.P_AL]
+        st[P_B, j] = row[mp.P_BL]
+        st[P_A, BLOCK + j] = row[mp.P_AR]
+        st[P_B, BLOCK + j] = row[mp.P_BR]
+        st[P_BD, j] = 0.0
+        st[P_BD, BLOCK + j] = 0.0
+        st[X_TMAX, j] = row[mp.P_TMAX]
+        st[X_KAP, j] = row[mp.P_KAPPA]
+        st[X_M, j] = row[mp.P_M]
+        st[X_I, j] = row[mp.P_I]
+        st[X_HALF, j] = row[mp.P_HALF]
+        st[X_RS, j] = row[mp.P_RS]
+        st[X_VEPS, j] = row[mp.P_VEPS]
+        st[X_H, j] = row[mp.P_H]
+        st[X_LAG, j] = row[mp.P_LAG]
+        st[X_V, j] = x0[0]
+        st[X_R, j] = x0[1]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def coupled_step(st, nsub, k, dl, dr, rb, mz, omega_bound):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The plant pass of step k (module docstring): every set's period of
+    `trackan.model.plant.coupled_period` (the same arithmetic, substeps outer so that the set
+    loop vectorises) from the applied commands in row ``P_U`` (``P_UP`` the previous ones),
+    under the block's residuals ``dl, dr, rb, mz``; then divergence per pair, and the plant
+    states of lanes that died reset. The controllers' own resets are the kernel's."""
+    w, u, up = st[P_W], st[P_U], st[P_UP]
+    a, b = st[P_A], st[P_B]
+    vv, rr = st[X_V], st[X_R]
+    tmax, kap, mass, inertia = st[X_TMAX], st[X_KAP], st[X_M], st[X_I]
+    half, rs, veps, h, lag = st[X_HALF], st[X_RS], st[X_VEPS], st[X_H], st[X_LAG]
+    start = k == 0
+    for q in range(nsub):
+        for j in range(BLOCK):
+            f = min(max(lag[j] - q, 0.0), 1.0)
+            ul = u[j]
+            ur = u[BLOCK + j]
+            upl = ul if start else up[j]
+            upr = ur if start else up[BLOCK + j]
+            wl, wr, v, r = mp.substep(w[j], w[BLOCK + j], vv[j], rr[j], ul - f * (ul - upl),
+                                      ur - f * (ur - upr), dl, dr, rb, mz, a[j], b[j],
+                                      a[BLOCK + j], b[BLOCK + j], tmax[j], kap[j], mass[j],
+                                      inertia[j], half[j], rs[j], veps[j], h[j])
+            w[j] = wl
+            w[BLOCK + j] = wr
+            vv[j] = v
+            rr[j] = r
+    oku, okc = st[X_OKU], st[X_OKC]
+    for j in range(BLOCK):
+        jr = BLOCK + j
+        ul_ok = oku[j] > 0.0
+        ur_ok = oku[jr] > 0.0
+        ok = (ul_ok & ur_ok & (okc[j] > 0.0) & (okc[jr] > 0.0) & (abs(w[j]) <= omega_bound)
+              & (abs(w[jr]) <= omega_bound) & (abs(vv[j]) < math.inf) & (abs(rr[j]) < math.inf))
+        still = mark(st, j, ul_ok, ok, k)
+        mark(st, jr, ur_ok, ok, k)
+        w[j] = w[j] if still else 0.0
+        w[jr] = w[jr] if still else 0.0
+        vv[j] = vv[j] if still else 0.0
+        rr[j] = rr[j] if still else 0.0
+        up[j] = u[j] if still else 0.0
+        up[jr] = u[jr] if still else 0.0

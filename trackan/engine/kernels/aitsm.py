@@ -38,7 +38,7 @@ def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def] 
     """AITSM over the gain sets in the rows of G (columns as AITSMGains.KERNEL_FIELDS)."""
     # the typed inputs, unpacked once (see pid.py)
     ref, dref, noise, quant, omega0 = drive
-    P, res, ridx = plant
+    P, res, ridx, C, body, x0, coupled = plant
     dt, u_max, omega_bound, k0, k1, hb, ha, hzi, measured = cfg
     ns, N = ref.shape
     for blk in prange(G.shape[0] // cm.BLOCK):

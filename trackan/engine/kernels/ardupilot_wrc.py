@@ -44,7 +44,7 @@ def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def] 
     # the typed inputs, unpacked once (NamedTuple field access inside the loops defeats
     # LLVM's vectorisation)
     ref, dref, noise, quant, omega0 = drive
-    P, res, ridx = plant
+    P, res, ridx, C, body, x0, coupled = plant
     dt, u_max, omega_bound, k0, k1, hb, ha, hzi, measured = cfg
     ns, N = ref.shape
     for blk in prange(G.shape[0] // cm.BLOCK):

@@ -3,7 +3,8 @@
 
 AC_PID's target, error and derivative filters, the integrator with IMAX and the limit flag,
 FF + P + I + D in percent, the volts conversion, the plant step of `_common` and the divergence
-check, in one loop. Traces: ω, u, e, then the terms ff_pct, p_pct, i_pct, d_pct [% of full
+check, in one loop (on the coupled plant: the law over both sides' lanes, then
+`_common.coupled_step`, then the resets of lanes that died). Traces: ω, u, e, then the terms ff_pct, p_pct, i_pct, d_pct [% of full
 throttle].
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 from trackan._numba import njit, prange
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains
 from trackan.engine.kernels import _common as cm
+from trackan.model import plant as mp
 
 __all__ = ["run"]
 
@@ -35,6 +37,90 @@ _ROWS = _T_D + 1
 @njit(cache=True, inline="always", error_model="numpy")
 def _alpha(dt: float, hz: float) -> float:  # pragma: no cover - compiled
     return dt / (dt + 1.0 / (2.0 * math.pi * hz)) if hz > 0.0 else 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def _coupled(st, G, C, x0, lo, ref, noise, quant, res, body, rrow, dt, u_max,  # type: ignore[no-untyped-def]  # pragma: no cover
+             omega_bound, k0, k1, hb, ha, hzi, measured, record, tr):
+    """One block on the coupled plant (see `_common.coupled_step`)."""
+    cm.init_coupled(st, C, x0, lo)
+    nsub = int(C[lo, mp.P_NSUB])
+    gff, gkp, gki, gimax, gkd = (st[_G + _FF], st[_G + _KP], st[_G + _KI], st[_G + _IMAX],
+                                 st[_G + _KD])
+    grmax, gvb = st[_G + _RMAX], st[_G + _VB]
+    tgt, err, der, integ, lim = st[_T], st[_E], st[_D], st[_I], st[_LIM]
+    at, ae, ad, ul, w = st[_AT], st[_AE], st[_AD], st[_UL], st[cm.P_W]
+    oku, okc, alive = st[cm.X_OKU], st[cm.X_OKC], st[cm.H_ALIVE]
+    for k in range(ref.shape[1]):
+        inwin = (k >= k0) & (k < k1)
+        first = k == k0
+        start = k == 0
+        for sd in range(2):
+            rk, _drk, nk, qk, iq, _r = cm.side_at(ref, ref, noise, quant, res, rrow, sd, k)
+            for j in range(cm.BLOCK):
+                ln = sd * cm.BLOCK + j
+                wj = w[ln]
+                wm = cm.measure(wj, nk, qk, iq)
+                rm = grmax[ln]
+                des = cm.clip(rk, -rm, rm)
+                t_old, e_old, d_old = tgt[ln], err[ln], der[ln]
+                t_new = t_old + at[ln] * (des - t_old)
+                e_new = e_old + ae[ln] * ((t_new - wm) - e_old)
+                d_new = d_old + ad[ln] * ((e_new - e_old) / dt - d_old)
+                tk = des if start else t_new
+                ek = des - wm if start else e_new
+                dk = 0.0 if start else d_new
+                i0 = integ[ln]
+                free = (lim[ln] == 0.0) | ((i0 > 0.0) & (ek < 0.0)) | (
+                    (i0 < 0.0) & (ek > 0.0))
+                im = gimax[ln]
+                ki = gki[ln]
+                i_up = cm.clip(i0 + ek * ki * dt, -im, im) if free else i0
+                ik = 0.0 if ki == 0.0 else i_up
+                pk = ek * gkp[ln]
+                dterm = dk * gkd[ln]
+                ffk = tk * gff[ln]
+                o = pk + ik + dterm + ffk
+                u_raw = o * (gvb[ln] / 100.0)
+                ok_u = abs(u_raw) < math.inf
+                lu = ul[ln]
+                u = cm.clip(u_raw, -lu, lu) if ok_u else 0.0
+                valid = (alive[ln] > 0.0) & ok_u
+                cm.acc_step(st, ln, k, inwin, first, valid, wm - rk if measured else wj - rk,
+                            u, u_max, hb, ha, hzi)
+                oku[ln] = 1.0 if ok_u else 0.0
+                okc[ln] = 1.0 if ((abs(tk) < math.inf) & (abs(ek) < math.inf)
+                                  & (abs(dk) < math.inf) & (abs(ik) < math.inf)) else 0.0
+                tgt[ln] = tk
+                err[ln] = ek
+                der[ln] = dk
+                integ[ln] = ik
+                lim[ln] = 1.0 if ((o >= 100.0) | (o <= -100.0)) else 0.0
+                st[cm.P_U, ln] = u
+                st[_T_W, ln] = wj
+                st[_T_FF, ln] = ffk
+                st[_T_P, ln] = pk
+                st[_T_I, ln] = ik
+                st[_T_D, ln] = dterm
+        cm.coupled_step(st, nsub, k, res[rrow, 0, k], res[rrow, 1, k], body[rrow, 0, k],
+                        body[rrow, 1, k], omega_bound)
+        for ln in range(cm.LANES):
+            still = alive[ln] > 0.0
+            tgt[ln] = tgt[ln] if still else 0.0
+            err[ln] = err[ln] if still else 0.0
+            der[ln] = der[ln] if still else 0.0
+            integ[ln] = integ[ln] if still else 0.0
+            lim[ln] = lim[ln] if still else 0.0
+        if record & (lo == 0):
+            for sd in range(2):
+                ln = sd * cm.BLOCK
+                tr[sd, 0, k] = st[_T_W, ln]
+                tr[sd, 1, k] = st[cm.P_U, ln]
+                tr[sd, 2, k] = st[_T_W, ln] - ref[sd, k]
+                tr[sd, 3, k] = st[_T_FF, ln]
+                tr[sd, 4, k] = st[_T_P, ln]
+                tr[sd, 5, k] = st[_T_I, ln]
+                tr[sd, 6, k] = st[_T_D, ln]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -59,6 +145,11 @@ def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def] 
                 st[_AE, ln] = _alpha(dt, G[lo + j, _FE])
                 st[_AD, ln] = _alpha(dt, G[lo + j, _FD])
                 st[_UL, ln] = min(u_max, G[lo + j, _VB])
+        if coupled:
+            _coupled(st, G, C, x0, lo, ref, noise, quant, res, body, rrow, dt, u_max,
+                     omega_bound, k0, k1, hb, ha, hzi, measured, record, tr)
+            cm.store_out(st, out, lo, ns)
+            continue
         gff, gkp, gki, gimax, gkd = (st[_G + _FF], st[_G + _KP], st[_G + _KI], st[_G + _IMAX],
                                      st[_G + _KD])
         grmax, gvb = st[_G + _RMAX], st[_G + _VB]

@@ -14,6 +14,12 @@ drive step of the kernels (`trackan.engine.kernels._common.drive_next`, through 
    sample k), or at ``t[k+1]`` when ``ω[k+1]`` or a controller state is not finite or
    ``|ω[k+1]| > omega_bound`` (the trace ends with sample k).
 
+On the coupled plant (`replay_ref_coupled`): both sides' controllers step, then one period of
+`trackan.model.plant.coupled_period` (its ``py_func``, plain Python) advances both drives and
+the body; a side whose ``u_raw[k]`` is not finite diverges at k and its partner at k + 1; a
+non-finite or out-of-bound state of either side, a non-finite body state or a controller state
+that is not finite ends both at k + 1.
+
 Traces hold, per sample k, the spec's ``trace`` columns: ``omega`` (plant, noise-free), ``u``
 (clipped), ``e = ω − ω_ref``, then the step's ``used`` values (AITSM: ``s, lambda_hat, d0_hat,
 d1_hat``, the values used at step k).
@@ -27,8 +33,9 @@ from typing import Any
 
 from trackan.control import make_step, spec_of
 from trackan.engine.kernels._common import drive_next, measure
+from trackan.model.plant import CoupledPlant, coupled_period
 
-__all__ = ["replay_ref"]
+__all__ = ["replay_ref", "replay_ref_coupled"]
 
 Trace = dict[str, list[float]]
 
@@ -74,3 +81,61 @@ def replay_ref(
         if not math.isfinite(w) or abs(w) > omega_bound or not ctl.state_ok():
             return tr, k + 1
     return tr, -1
+
+
+def replay_ref_coupled(
+    g: Any,
+    ref: Sequence[Sequence[float]],
+    dref: Sequence[Sequence[float]],
+    res: Sequence[Sequence[float]],
+    noise: Sequence[Sequence[float]],
+    plant: CoupledPlant,
+    dt: float,
+    u_max: float,
+    x0: Sequence[float],
+    omega_bound: float,
+    *,
+    quant: Sequence[float] = (0.0, 0.0),
+) -> tuple[list[Trace], list[int]]:
+    """Replay one gain set on both sides of the coupled plant (module docstring). ``ref``,
+    ``dref``, ``noise``: per side (left, right) per sample; ``res``: per sample (d_L, d_R, R,
+    Mz); ``x0``: (ω_L, ω_R, v, r) at the first sample. Returns per side (trace, diverged_k)."""
+    sp = spec_of(g)
+    P = plant.row(dt)
+    period = coupled_period.py_func
+    see = measure.py_func
+    ctl = [make_step(g, dt, u_max) for _ in range(2)]
+    tr: list[Trace] = [{k: [] for k in sp.trace} for _ in range(2)]
+    extra = sp.trace[3:]
+    iq = [1.0 / q if q > 0.0 else 0.0 for q in quant]
+    w = [float(x0[0]), float(x0[1])]
+    v, r = float(x0[2]), float(x0[3])
+    u_prev = [0.0, 0.0]
+    for i in range(2):
+        ctl[i].reset(see(w[i], noise[i][0], quant[i], iq[i]) - ref[i][0])
+    for k in range(len(ref[0])):
+        out = [ctl[i].step(see(w[i], noise[i][k], quant[i], iq[i]), ref[i][k], dref[i][k])
+               for i in range(2)]
+        bad = [not math.isfinite(out[i][0]) for i in range(2)]
+        for i in range(2):
+            if bad[i]:
+                continue
+            tr[i]["omega"].append(w[i])
+            tr[i]["u"].append(out[i][1])
+            tr[i]["e"].append(w[i] - ref[i][k])
+            for name, val in zip(extra, ctl[i].used, strict=True):
+                tr[i][name].append(val)
+        if bad[0] or bad[1]:
+            return tr, [k if bad[i] else k + 1 for i in range(2)]
+        ul, ur = out[0][1], out[1][1]
+        upl, upr = (ul, ur) if k == 0 else (u_prev[0], u_prev[1])
+        wl, wr, v, r = period(w[0], w[1], v, r, ul, ur, upl, upr, res[k][0], res[k][1],
+                              res[k][2], res[k][3], P)
+        w = [wl, wr]
+        u_prev = [ul, ur]
+        ok = (all(math.isfinite(x) and abs(x) <= omega_bound for x in w)
+              and math.isfinite(v) and math.isfinite(r)
+              and ctl[0].state_ok() and ctl[1].state_ok())
+        if not ok:
+            return tr, [k + 1, k + 1]
+    return tr, [-1, -1]

@@ -168,7 +168,8 @@ def test_table1_aitsm_diverges_on_both_sides_where_the_oracle_does() -> None:
 def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: str) -> None:
     """At the kernel interface: an infinite noise sample on the left at k = 40 makes the left
     command non-finite there; the right side's sample 40 still counts, its next state does
-    not (they share the body). Checked against the oracle, both sides."""
+    not (they share the body). Checked against the oracle, both sides, with the per-state
+    rounding slot of the residuals in use."""
     n, dt, k_bad = 120, 0.01, 40
     t = np.arange(n) * dt
     refs = [2.0 + 0.5 * np.sin(t), 1.5 + 0 * t]
@@ -177,6 +178,8 @@ def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: s
     plant = CoupledPlant(ta.DriveParams.nominal(), ta.DriveParams(0.05, 0.9), 1.8, 20.0, 0.4,
                          0.02, lag=0.002)
     res = np.tile([0.3, 0.2, 0.1, 0.01], (n, 1))
+    # the per-state rounding slot, exercised with values far above rounding
+    rounding = 1e-3 * np.random.default_rng(7).standard_normal((n, 4))
     x0 = np.array([2.0, 1.5, 0.2, -0.05])
     sp = CONTROLLERS[name]
     g = sp.gains() if name != "ardupilot-wrc" else sp.gains(WRC_RATE_P=8.0, WRC_RATE_I=20.0)
@@ -189,7 +192,8 @@ def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: s
                            np.ascontiguousarray(res[:, :2].T[None]),
                            np.zeros(kern.BLOCK, dtype=np.int64),
                            np.ascontiguousarray(np.tile(row, (kern.BLOCK, 1))),
-                           np.ascontiguousarray(res[:, 2:].T[None]), np.ascontiguousarray(x0[2:]),
+                           np.ascontiguousarray(np.concatenate([res, rounding], 1).T[None]),
+                           np.ascontiguousarray(x0[2:]),
                            True)
     hb, ha, hzi = ta.metrics.highpass_coeffs(dt, 10.0)
     cfg = kern.AccConfig(dt, 24.0, DEFAULT_OMEGA_BOUND, 0, n, hb, ha, hzi, False)
@@ -199,7 +203,7 @@ def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: s
     ref_tr, dks = replay_ref_coupled(g, [r.tolist() for r in refs],
                                      [np.gradient(r, dt).tolist() for r in refs],
                                      res.tolist(), noise.tolist(), plant, dt, 24.0, x0.tolist(),
-                                     DEFAULT_OMEGA_BOUND)
+                                     DEFAULT_OMEGA_BOUND, rounding=rounding.tolist())
     assert dks == [k_bad, k_bad + 1]
     for sd in range(2):
         assert out[0, sd, kern.ACC_DIV] == dks[sd]

@@ -115,3 +115,27 @@ def test_bad_parameters_are_named() -> None:
     assert PLANT.effective_inertia("left") == pytest.approx(0.043 + 0.4 * 0.12 / 2)
     assert PLANT.slip_stiffness == pytest.approx(1.78 * 20 / 2)
     assert math.isfinite(PLANT.row(0.01).sum())
+
+
+def test_exact_inversion_gives_the_states_to_the_bit() -> None:
+    """Noisy states (not reachable to the bit by any residual: ``u − d`` rounds at the command's
+    last bit); residuals plus the rounding left reproduce every period exactly, and the
+    rounding is a few ulps."""
+    from trackan.model.plant import coupled_period, invert_exact
+
+    rng = np.random.default_rng(2)
+    n, dt = 400, 0.01
+    t = np.arange(n) * dt
+    U = np.stack([5 + np.sin(3 * t), 5.2 + np.cos(2 * t)], axis=1) + rng.normal(0, 0.3, (n, 2))
+    D = np.tile([0.2, 0.15, 0.3, 0.01], (n, 1))
+    plant = PLANT.with_(lag=0.003)
+    X = simulate(np.array([0.5, 0.5, 0.05, 0.0]), U, D, plant, dt)
+    X += rng.normal(0, [0.01, 0.01, 0.005, 0.002], X.shape)  # sensor noise
+    D2, defect, E = invert_exact(X, U, plant, dt)
+    assert defect < 1e-13
+    assert np.all(np.abs(E) <= 8 * np.spacing(np.abs(X) + 1e-300)[1:].max())
+    row = plant.row(dt)
+    for k in range(n - 1):
+        up = U[k - 1] if k else U[k]
+        y = coupled_period.py_func(*X[k], *U[k], *up, *D2[k], row)
+        assert tuple(np.asarray(y) + E[k]) == tuple(X[k + 1]), k

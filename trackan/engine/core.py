@@ -56,7 +56,7 @@ from trackan.metrics import (
     window_slice,
 )
 from trackan.model.drive import DriveParams, invert_load, reconstruct_load
-from trackan.model.plant import N_PLANT, CoupledPlant, invert
+from trackan.model.plant import N_PLANT, CoupledPlant, invert_exact
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
@@ -96,7 +96,7 @@ class _Prepared:
     k0: int
     k1: int
     coupled: CoupledPlant | None = None
-    body: np.ndarray | None = None  # (2, N): R, Mz on the coupled plant
+    body: np.ndarray | None = None  # (8, N) coupled: d_L, d_R, R, Mz, rounding of the 4 states
     x0: np.ndarray | None = None  # (2,): v, yaw rate at the first sample
     shown: tuple[str, ...] = ()  # sides reported (the coupled plant runs both)
     notes: tuple[str, ...] = ()
@@ -436,7 +436,7 @@ def _prepare_coupled(
     if kind == "exact":
         X = _logged_states(run, state_filter)
         U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
-        D, defect = invert(X, U, plant, dt_log)
+        D, defect, E = invert_exact(X, U, plant, dt_log)
         if not (defect < 1e-6):
             raise ReplayError(
                 f"{run.meta.source}: the coupled plant cannot reproduce the logged states "
@@ -469,8 +469,11 @@ def _prepare_coupled(
         if "yaw_rate" in cols and math.isfinite(float(run.data["yaw_rate"].iloc[0])):
             r0 = float(run.data["yaw_rate"].iloc[0])
         x_start = np.array([w0[0], w0[1], v0, r0])
+    if kind != "exact":
+        E = np.zeros((n_log, 4))
     if rate_hz is not None:
         D = D[hold]
+        E = np.zeros((t.size, 4))  # the rounding of the log's clock means nothing on another
         if kind == "exact":
             notes.append(f"the residuals are the log's at {1 / dt_log:g} Hz, held on the "
                          f"{1 / dt:g} Hz clock: the logged controller replays as the log only "
@@ -486,7 +489,7 @@ def _prepare_coupled(
                      np.ascontiguousarray(np.stack(noises)),
                      np.asarray(x_start[:2], dtype=np.float64),
                      {"left": plant.left, "right": plant.right}, dt, sl.start, sl.stop,
-                     coupled=plant, body=np.ascontiguousarray(D[:, 2:].T),
+                     coupled=plant, body=np.ascontiguousarray(np.concatenate([D, E], 1).T),
                      x0=np.asarray(x_start[2:], dtype=np.float64), shown=tuple(sides),
                      notes=tuple(notes))
     return prep, kind

@@ -96,10 +96,13 @@ def replay_ref_coupled(
     omega_bound: float,
     *,
     quant: Sequence[float] = (0.0, 0.0),
+    rounding: Sequence[Sequence[float]] | None = None,
 ) -> tuple[list[Trace], list[int]]:
     """Replay one gain set on both sides of the coupled plant (module docstring). ``ref``,
     ``dref``, ``noise``: per side (left, right) per sample; ``res``: per sample (d_L, d_R, R,
-    Mz); ``x0``: (ω_L, ω_R, v, r) at the first sample. Returns per side (trace, diverged_k)."""
+    Mz); ``x0``: (ω_L, ω_R, v, r) at the first sample; ``rounding``: per sample, what
+    `trackan.model.plant.invert_exact` left per state, added after each period (default none).
+    Returns per side (trace, diverged_k)."""
     sp = spec_of(g)
     P = plant.row(dt)
     period = coupled_period.py_func
@@ -131,6 +134,9 @@ def replay_ref_coupled(
         upl, upr = (ul, ur) if k == 0 else (u_prev[0], u_prev[1])
         wl, wr, v, r = period(w[0], w[1], v, r, ul, ur, upl, upr, res[k][0], res[k][1],
                               res[k][2], res[k][3], P)
+        if rounding is not None:
+            wl, wr = wl + rounding[k][0], wr + rounding[k][1]
+            v, r = v + rounding[k][2], r + rounding[k][3]
         w = [wl, wr]
         u_prev = [ul, ur]
         ok = (all(math.isfinite(x) and abs(x) <= omega_bound for x in w)

@@ -45,9 +45,13 @@ from trackan._numba import njit
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, zoh
 
-__all__ = ["N_PLANT", "CoupledPlant", "coupled_period", "invert", "simulate", "substep", "thrust"]
+__all__ = ["N_PLANT", "CoupledPlant", "coupled_period", "invert", "invert_exact", "simulate",
+           "substep", "thrust"]
 
 #: parameters of a compiled plant row (`CoupledPlant.row`)
+#: Newton iterations per period of `invert` (a few to converge, the rest polish the last bits)
+MAX_NEWTON = 40
+
 (P_AL, P_BL, P_AR, P_BR, P_TMAX, P_KAPPA, P_M, P_I, P_HALF, P_RS, P_VEPS, P_H, P_LAG,
  P_NSUB) = range(14)
 N_PLANT = 14
@@ -204,37 +208,84 @@ def coupled_period(wl: float, wr: float, v: float, r: float,  # pragma: no cover
     return wl, wr, v, r
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _miss(X: np.ndarray, U: np.ndarray, P: np.ndarray, k: int, upl: float,  # pragma: no cover
+          upr: float, d: np.ndarray, f: np.ndarray) -> float:
+    """The period's miss of the logged state k+1 under residuals d, into f; its largest."""
+    y = coupled_period(X[k, 0], X[k, 1], X[k, 2], X[k, 3], U[k, 0], U[k, 1], upl, upr, d[0],
+                       d[1], d[2], d[3], P)
+    worst = 0.0
+    for q in range(4):
+        f[q] = y[q] - X[k + 1, q]
+        worst = max(worst, abs(f[q]))
+    return worst if worst == worst else math.inf
+
+
 @njit(cache=True, error_model="numpy")
 def _invert(X: np.ndarray, U: np.ndarray, P: np.ndarray, D: np.ndarray,  # pragma: no cover
-            defect: np.ndarray) -> None:
+            defect: np.ndarray, E: np.ndarray) -> None:
+    """Damped Newton per period, from the previous period's residuals, with a finite-difference
+    Jacobian (the map is nearly affine in the residuals; the slip's regularisation has kinks,
+    so a full step may overshoot: halve it until the miss shrinks). Once the miss is at
+    rounding the Jacobian is kept and steps are taken while they still help."""
     n = X.shape[0]
     d = np.zeros(4)
+    d_best = np.zeros(4)
+    dn = np.zeros(4)
+    e = np.zeros(4)
     jac = np.zeros((4, 4))
+    f = np.zeros(4)
+    fn = np.zeros(4)
+    g = np.zeros(4)
     for k in range(n - 1):
         upl = U[k - 1, 0] if k > 0 else U[k, 0]
         upr = U[k - 1, 1] if k > 0 else U[k, 1]
-        worst = math.inf
-        for _ in range(8):
-            y = coupled_period(X[k, 0], X[k, 1], X[k, 2], X[k, 3], U[k, 0], U[k, 1], upl, upr,
-                               d[0], d[1], d[2], d[3], P)
-            f = np.array([y[0] - X[k + 1, 0], y[1] - X[k + 1, 1], y[2] - X[k + 1, 2],
-                          y[3] - X[k + 1, 3]])
-            worst = np.max(np.abs(f))
-            if worst < 1e-12:
+        worst = _miss(X, U, P, k, upl, upr, d, f)
+        best = worst
+        d_best[:] = d
+        have_jac = False
+        stalls = 0
+        for _ in range(MAX_NEWTON):
+            if not (worst > 0.0):  # the model's period gives the logged state to the bit
                 break
-            for q in range(4):
-                hq = 1e-6 * max(1.0, abs(d[q]))
-                e = d.copy()
-                e[q] += hq
-                z = coupled_period(X[k, 0], X[k, 1], X[k, 2], X[k, 3], U[k, 0], U[k, 1], upl,
-                                   upr, e[0], e[1], e[2], e[3], P)
-                jac[0, q] = (z[0] - y[0]) / hq
-                jac[1, q] = (z[1] - y[1]) / hq
-                jac[2, q] = (z[2] - y[2]) / hq
-                jac[3, q] = (z[3] - y[3]) / hq
-            d = d - np.linalg.solve(jac, f)
+            if (not have_jac) | (worst > 1e-9):
+                for q in range(4):
+                    hq = 1e-6 * max(1.0, abs(d[q]))
+                    e[:] = d
+                    e[q] += hq
+                    _miss(X, U, P, k, upl, upr, e, g)
+                    for p in range(4):
+                        jac[p, q] = (g[p] - f[p]) / hq
+                have_jac = True
+            step = np.linalg.solve(jac, f)
+            lam = 1.0
+            wn = math.inf
+            for _ in range(30):
+                dn[:] = d - lam * step
+                wn = _miss(X, U, P, k, upl, upr, dn, fn)
+                if (wn < worst) | (worst <= 1e-9):
+                    break
+                lam *= 0.5
+            d[:] = dn
+            f[:] = fn
+            worst = wn
+            if worst < best:
+                best = worst
+                d_best[:] = d
+                stalls = 0
+            else:
+                stalls += 1
+                if stalls >= 3:
+                    break
+        d[:] = d_best
         D[k] = d
-        defect[k] = worst
+        defect[k] = best
+        # what is left is rounding (u − d rounds at the command's last bit, coarser than the
+        # state's): the exact float difference to the logged state (Sterbenz), so that
+        # period + E[k] gives the logged state to the bit
+        _miss(X, U, P, k, upl, upr, d, f)
+        for q in range(4):
+            E[k, q] = -f[q] if best < 1e-9 else 0.0
     D[n - 1] = D[n - 2] if n > 1 else d
     defect[n - 1] = 0.0
 
@@ -243,14 +294,29 @@ def invert(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, dt: fl
            ) -> tuple[np.ndarray, float]:
     """Residuals (N, 4) — d_L, d_R [V], R [V], Mz [V·m] — that make the discrete model
     reproduce ``states`` (N, 4: ω_L, ω_R, v, r) under ``commands`` (N, 2: u_L, u_R), and the
-    largest defect left [state units] (Newton to 1e-12; a larger defect means a step the model
-    cannot reproduce at all, e.g. a non-finite state)."""
+    largest defect left [state units] (Newton until the period's miss stops shrinking, at
+    rounding: about 1e-15 relative; a large defect means a step the model cannot reproduce at
+    all, e.g. a non-finite state)."""
+    D, defect, _ = invert_exact(states, commands, plant, dt)
+    return D, defect
+
+
+def invert_exact(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, dt: float
+                 ) -> tuple[np.ndarray, float, np.ndarray]:
+    """`invert`, plus the rounding left per period (N, 4) [state units]: the exact float
+    difference between the logged state and the period's (a few ulps; the residuals enter as
+    ``u − d``, which rounds at the command's last bit, coarser than the state's). Adding it
+    after each period (`coupled_period` + E[k], as the replay kernels do) gives the logged
+    states to the bit, so a closed-loop replay of the logged controller meets its switches and
+    dead zones where the log did (AITSM's fractional powers amplify one ulp near e = 0 by
+    1e9 within a second)."""
     X = np.ascontiguousarray(states, dtype=np.float64)
     U = np.ascontiguousarray(commands, dtype=np.float64)
     D = np.zeros((X.shape[0], 4))
+    E = np.zeros((X.shape[0], 4))
     defect = np.zeros(X.shape[0])
-    _invert(X, U, plant.row(dt), D, defect)
-    return D, float(defect.max()) if defect.size else 0.0
+    _invert(X, U, plant.row(dt), D, defect, E)
+    return D, float(defect.max()) if defect.size else 0.0, E
 
 
 @njit(cache=True, error_model="numpy")

@@ -75,7 +75,8 @@ class PlantInputs(NamedTuple):
     ``coupled`` chooses the plant (outside the kernels' inner loops): False, each side's drive
     alone with ``P`` and the residual load ``res`` (`_common.drive_next`); True, both sides
     (ns = 2, left then right) on the coupled plant of `trackan.model.plant` with the rows
-    ``C``, the residuals ``res`` (d_L, d_R) and ``body`` (R, Mz), from the body state ``x0``
+    ``C``, the residuals in ``body`` (d_L, d_R, R, Mz and the inversion's rounding per state;
+    ``res`` holds d_L, d_R too, for the traces), from the body state ``x0``
     (`_common.coupled_step`). The unused mode's arrays may be placeholders of any row count.
     """
 
@@ -83,7 +84,7 @@ class PlantInputs(NamedTuple):
     res: np.ndarray  #: (R, ns, N) residual load of each side [V]
     ridx: np.ndarray  #: (S,) int64: the residual row of each gain row
     C: np.ndarray  #: (S, N_PLANT) per-row coupled plant (`CoupledPlant.row`); S rows if coupled
-    body: np.ndarray  #: (R, 2, N) body residuals R [V], Mz [V·m] (coupled)
+    body: np.ndarray  #: (R, 8, N) coupled residuals: d_L, d_R, R, Mz; rounding of ω_L, ω_R, v, r
     x0: np.ndarray  #: (2,) body state at the first sample: v [m/s], yaw rate [rad/s]
     coupled: bool  #: run the coupled plant
 

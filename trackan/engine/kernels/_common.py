@@ -30,7 +30,8 @@ vectorises — and marks divergence for the pair, then the kernel resets the sta
 that died. A set diverges as one plant: a side whose command is not finite at k diverges at
 k, its partner at k + 1 (its sample k is valid, its next state is not); a non-finite state or
 |ω| > bound on either side, or a non-finite body state, ends both at k + 1. The residuals
-d_L, d_R, R, Mz are shared by a block (its residual row), the plant parameters are per set
+d_L, d_R, R, Mz (and the inversion's rounding per state, `trackan.model.plant.invert_exact`)
+are shared by a block (its residual row), the plant parameters are per set
 (one `trackan.model.plant.CoupledPlant.row` per gain row), the substep count per block.
 """
 
@@ -206,12 +207,15 @@ def init_coupled(st, C, x0, lo):  # type: ignore[no-untyped-def]  # pragma: no c
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def coupled_step(st, nsub, k, dl, dr, rb, mz, omega_bound):  # type: ignore[no-untyped-def]  # pragma: no cover
+def coupled_step(st, nsub, k, body, rrow, omega_bound):  # type: ignore[no-untyped-def]  # pragma: no cover
     """The plant pass of step k (module docstring): every set's period of
     `trackan.model.plant.coupled_period` (the same arithmetic, substeps outer so that the set
     loop vectorises) from the applied commands in row ``P_U`` (``P_UP`` the previous ones),
-    under the block's residuals ``dl, dr, rb, mz``; then divergence per pair, and the plant
+    under the block's residuals (``body[rrow, :, k]``: d_L, d_R, R, Mz, then the inversion's
+    rounding per state, added after the period); then divergence per pair, and the plant
     states of lanes that died reset. The controllers' own resets are the kernel's."""
+    dl, dr, rb, mz = body[rrow, 0, k], body[rrow, 1, k], body[rrow, 2, k], body[rrow, 3, k]
+    el, er, ev, eyaw = body[rrow, 4, k], body[rrow, 5, k], body[rrow, 6, k], body[rrow, 7, k]
     w, u, up = st[P_W], st[P_U], st[P_UP]
     a, b = st[P_A], st[P_B]
     vv, rr = st[X_V], st[X_R]
@@ -234,6 +238,11 @@ def coupled_step(st, nsub, k, dl, dr, rb, mz, omega_bound):  # type: ignore[no-u
             vv[j] = v
             rr[j] = r
     oku, okc = st[X_OKU], st[X_OKC]
+    for j in range(BLOCK):
+        w[j] += el
+        w[BLOCK + j] += er
+        vv[j] += ev
+        rr[j] += eyaw
     for j in range(BLOCK):
         jr = BLOCK + j
         ul_ok = oku[j] > 0.0

@@ -130,8 +130,7 @@ def _coupled(st, G, C, x0, lo, ref, dref, noise, quant, res, body, rrow, dt, u_m
                 st[_T_LAM, ln] = lj
                 st[_T_D0, ln] = d0j
                 st[_T_D1, ln] = d1j
-        cm.coupled_step(st, nsub, k, res[rrow, 0, k], res[rrow, 1, k], body[rrow, 0, k],
-                        body[rrow, 1, k], omega_bound)
+        cm.coupled_step(st, nsub, k, body, rrow, omega_bound)
         for ln in range(cm.LANES):
             still = alive[ln] > 0.0
             lam[ln] = lam[ln] if still else glmin[ln]

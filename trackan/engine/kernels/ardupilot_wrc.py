@@ -4,8 +4,8 @@
 AC_PID's target, error and derivative filters, the integrator with IMAX and the limit flag,
 FF + P + I + D in percent, the volts conversion, the plant step of `_common` and the divergence
 check, in one loop (on the coupled plant: the law over both sides' lanes, then
-`_common.coupled_step`, then the resets of lanes that died). Traces: ω, u, e, then the terms ff_pct, p_pct, i_pct, d_pct [% of full
-throttle].
+`_common.coupled_step`, then the resets of lanes that died). Traces: ω, u, e, then the terms
+ff_pct, p_pct, i_pct, d_pct [% of full throttle].
 """
 
 from __future__ import annotations
@@ -102,8 +102,7 @@ def _coupled(st, G, C, x0, lo, ref, noise, quant, res, body, rrow, dt, u_max,  #
                 st[_T_P, ln] = pk
                 st[_T_I, ln] = ik
                 st[_T_D, ln] = dterm
-        cm.coupled_step(st, nsub, k, res[rrow, 0, k], res[rrow, 1, k], body[rrow, 0, k],
-                        body[rrow, 1, k], omega_bound)
+        cm.coupled_step(st, nsub, k, body, rrow, omega_bound)
         for ln in range(cm.LANES):
             still = alive[ln] > 0.0
             tgt[ln] = tgt[ln] if still else 0.0

@@ -62,8 +62,7 @@ def _coupled(st, G, C, x0, lo, ref, noise, quant, res, body, rrow, dt, u_max,  #
                 okc[ln] = 1.0
                 st[cm.P_U, ln] = u
                 st[_T_W, ln] = wj
-        cm.coupled_step(st, nsub, k, res[rrow, 0, k], res[rrow, 1, k], body[rrow, 0, k],
-                        body[rrow, 1, k], omega_bound)
+        cm.coupled_step(st, nsub, k, body, rrow, omega_bound)
         for ln in range(cm.LANES):
             still = alive[ln] > 0.0
             integ[ln] = integ[ln] if still else 0.0

@@ -61,8 +61,7 @@ def _coupled(st, G, C, x0, lo, ref, dref, noise, quant, res, body, rrow, paper, 
                 okc[ln] = 1.0
                 st[cm.P_U, ln] = u
                 st[_T_W, ln] = wj
-        cm.coupled_step(st, nsub, k, res[rrow, 0, k], res[rrow, 1, k], body[rrow, 0, k],
-                        body[rrow, 1, k], omega_bound)
+        cm.coupled_step(st, nsub, k, body, rrow, omega_bound)
         if record & (lo == 0):
             for sd in range(2):
                 ln = sd * cm.BLOCK

@@ -10,7 +10,9 @@ model of it), on the same 100 Hz reference and load:
 * python-control: `control.input_output_response` on an equivalent discrete-time
   `NonlinearIOSystem` (plant + controller states, dt = 0.01 s), on a short span, scaled;
 * trackan `replay` with one gain set (traces on);
-* trackan `replay_batch` with N gain sets × the full span on every core (metrics only).
+* trackan `replay_batch` with N gain sets × the full span on every core (metrics only), on
+  the one-track plant and on the coupled plant (`trackan.model.plant.CoupledPlant`: both sides
+  and the body; controller-steps = sets × 2 sides × steps), side by side.
 
 Medians of ``--repeat`` runs; the first call of each kernel (numba compile or cache load) is
 excluded. Needs the ``dev`` extras (python-control).
@@ -27,6 +29,7 @@ from _timing import timed
 
 import trackan as ta
 from trackan.control._pow import mode_of, pow_of
+from trackan.model.plant import CoupledPlant
 from trackan.simulate import reference_profile
 
 
@@ -203,6 +206,20 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
                                         disturbance={"left": load}), repeat)
     out[f"trackan replay_batch ({sets} sets)"] = sets * n / el
     out["_batch_seconds"] = el
+    # the coupled plant: both sides of every set with the body, on the same references
+    # (the right side's shifted), residuals given (the inversion is not what is timed)
+    cols = {"left.omega_ref": ref, "right.omega_ref": 0.9 * ref + 0.3,
+            "left.omega": ref, "right.omega": 0.9 * ref + 0.3}
+    both = ta.FieldRun.from_frame(pd.DataFrame(cols, index=pd.Index(t, name="t")))
+    cp = CoupledPlant(plant, plant, thrust_max=1.8, slip_scale=20.0, body_mass=0.4,
+                      body_inertia=0.02)
+    dist = {"left": load, "right": load, "R": 0.5 * load}
+    ta.replay_batch(both.window(0, 1), name, table.head(64), plant=cp,
+                    disturbance={k: v[:101] for k, v in dist.items()})
+    el2 = timed(lambda: ta.replay_batch(both, name, table, plant=cp, disturbance=dist),
+                repeat)
+    out[f"trackan replay_batch coupled ({sets} sets × 2 sides)"] = 2 * sets * n / el2
+    out["_coupled_seconds"] = el2
     return out
 
 
@@ -211,12 +228,13 @@ def main() -> None:
     ap.add_argument("--sets", type=int, default=10_000)
     ap.add_argument("--seconds", type=float, default=600.0, help="run length [s] at 100 Hz")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--controllers", default="aitsm,pid,ardupilot-wrc")
     args = ap.parse_args()
     import numba
 
     print(f"numba {numba.__version__}, threads {numba.get_num_threads()}; "
           f"{args.sets} sets × {round(args.seconds / 0.01)} steps; medians of {args.repeat}")
-    for name in ("aitsm", "pid", "ardupilot-wrc"):
+    for name in args.controllers.split(","):
         res = bench(name, args.sets, args.seconds, args.repeat)
         base = res["plain Python loop (1 set)"]
         print(f"\n{name.upper()}  (controller-steps/s, ratio to the plain-Python loop)")
@@ -224,7 +242,8 @@ def main() -> None:
             if k.startswith("_"):
                 continue
             print(f"  {k:<48} {v:12.3e}   ×{v / base:10.1f}")
-        print(f"  batch wall time: {res['_batch_seconds']:.2f} s")
+        print(f"  batch wall time: {res['_batch_seconds']:.2f} s (one-track, one side), "
+              f"{res['_coupled_seconds']:.2f} s (coupled, both sides)")
 
 
 if __name__ == "__main__":

@@ -7,8 +7,9 @@ user set one, else ``$XDG_CACHE_HOME/trackan/numba`` (``~/.cache/trackan/numba``
 folder in the system's temporary directory when the home cache is not writable; inside it, one
 folder per version of the compiled sources. numba checks a cached function against its own
 source file only, not against the helpers it inlines or the constants it reads (the kernels'
-gain columns, the coupled plant of model/plant.py), so the folder is named after a hash of every file the kernels are built from:
-an edit or an upgrade compiles afresh instead of loading stale code.
+gain columns, the coupled plant of model/plant.py), so the folder is named after a hash of
+every file the kernels are built from: an edit or an upgrade compiles afresh instead of
+loading stale code.
 """
 
 from __future__ import annotations

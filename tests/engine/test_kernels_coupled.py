@@ -127,10 +127,10 @@ def test_coupled_batch_metrics_equal_metrics_of_reference_traces(
         ref_tr, dks = _oracle(g, sc)
         for sd, side in enumerate(SIDES):
             n = len(ref_tr[sd]["u"])
+            div = None if dks[sd] < 0 else sc["t"][0] + dks[sd] * sc["dt"]
             m = compute_metrics(sc["t"][:n], np.asarray(ref_tr[sd]["e"]),
                                 np.asarray(ref_tr[sd]["u"]), dt=sc["dt"], u_max=sc["u_max"],
-                                window=window,
-                                diverged_at=None if dks[sd] < 0 else sc["t"][0] + dks[sd] * sc["dt"],
+                                window=window, diverged_at=div,
                                 ref=np.asarray(sc["ref"][side])[:n])
             row = out[(out["set"] == i) & (out["side"] == side)].iloc[0]
             for c in ("rmse", "maxe", "iae", "energy", "tv_rate", "reversal_rate",
@@ -210,4 +210,4 @@ def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: s
         assert out[0, sd, kern.ACC_N] == dks[sd]  # samples counted before the divergence
         np.testing.assert_allclose(tr[sd, 0, :dks[sd]], ref_tr[sd]["omega"], rtol=1e-9)
         np.testing.assert_allclose(tr[sd, 1, :dks[sd]], ref_tr[sd]["u"], rtol=1e-9)
-    assert N_PLANT == row.size
+    assert row.size == N_PLANT

@@ -446,7 +446,9 @@ def _prepare_coupled(
         if kind == "none":
             D = np.zeros((n_log, 4))
         else:
-            assert not isinstance(disturbance, str) and disturbance is not None
+            if not isinstance(disturbance, Mapping):
+                raise ReplayError(f"disturbance must be 'exact', 'none' or a mapping, got "
+                                  f"{type(disturbance).__name__}")
             extra = [k for k in disturbance if k not in (*SIDES, *_BODY)]
             if extra:
                 raise ReplayError(f"disturbance mapping: unknown key(s) {extra}; the coupled "
@@ -529,12 +531,12 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
         a, b = pr.plants[s].zoh(pr.dt)
         prow[3 * i:3 * i + 3] = (a, b, 0.0)
     P = np.ascontiguousarray(np.broadcast_to(prow, (G.shape[0], prow.size)))
-    if pr.coupled is not None:
+    if pr.coupled is not None and pr.body is not None and pr.x0 is not None:
         C = np.ascontiguousarray(np.broadcast_to(pr.coupled.row(pr.dt), (G.shape[0], N_PLANT)))
         body = np.ascontiguousarray(pr.body[None])
         x0 = pr.x0
     else:
-        C, body, x0 = np.zeros((1, N_PLANT)), np.zeros((1, 2, 1)), np.zeros(2)
+        C, body, x0 = np.zeros((1, N_PLANT)), np.zeros((1, 8, 1)), np.zeros(2)
     plant = kern.PlantInputs(P, np.ascontiguousarray(pr.dist[None]),
                              np.zeros(G.shape[0], dtype=np.int64), C, body,
                              np.asarray(x0, dtype=np.float64), pr.coupled is not None)

@@ -218,7 +218,7 @@ def _miss(X: np.ndarray, U: np.ndarray, P: np.ndarray, k: int, upl: float,  # pr
     for q in range(4):
         f[q] = y[q] - X[k + 1, q]
         worst = max(worst, abs(f[q]))
-    return worst if worst == worst else math.inf
+    return worst if not math.isnan(worst) else math.inf
 
 
 @njit(cache=True, error_model="numpy")

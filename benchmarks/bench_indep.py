@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from indep_robot import Robot, drive, references  # noqa: E402
+from indep_robot import Robot, drive, references
 
-from trackan.pipeline import analyse  # noqa: E402
+from trackan.pipeline import analyse
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": {},  # Table 1
@@ -79,8 +79,8 @@ def main() -> None:
                     if c == logc:
                         selfe.append(e["rmse"])
                         continue
-                    for k in err:
-                        err[k].append(e[k])
+                    for k, errs in err.items():
+                        errs.append(e[k])
                     for k, lim in (("rmse", 0.2), ("tv_rate", 0.3)):
                         inside = False
                         if f"{k}_lo" in row.index and math.isfinite(float(row[f"{k}_lo"])):
@@ -94,9 +94,9 @@ def main() -> None:
                                  f"{float(truth[c].loc[side, 'rmse']):.4f}")
     print(f"bench_indep: soils {a.soils}, {a.duration:g} s, plants used {sorted(plants)} "
           f"({time.perf_counter() - t0:.0f} s)")
-    for k in err:
-        print(f"  {k:8s} cross-controller error median {100 * np.median(err[k]):6.1f} %, "
-              f"worst {100 * np.max(err[k]):6.1f} %")
+    for k, errs in err.items():
+        print(f"  {k:8s} cross-controller error median {100 * np.median(errs):6.1f} %, "
+              f"worst {100 * np.max(errs):6.1f} %")
     print(f"  self-replay RMSE error worst {100 * max(selfe):.2f} %")
     print(f"  ranking right {sum(rank)} of {len(rank)} (log, side)")
     for k, v in ok.items():

@@ -83,10 +83,8 @@ def _thrust(w: float, vt: float, fmax: float, k: float, rb: Robot) -> float:
     """Janosi's closed form on the slip of a track [N]."""
     vw = rb.radius * w
     eps = 0.03
-    if abs(vw) >= abs(vt):  # driving (or standstill)
-        s = (vw - vt) / max(abs(vw), eps)
-    else:  # braking: the ground is faster than the track
-        s = (vw - vt) / max(abs(vt), eps)
+    # driving (or standstill): over the track's speed; braking (the ground is faster): the ground's
+    s = (vw - vt) / max(abs(vw) if abs(vw) >= abs(vt) else abs(vt), eps)
     j = abs(s) * rb.length / k
     shape = 1.0 - (1.0 - math.exp(-j)) / j if j > 1e-9 else j / 2.0
     return math.copysign(fmax * shape, s)
@@ -165,10 +163,11 @@ def drive(controller: str, gains: object, ref: dict[str, np.ndarray], *, rb: Rob
         for _ in range(nsub):
             fm, kk = rb.soil(dist)
             k1 = _deriv(x, u, fm, kk, rb)
-            k2 = _deriv([a + 0.5 * h * b for a, b in zip(x, k1)], u, fm, kk, rb)
-            k3 = _deriv([a + 0.5 * h * b for a, b in zip(x, k2)], u, fm, kk, rb)
-            k4 = _deriv([a + h * b for a, b in zip(x, k3)], u, fm, kk, rb)
-            x = [a + h / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+            k2 = _deriv([a + 0.5 * h * b for a, b in zip(x, k1, strict=True)], u, fm, kk, rb)
+            k3 = _deriv([a + 0.5 * h * b for a, b in zip(x, k2, strict=True)], u, fm, kk, rb)
+            k4 = _deriv([a + h * b for a, b in zip(x, k3, strict=True)], u, fm, kk, rb)
+            x = [a + h / 6 * (b + 2 * c + 2 * d + e)
+                 for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)]
             angle["left"] += h * x[0]
             angle["right"] += h * x[1]
             dist += abs(x[4]) * h

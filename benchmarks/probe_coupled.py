@@ -76,22 +76,27 @@ def main() -> None:
     ap.add_argument("--soil", default="sandy-loam")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--noise", action="store_true", help="the default sensors (else none)")
+    ap.add_argument("--substeps", type=int, default=2, help="the coupled plant's substeps")
     args = ap.parse_args()
     sensors = SensorModel() if args.noise else SensorModel.none()
     vp = VehicleParams()
     first = simulate_field_run(args.path, args.soil, "aitsm", gains=GAINS["aitsm"],
                                noise=sensors, seed=args.seed)
     refs = {s: first.side(s, "omega_ref") for s in ("left", "right")}
-    runs = {"aitsm": first}
-    for c in ("smc", "pid"):
+    runs = {}
+    # every controller on the same fixed references, AITSM too (under pure pursuit the
+    # simulator's controllers get the reference's backward difference, the replay the central)
+    for c in ("aitsm", "smc", "pid"):
         runs[c] = simulate_field_run(args.path, args.soil, c, gains=GAINS[c] or None,
                                      noise=sensors, seed=args.seed, reference=refs)
     plant, mis = fit_plant(list(runs.values()), args.soil, vp)
+    plant = plant.with_(substeps=args.substeps)
     print(f"{args.path}/{args.soil}, seed {args.seed}, sensors "
           f"{'default' if args.noise else 'none'}; {first.duration:.1f} s per run")
     print(f"coupled plant: T_max {plant.thrust_max:.4g} V, κ {plant.slip_scale:.4g}, "
-          f"M {plant.body_mass:.4g}, I {plant.body_inertia:.4g}; thrust fit misfit "
-          f"{100 * mis:.1f} % RMS")
+          f"M {plant.body_mass:.4g}, I {plant.body_inertia:.4g}, {plant.substeps} substeps; "
+          f"thrust fit misfit "
+          f"{100 * mis:.2g} % RMS")
     driven = {c: ta.replay(r, [c], gains={c: GAINS[c]}, plant=plant).metrics
               for c, r in runs.items()}
     errs: dict[str, dict[str, list[float]]] = {

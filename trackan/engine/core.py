@@ -15,10 +15,25 @@ array [V] on the run's samples. Either load from the log is a time series: the t
 dependence on slip (hence on ω) is not modelled, so a log of a chattering controller hands its
 load chatter to every controller replayed on it (``benchmarks/bench_fidelity.py`` measures
 what that costs; the exact residual reproduces the log and carries more of that chatter, which
-is why it is not yet the default). The logged references are kept as they are: a path follower
-that would have reacted to a different controller is out of scope. Every controller gets the
-reference's rate as the central difference of the logged reference (a log whose controller
-differentiated otherwise replays with that difference).
+is why it is not yet the default).
+
+With ``plant=CoupledPlant(...)`` (`trackan.model.plant`) both sides run together on the coupled
+plant — each drive's thrust depends on its slip, so on ω, the body speed and the yaw
+rate, and the body couples the sides — and the result says so (``plant_model="coupled"``,
+else ``"one-track"``). The run then needs both sides' ω, u and the body signals ``v`` and
+``yaw_rate``; the residuals d_L, d_R, R, Mz that the model does not explain come from
+`trackan.model.plant.invert_exact` on the logged states (optionally smoothed first by
+``state_filter``) and commands, on the log's clock — ``disturbance="exact"``, the default on
+this path — together with the rounding that inversion leaves per state, so the logged
+controller with its own gains replays its log to the bit. ``"none"`` runs the model alone; a
+mapping gives ``left``, ``right`` (and ``R``, ``Mz``) arrays. A pair diverges as one plant (see
+`trackan.engine.kernels._common`). With ``rate_hz`` the residuals are held on the finer clock
+and the identity holds only at the log's rate.
+
+The logged references are kept as they are: a path follower that would have reacted to a
+different controller is out of scope. Every controller gets the reference's rate as the
+central difference of the logged reference (a log whose controller differentiated otherwise
+replays with that difference).
 When the run has ω and u, the metrics hold the log's own as controller ``logged`` (first), on
 the log's clock and window. With ``rate_hz`` above the log's rate the controller and plant run
 on a finer clock: the reference is interpolated linearly, the load held. A run diverges when

@@ -39,9 +39,11 @@ _ROWS = _T_D1 + 1
 @njit(cache=True, inline="always", error_model="numpy")
 def _coupled(st, G, C, x0, lo, ref, dref, noise, quant, res, body, rrow, dt, u_max,  # type: ignore[no-untyped-def]  # pragma: no cover
              omega_bound, k0, k1, hb, ha, hzi, measured, record, tr):
-    """(Inlined into `run`'s prange body: there numba marks the arrays no-alias and the loops
-    vectorise; a separate function runs 4× slower, measured.) One block on the coupled plant: passes (1)–(3) over both sides' lanes without the plant
-    step, then `_common.coupled_step`, then the states of lanes that died reset."""
+    """One block on the coupled plant: passes (1)–(3) over both sides' lanes without the plant
+    step, then `_common.coupled_step`, then the states of lanes that died reset.
+
+    The block is inlined into `run`'s prange body: there numba marks the arrays no-alias and
+    the loops vectorise (a separate function ran 4× slower, measured)."""
     cm.init_coupled(st, C, x0, lo)
     nsub = int(C[lo, mp.P_NSUB])
     m1, m2, m3 = pow_mode(G[lo, _MU1]), pow_mode(G[lo, _MU2]), pow_mode(G[lo, _MU3])

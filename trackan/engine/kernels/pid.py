@@ -29,8 +29,10 @@ _ROWS = _T_W + 1
 @njit(cache=True, inline="always", error_model="numpy")
 def _coupled(st, G, C, x0, lo, ref, noise, quant, res, body, rrow, dt, u_max,  # type: ignore[no-untyped-def]  # pragma: no cover
              omega_bound, k0, k1, hb, ha, hzi, measured, record, tr):
-    """(Inlined into `run`'s prange body: there numba marks the arrays no-alias and the loops
-    vectorise; a separate function runs 4× slower, measured.) One block on the coupled plant (see `_common.coupled_step`)."""
+    """One block on the coupled plant (see `_common.coupled_step`).
+
+    The block is inlined into `run`'s prange body: there numba marks the arrays no-alias and
+    the loops vectorise (a separate function ran 4× slower, measured)."""
     cm.init_coupled(st, C, x0, lo)
     nsub = int(C[lo, mp.P_NSUB])
     gkp, gki, gkd, gaw = st[_G + _KP], st[_G + _KI], st[_G + _KD], st[_G + _AW]

@@ -30,9 +30,11 @@ _ROWS = _T_W + 1
 @njit(cache=True, inline="always", error_model="numpy")
 def _coupled(st, G, C, x0, lo, ref, dref, noise, quant, res, body, rrow, paper, u_max,  # type: ignore[no-untyped-def]  # pragma: no cover
              omega_bound, k0, k1, hb, ha, hzi, measured, record, tr):
-    """(Inlined into `run`'s prange body: there numba marks the arrays no-alias and the loops
-    vectorise; a separate function runs 4× slower, measured.) One block on the coupled plant: the law over both sides' lanes, then the plant pass of
-    `_common.coupled_step`."""
+    """One block on the coupled plant: the law over both sides' lanes, then the plant pass of
+    `_common.coupled_step`.
+
+    The block is inlined into `run`'s prange body: there numba marks the arrays no-alias and
+    the loops vectorise (a separate function ran 4× slower, measured)."""
     cm.init_coupled(st, C, x0, lo)
     nsub = int(C[lo, mp.P_NSUB])
     gk, geta, gphi, gm0, gn0 = (st[_G + _K], st[_G + _ETA], st[_G + _PHI], st[_G + _M0],

@@ -63,12 +63,19 @@ def main() -> None:
         for logc in CTRLS:
             res = an[logc].result
             plants.add(f"{an[logc].plant_source}/{getattr(res, 'plant_model', 'one-track')}")
-            fit = an[logc].fit
-            if fit is not None:
-                for s in ("left", "right"):
-                    p = fit.params().get(s) if hasattr(fit, "params") else None
-                    if p is not None:
-                        idents.append(f"{soil:5s} {logc:6s} {s:5s} m {p.m:.4f} n {p.n:.4f}")
+            cp, cf = an[logc].coupled_plant, an[logc].coupled_fit
+            for s in ("left", "right"):
+                if cp is not None:
+                    st = cf.status.get(f"{s}.m", "?")
+                    me = cf.m_eff[s][0]
+                    idents.append(f"{soil:5s} {logc:6s} {s:5s} coupled m {cp.drive(s).m:.4f} "
+                                  f"({st}), m_eff {me:.4f}, n {cp.drive(s).n:.4f} "
+                                  f"({cf.status.get(f'{s}.n', '?')}), dead time "
+                                  f"{cp.lag * 1e3:.2f} ms")
+                p = an[logc].plant.get(s)
+                if p is not None:
+                    idents.append(f"{soil:5s} {logc:6s} {s:5s} one-track m {p.m:.4f} "
+                                  f"n {p.n:.4f}")
             for side in ("left", "right"):
                 pr = sorted(CTRLS, key=lambda c: res.metrics.loc[(c, side), "rmse"])
                 tr = sorted(CTRLS, key=lambda c: truth[c].loc[side, "rmse"])
@@ -104,7 +111,7 @@ def main() -> None:
     print(f"  interval median width: {100 * np.median(width):.0f} % of the value" if width
           else "  intervals: none given")
     print(f"  worst: {100 * worst[0]:.1f} % ({worst[1]})")
-    print("  identified (truth m 0.043, n 1.025 on both sides):")
+    print("  identified (truth m 0.043, n 1.025, m_eff = m + M·r_s/2 = 0.0584 on both sides):")
     for line in idents:
         print("   ", line)
 

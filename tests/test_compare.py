@@ -99,8 +99,10 @@ def test_audit_errors_are_replay_against_measured(cmp: Comparison, runs: list[Fi
     names = [r.name for r in cmp.runs]
     for i, src in enumerate(runs):
         for j, tgt in enumerate(cmp.runs):
+            own = cmp.runs[i]
+            # what `trackan replay` does, told which controller made the log
             an = analyse(src, controllers=[tgt.controller],
-                         gains={tgt.controller: tgt.gains})  # what `trackan replay` does
+                         gains={tgt.controller: tgt.gains}, logged=(own.controller, own.gains))
             for s in SIDES:
                 row = aud[(aud["from_run"] == names[i]) & (aud["run"] == names[j])
                           & (aud["side"] == s)].iloc[0]

@@ -25,7 +25,7 @@ LAYERS: dict[str, int] = {
     "model": 1, "io": 1,
     "control": 2, "files": 2,
     "engine": 3, "identify": 3,
-    "pipeline": 4, "tune": 4, "simulate": 4, "compare": 4, "predict": 4,
+    "pipeline": 4, "tune": 4, "simulate": 4, "compare": 4, "predict": 4, "calibrate": 4,
     "batch": 5, "report": 5, "compare_report": 5,
     "cli": 6, "__main__": 6,
 }

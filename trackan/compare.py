@@ -563,6 +563,8 @@ def compare_runs(
         said = logged_controller(fr, paths[i]) if fr is not None else None
         made.append(said if said is not None else (None, None, "unknown"))
     opts = {"u_max": u_max, "window": window}
+    # each log's own controller and gains, when known: the coupled replay calibrates on them
+    own = [(c, g) if c is not None else None for c, g, _ in made]
     targets = [(j, c, g) for j, (c, g, _) in enumerate(made)
                if c is not None and loaded[j][0] is not None]
     readable = {j: fr for j, (fr, _err) in enumerate(loaded) if fr is not None}
@@ -582,7 +584,8 @@ def compare_runs(
             gains = {c: g for c, (g, _) in rd.items()}
             try:
                 an = analyse(fr, identify=identify and plant is None, controllers=list(gains),
-                             gains=gains, plant=plant, replay_options=opts)
+                             gains=gains, plant=plant, replay_options=opts,
+                             logged=own[i])
             except TrackanError as err:
                 for c, (_g, js) in rd.items():
                     for j in js:

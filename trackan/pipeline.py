@@ -8,6 +8,16 @@ The plant rule, in one place (`choose_plant`): a plant given by the caller is us
 else the identified one when identification ran and determined m and n on both sides; else the
 nominal TR400 drive. `Analysis.plant_source` says which.
 
+The plant model, in one place (`analyse`'s ``plant_model``): ``"auto"`` (the default) replays
+on the coupled plant (`trackan.model.plant`: both drives, their thrust on slip and the body)
+when the log has both sides' ω and u and the body's ``v`` and ``yaw_rate`` and the coupled
+identification (`trackan.identify.identify_coupled`) succeeds; then the controller that made
+the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
+time is calibrated on it (`trackan.calibrate.calibrate_lag`), and each prediction carries a 90 %
+interval over the plant's uncertainty (`trackan.predict`). Otherwise, or with
+``"one-track"``, the one-track plant of `choose_plant`. `Analysis.plant_model` says which, and
+its notes why.
+
 The gains rule, in one place (`choose_gains`): ``"auto"`` (the default) designs gains for each
 controller from the plant the replays use and the log's rate (`trackan.control.design_gains`:
 a stated design rule per controller, checked stable); ``"paper"`` takes the paper's Table 1;
@@ -26,11 +36,17 @@ from trackan.errors import IdentificationError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["GAINS_CHOICES", "Analysis", "SweepRequest", "analyse", "choose_gains",
+__all__ = ["GAINS_CHOICES", "PLANT_MODELS", "Analysis", "SweepRequest", "analyse", "choose_gains",
            "choose_plant"]
 
 #: The named gain choices (besides a mapping of gains).
 GAINS_CHOICES = ("auto", "paper")
+#: The plant models `analyse` can replay on.
+PLANT_MODELS = ("auto", "coupled", "one-track")
+#: Integration substeps of the coupled replay plant per control period (the slip is stiff:
+#: 2 substeps moved the cross-controller RMSE errors on the simulator to 7 % / 42 %, 10 to
+#: 3 % / 20 %; benchmarks/probe_coupled.py)
+COUPLED_SUBSTEPS = 4
 
 
 @dataclass(frozen=True)
@@ -59,6 +75,12 @@ class Analysis:
             ``"paper (Table 1)"``, ``"auto: <the design rule>"``).
         identify_error: why the identification asked for could not be done, else None.
         notes: what could not be done and why (one line each).
+        plant_model: ``"coupled"`` or ``"one-track"``: the plant the replays ran on.
+        coupled_fit: the coupled identification (`trackan.identify.CoupledFit`), when it ran.
+        coupled_plant: the coupled plant the replays used (with the calibrated dead time).
+        logged_controller: the replayed controller found to have made the log, else None.
+        lag_fit: the dead time's calibration (`trackan.calibrate.LagFit`), when it ran.
+        prediction: the intervals (`trackan.predict.Prediction`), when they were computed.
     """
 
     run: FieldRun
@@ -70,6 +92,12 @@ class Analysis:
     gains_source: dict[str, str] = field(default_factory=dict)
     identify_error: str | None = None
     notes: list[str] = field(default_factory=list)
+    plant_model: str = "one-track"
+    coupled_fit: Any = None
+    coupled_plant: Any = None
+    logged_controller: str | None = None
+    lag_fit: Any = None
+    prediction: Any = None
 
 
 def choose_plant(given: DriveParams | Mapping[str, DriveParams] | None, fit: Any
@@ -138,6 +166,9 @@ def analyse(
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
     sweep: SweepRequest | None = None,
     replay_options: Mapping[str, Any] | None = None,
+    plant_model: str = "auto",
+    interval_draws: int = 24,
+    logged: tuple[str, Any] | None = None,
 ) -> Analysis:
     """Open ``source`` and run the steps asked for (module docstring).
 
@@ -154,7 +185,17 @@ def analyse(
         plant: a plant for the replays instead of the rule of `choose_plant`.
         sweep: a sweep to run on the same plant.
         replay_options: further keyword arguments of `trackan.engine.replay`.
+        plant_model: ``"auto"``, ``"coupled"`` or ``"one-track"`` (module docstring).
+        interval_draws: plant draws for the coupled replay's intervals (0: none).
+        logged: (controller, gains) that made the log, when the caller knows it (checked
+            against the log, not trusted): the coupled replay calibrates the loop's dead time
+            on it even when it is not among ``controllers``.
     """
+    from trackan.errors import ConfigError
+
+    if plant_model not in PLANT_MODELS:
+        raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
+                          f"{plant_model!r}")
     run = _open(source, preset, signal_map, vehicle)
     out = Analysis(run)
     cols = run.data.columns
@@ -180,8 +221,15 @@ def analyse(
         rate = opts.get("rate_hz")
         dt = 1.0 / rate if rate else run.dt
         used, out.gains_source = choose_gains(controllers, gains, out.plant, dt)
-        out.result = replay(run, controllers=tuple(controllers), gains=used, plant=out.plant,
-                            **opts)
+        coupled = None
+        if plant is None and identify and plant_model != "one-track":
+            coupled = _coupled(out, run, plant_model, opts)
+        if coupled is not None:
+            _coupled_replay(out, run, tuple(controllers), used, coupled, opts, interval_draws,
+                            logged)
+        else:
+            out.result = replay(run, controllers=tuple(controllers), gains=used,
+                                plant=out.plant, **opts)
     elif controllers:
         out.notes.append("no replay: the run has no per-side reference ω_ref")
     if sweep is not None:
@@ -191,4 +239,139 @@ def analyse(
         space = Space.from_mapping(sweep.controller, sweep.space)
         out.sweep = run_sweep(run, sweep.controller, space, method=sweep.method, n=sweep.n,
                               seed=sweep.seed, plant=out.plant, progress=False)
+    return out
+
+
+def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, Any]) -> Any:
+    """The coupled replay plant identified from ``run``, or None (with a note) when the log or
+    the options do not allow it (module docstring)."""
+    from trackan.calibrate import replay_plant
+    from trackan.identify import identify_coupled
+
+    cols = run.data.columns
+    need = [f"{s}.{g}" for s in SIDES for g in ("omega", "u")] + ["v", "yaw_rate"]
+    missing = [c for c in need if c not in cols]
+    why = None
+    if missing:
+        why = f"the log has no {', '.join(missing)}"
+    elif opts.get("disturbance", "exact") not in ("exact", "reconstructed") or opts.get(
+            "rate_hz") or opts.get("sides", "both") != "both":
+        why = "the options ask for a one-track replay (a given load, another rate or one side)"
+    elif not run.data[need].notna().all().all():
+        why = "the log has gaps in the signals the coupled plant needs"
+    if why is None:
+        try:
+            out.coupled_fit = identify_coupled(run)
+        except IdentificationError as err:
+            why = f"the coupled identification failed: {err}"
+    if why is not None:
+        if plant_model == "coupled":
+            out.notes.append(f"coupled plant not possible ({why}): replayed on one track")
+        else:
+            out.notes.append(f"one-track plant: {why}")
+        return None
+    plant, notes = replay_plant(out.coupled_fit)
+    out.notes.extend(notes)
+    return plant.with_(substeps=COUPLED_SUBSTEPS)
+
+
+def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
+                    used: Mapping[str, Any], plant: Any, opts: Mapping[str, Any],
+                    draws: int, logged: tuple[str, Any] | None = None) -> None:
+    """Detect the logged controller, calibrate the dead time on it, replay on the coupled plant
+    and put intervals on the predictions."""
+    from trackan.calibrate import calibrate_lag, detect_logged, prior
+    from trackan.engine import replay
+    from trackan.errors import ReplayError
+
+    kw = {k: v for k, v in opts.items() if k not in ("disturbance", "rate_hz", "sides")}
+    u_max = float(kw.get("u_max", 24.0))
+    dt = run.dt
+    lag0, _ = prior(dt)
+    try:
+        who: str | None = None
+        miss: dict[str, float] = {}
+        who_gains: Any = None
+        if logged is not None:
+            from trackan.control import coerce_gains
+
+            lg = coerce_gains(logged[0], logged[1])
+            who, miss = detect_logged(run, (logged[0],), {logged[0]: lg}, plant.with_(lag=lag0),
+                                      u_max=u_max)
+            who_gains = lg
+        if who is None:
+            who, more = detect_logged(run, controllers, used, plant.with_(lag=lag0),
+                                      u_max=u_max)
+            miss.update(more)
+            who_gains = used.get(who) if who is not None else None
+    except ReplayError as err:
+        out.notes.append(f"coupled plant not possible ({err}): replayed on one track")
+        out.result = replay(run, controllers=controllers, gains=dict(used), plant=out.plant,
+                            **opts)
+        return
+    out.logged_controller = who
+    if who is not None:
+        out.lag_fit = calibrate_lag(run, who, who_gains, plant, u_max=u_max)
+        lag = out.lag_fit.lag
+        lo, hi = out.lag_fit.interval
+        out.notes.append(f"the log was made by {who} with the gains checked (its replay "
+                         f"reproduces the logged command); loop dead time {lag * 1e3:.2f} ms "
+                         f"[{lo * 1e3:.2f}, {hi * 1e3:.2f}] ({out.lag_fit.status})")
+    else:
+        lag, (lo, hi) = prior(dt)
+        best = min(miss.values()) if miss else float("nan")
+        out.notes.append(f"none of the replayed controllers made this log (closest command "
+                         f"mismatch {100 * best:.1f} %): loop dead time not calibrated, "
+                         f"{lag * 1e3:.2f} ms assumed in [{lo * 1e3:.2f}, {hi * 1e3:.2f}]")
+    point = plant.with_(lag=lag)
+    out.coupled_plant = point
+    out.plant_model = "coupled"
+    out.plant_source = "identified"
+    if draws >= 2:
+        from trackan.predict import predict
+
+        plants = _draws(out.coupled_fit, point, draws, (lo, hi))
+        try:
+            out.prediction = predict(run, controllers, dict(used), plants, point_plant=point,
+                                     disturbance="exact", **kw)
+            from dataclasses import replace
+
+            out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
+            return
+        except ReplayError as err:
+            out.notes.append(f"no intervals: {err}")
+    out.result = replay(run, controllers=controllers, gains=dict(used), plant=point, **kw)
+
+
+def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float]) -> list[Any]:
+    """Coupled plants spread as the log leaves them: the fit's own draws of the drives and the
+    thrust, the split of the effective inertia between drive and body over [0.1, 0.5] when the
+    log does not determine it (the prior of `trackan.calibrate.replay_plant`), and the dead
+    time uniform over its interval."""
+    import numpy as np
+
+    from trackan.calibrate import BODY_SHARE_PRIOR
+    from trackan.model.drive import DriveParams
+
+    rng = np.random.default_rng(12345)
+    prior_split = not (fit.estimate.get("body_mass", 0.0) > 0
+                       and fit.estimate.get("body_inertia", 0.0) > 0)
+    out = []
+    rs, half = point.sprocket_radius, point.track_gauge / 2
+    for d in fit.draws(n, seed=7):
+        lag = float(rng.uniform(*lag_range))
+        share = float(rng.uniform(0.1, 0.5)) if prior_split else None
+        if share is None:
+            p = d.with_(lag=lag, substeps=point.substeps, slip_eps=point.slip_eps)
+        else:
+            # the fit's m is then m_eff: the point's m_eff, moved as the draw moves it
+            me = {s: point.drive(s).m / (1 - BODY_SHARE_PRIOR) * d.drive(s).m
+                  / max(fit.plant.drive(s).m, 1e-12) for s in SIDES}
+            mass = share * 2 * (me["left"] + me["right"]) / 2 / rs
+            p = point.with_(
+                left=DriveParams((1 - share) * me["left"], d.left.n),
+                right=DriveParams((1 - share) * me["right"], d.right.n),
+                thrust_max=d.thrust_max, slip_scale=d.slip_scale, body_mass=mass,
+                body_inertia=mass * half * half * 1.3, lag=lag)
+        out.append(p)
     return out

@@ -215,8 +215,25 @@ def print_json(doc: dict[str, Any]) -> None:
     sys.stdout.write(json.dumps(_clean(doc), indent=2) + "\n")
 
 
+def coupled_dict(p: Any) -> dict[str, Any] | None:
+    """A coupled plant's parameters for JSON (None: no coupled plant)."""
+    if p is None:
+        return None
+    return {"left": {"m": p.left.m, "n": p.left.n}, "right": {"m": p.right.m, "n": p.right.n},
+            "thrust_max": p.thrust_max, "slip_scale": p.slip_scale,
+            "slip_stiffness": p.slip_stiffness, "body_mass": p.body_mass,
+            "body_inertia": p.body_inertia, "sprocket_radius": p.sprocket_radius,
+            "track_gauge": p.track_gauge, "lag_s": p.lag, "substeps": p.substeps}
+
+
 def plant_line(an: Any) -> str:
     """Which plant the replays used, and why."""
+    p = getattr(an, "coupled_plant", None)
+    if getattr(an, "plant_model", "one-track") == "coupled" and p is not None:
+        return (f"plant: coupled (both drives, thrust on slip, body), identified from this log —"
+                f" left m = {p.left.m:.4g}, n = {p.left.n:.4g}; right m = {p.right.m:.4g}, "
+                f"n = {p.right.n:.4g}; slip stiffness {p.slip_stiffness:.4g} V, body "
+                f"M = {p.body_mass:.4g} V·s²/m, dead time {p.lag * 1e3:.2f} ms")
     src = an.plant_source
     text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in an.plant.items())
     if src == "identified":

@@ -15,6 +15,7 @@ from trackan.cli._common import (
     check_count,
     check_rate,
     cli_errors,
+    coupled_dict,
     load_run,
     parse_plant,
     parse_window,
@@ -117,7 +118,13 @@ def replay_cmd(
                     "run": str(run_path), "rate_hz": res.rate_hz, "load": res.disturbance,
                     "plant_source": an.plant_source, "gains_source": an.gains_source,
                     "gains": {c: gg.to_dict() for c, gg in res.gains.items()},
-                    "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()}})
+                    "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()},
+                    "plant_model": an.plant_model,
+                    "coupled_plant": coupled_dict(an.coupled_plant),
+                    "logged_controller": an.logged_controller,
+                    "dead_time": an.lag_fit.to_dict() if an.lag_fit is not None else None,
+                    "intervals": list(an.prediction.notes) if an.prediction is not None
+                    else None})
         return
     _print_table(run_path, res, records, an)
     for line in [*wrc_lines, *([wrote] if wrote else [])]:
@@ -166,13 +173,20 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: An
         cols = ("rmse", "maxe", "tv_rate", "hf_share", "saturated_share")
     for h in ("controller", "side", *cols, "verdict"):
         t.add_column(h, justify="left" if h in ("controller", "side", "verdict") else "right")
+    interval = "rmse_lo" in res.metrics.columns
+    if interval:
+        t.add_column("rmse 90 %", justify="right")
     for r in records:
         verdict = r["verdict"]
         at = _diverged_at(r["diverged_at"])
         if at is not None:
             verdict = f"diverged at t = {at:.4g} s"
-        t.add_row(*(escape(clean(x)) for x in (r["controller"], r["side"],
-                                               *[_fmt(r[c]) for c in cols], verdict)))
+        cells = [r["controller"], r["side"], *[_fmt(r[c]) for c in cols], verdict]
+        if interval:
+            lo, hi = r.get("rmse_lo"), r.get("rmse_hi")
+            cells.append("–" if lo is None or not math.isfinite(float(lo)) else
+                         f"{_fmt(float(lo))}–{_fmt(float(hi or math.nan))}")
+        t.add_row(*(escape(clean(x)) for x in cells))
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "
               "reversal_rate [1/s]", markup=False)

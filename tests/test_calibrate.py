@@ -1,0 +1,102 @@
+"""The logged controller's detection and the dead-time calibration (`trackan.calibrate`), and the
+pipeline's coupled default built on them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trackan.calibrate import calibrate_lag, detect_logged, prior, replay_plant
+from trackan.identify import identify_coupled
+from trackan.pipeline import analyse
+from trackan.simulate import SensorModel, simulate_field_run, wave_reference
+
+GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
+         "smc": {}, "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, object]:
+    ref = wave_reference(14.0)
+    return {c: simulate_field_run("L", "sandy-loam", c, gains=g or None, seed=2, reference=ref,
+                                  motor_lag=0.004, noise=SensorModel.none())
+            for c, g in GAINS.items()}
+
+
+@pytest.fixture(scope="module")
+def plants(runs: dict[str, object]) -> dict[str, object]:
+    return {c: replay_plant(identify_coupled(r))[0].with_(substeps=4)  # type: ignore[arg-type]
+            for c, r in runs.items()}
+
+
+def test_the_logged_controller_is_found_and_only_with_its_own_gains(runs, plants) -> None:
+    for c, run in runs.items():
+        who, miss = detect_logged(run, tuple(GAINS), GAINS, plants[c])
+        assert who == c, (c, miss)
+        assert miss[c] < 1e-9, miss
+        assert all(v > 1e-3 for k, v in miss.items() if k != c), miss
+    other = {**GAINS, "pid": {"kp": 2.2, "ki": 20.0, "kd": 0.01}}
+    who, miss = detect_logged(runs["pid"], ("pid",), other, plants["pid"])
+    assert who is None and miss["pid"] > 1e-3
+
+
+def test_the_dead_time_of_a_chattering_log_is_found(runs, plants) -> None:
+    """The simulator's 4 ms first-order motor lag acts, over a 10 ms period, as about
+    τ·(1 − e^(−dt/τ)) ≈ 3.7 ms of dead time on the share of the command it delays; the SMC
+    log pins it within its interval, and the interval is narrower than the prior's (the whole
+    period)."""
+    lf = calibrate_lag(runs["smc"], "smc", GAINS["smc"], plants["smc"])
+    assert lf.status == "ok", lf
+    lo, hi = lf.interval
+    assert lo <= lf.lag <= hi
+    assert 0.002 <= lf.lag <= 0.0055, lf
+    _, (plo, phi) = prior(runs["smc"].dt)  # type: ignore[attr-defined]
+    assert hi - lo < 0.7 * (phi - plo)
+
+
+def test_a_calibrated_dead_time_predicts_better_than_the_prior(runs, plants) -> None:
+    """Replays from the SMC log of the two other controllers against their own driven logs:
+    the calibrated dead time's errors are smaller than the half-period prior's."""
+    from trackan.engine import replay
+
+    lf = calibrate_lag(runs["smc"], "smc", GAINS["smc"], plants["smc"])
+    truth = {c: replay(runs[c], [c], gains={c: GAINS[c]}).metrics.loc["logged"]
+             for c in ("aitsm", "pid")}
+
+    def err(lag: float) -> float:
+        res = replay(runs["smc"], ("aitsm", "pid"), gains=GAINS,
+                     plant=plants["smc"].with_(lag=lag))  # type: ignore[attr-defined]
+        return float(np.median([abs(res.metrics.loc[(c, s), "rmse"]
+                                    / truth[c].loc[s, "rmse"] - 1)
+                                for c in truth for s in ("left", "right")]))
+
+    assert err(lf.lag) < err(prior(0.01)[0])
+
+
+def test_analyse_replays_on_the_coupled_plant_with_intervals(runs) -> None:
+    an = analyse(runs["smc"], controllers=tuple(GAINS), gains=GAINS, interval_draws=8)
+    assert an.plant_model == "coupled" and an.logged_controller == "smc"
+    assert an.result.plant_model == "coupled"
+    m = an.result.metrics
+    for c in GAINS:
+        for s in ("left", "right"):
+            row = m.loc[(c, s)]
+            assert row["rmse_lo"] <= row["rmse"] <= row["rmse_hi"], (c, s)
+            assert row["tv_rate_lo"] <= row["tv_rate"] <= row["tv_rate_hi"], (c, s)
+    # the logged controller replays its log exactly
+    for s in ("left", "right"):
+        assert m.loc[("smc", s), "rmse"] == pytest.approx(m.loc[("logged", s), "rmse"],
+                                                          rel=1e-9)
+    one = analyse(runs["smc"], controllers=tuple(GAINS), gains=GAINS, plant_model="one-track")
+    assert one.plant_model == "one-track" and one.result.plant_model == "one-track"
+
+
+def test_a_log_without_body_signals_falls_back_to_one_track(runs) -> None:
+    from trackan.run import FieldRun
+
+    run = runs["pid"]
+    df = run.data.drop(columns=["v", "yaw_rate"])  # type: ignore[attr-defined]
+    bare = FieldRun.from_frame(df, dt=run.dt, source="no-body", meta=run.meta)  # type: ignore
+    an = analyse(bare, controllers=("pid",), gains=GAINS)
+    assert an.plant_model == "one-track"
+    assert any("no v, yaw_rate" in n for n in an.notes), an.notes

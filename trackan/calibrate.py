@@ -43,9 +43,12 @@ from trackan.run import SIDES, FieldRun
 __all__ = ["LagFit", "calibrate_lag", "detect_logged"]
 
 #: relative RMS difference of the replayed and logged commands below which a controller is the
-#: one that made the log (the exact replay matches to ~1e-12; a different gain set misses by
-#: far more than this)
-MATCH_TOL = 1e-4
+#: one that made the log: the exact replay matches to ~1e-12 when the replay feeds it the same
+#: reference derivative the robot did; a robot that differenced its reference otherwise (a path
+#: follower's backward difference) misses by a few per cent; a different gain set or
+#: controller misses by more (and the best must be clearly ahead of the next: `SEPARATION`)
+MATCH_TOL = 0.05
+SEPARATION = 3.0
 
 
 def _states(run: FieldRun) -> tuple[np.ndarray, np.ndarray]:
@@ -75,8 +78,12 @@ def detect_logged(run: FieldRun, controllers: Sequence[str], gains: Mapping[str,
             num += float(np.sum((u_rep[ok] - u_log[ok]) ** 2))
             den += float(np.sum(u_log[ok] ** 2))
         miss[c] = math.sqrt(num / den) if den > 0 else math.inf
-    best = min(miss, key=lambda c: miss[c]) if miss else None
-    return (best if best is not None and miss[best] < tol else None), miss
+    ranked = sorted(miss, key=lambda c: miss[c])
+    if not ranked or not miss[ranked[0]] < tol:
+        return None, miss
+    if len(ranked) > 1 and not miss[ranked[1]] > SEPARATION * miss[ranked[0]]:
+        return None, miss
+    return ranked[0], miss
 
 
 @dataclass(frozen=True)

@@ -50,7 +50,6 @@ audit row: ``prediction``, ``self``, ``other references: ...``, ``controller unk
 
 from __future__ import annotations
 
-import ast
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -84,6 +83,32 @@ UNITS: Mapping[str, str] = {"rmse": "rad/s", "maxe": "rad/s", "iae": "rad", "ene
 
 _MADE_BY = re.compile(r"(?:^|: )(?:logged )?controller (?P<c>[\w-]+) with gains "
                       r"(?P<g>\{.*\})\s*$")
+#: one ``'name': value`` pair of the gains' dict as `trackan.simulate` writes it (numbers,
+#: quoted words, booleans); read by pattern, never evaluated
+_PAIR = re.compile(r"'(?P<k>\w{1,40})':\s*(?P<v>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|"
+                   r"'[\w-]{0,40}'|True|False|inf|nan)\s*(?:,|$)")
+
+
+def _gains_text(text: str) -> dict[str, Any] | None:
+    """The ``{'k1': 0.5, 'variant': 'corrected', …}`` of an import-report line as a mapping,
+    or None when the text is anything else (each pair must match, nothing is evaluated)."""
+    body = text.strip()
+    if not (body.startswith("{") and body.endswith("}")) or len(body) > 4000:
+        return None
+    body = body[1:-1].strip()
+    out: dict[str, Any] = {}
+    pos = 0
+    while pos < len(body):
+        m = _PAIR.match(body, pos)
+        if m is None:
+            return None
+        v = m["v"]
+        out[m["k"]] = (v[1:-1] if v.startswith("'") else v == "True" if v in ("True", "False")
+                       else float(v))
+        pos = m.end()
+        while pos < len(body) and body[pos] == " ":
+            pos += 1
+    return out
 
 
 @dataclass(frozen=True)
@@ -140,10 +165,12 @@ def logged_controller(run: FieldRun, path: str | Path | None = None
         mt = _MADE_BY.search(line)
         if mt is None or mt["c"] not in CONTROLLERS:
             continue
+        values = _gains_text(mt["g"])
+        if values is None:
+            continue
         try:
-            values = ast.literal_eval(mt["g"])
             gains = coerce_gains(mt["c"], values, where="the run's import report")
-        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError, ConfigError):
+        except (ValueError, TypeError, ConfigError):
             continue
         return mt["c"], gains, "the run's import report"
     if path is not None:

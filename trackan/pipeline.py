@@ -224,6 +224,11 @@ def analyse(
         coupled = None
         if plant is None and identify and plant_model != "one-track":
             coupled = _coupled(out, run, plant_model, opts)
+        if coupled is not None and logged is None:
+            from trackan.compare import logged_controller
+
+            said = logged_controller(run)
+            logged = (said[0], said[1]) if said is not None else None
         if coupled is not None:
             _coupled_replay(out, run, tuple(controllers), used, coupled, opts, interval_draws,
                             logged)
@@ -315,7 +320,8 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
         lag = out.lag_fit.lag
         lo, hi = out.lag_fit.interval
         out.notes.append(f"the log was made by {who} with the gains checked (its replay "
-                         f"reproduces the logged command); loop dead time {lag * 1e3:.2f} ms "
+                         f"matches the logged command to {100 * miss[who]:.2g} % RMS); loop "
+                         f"dead time {lag * 1e3:.2f} ms "
                          f"[{lo * 1e3:.2f}, {hi * 1e3:.2f}] ({out.lag_fit.status})")
     else:
         lag, (lo, hi) = prior(dt)
@@ -330,7 +336,10 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
     if draws >= 2:
         from trackan.predict import predict
 
-        plants = _draws(out.coupled_fit, point, draws, (lo, hi))
+        plants, dropped = _reproducible(run, _draws(out.coupled_fit, point, draws, (lo, hi)))
+        if dropped:
+            out.notes.append(f"intervals: {dropped} of {draws} plant draws cannot reproduce the "
+                             f"logged states (the inversion fails) and were left out")
         try:
             out.prediction = predict(run, controllers, dict(used), plants, point_plant=point,
                                      disturbance="exact", **kw)
@@ -375,3 +384,22 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float]) -> list
                 body_inertia=mass * half * half * 1.3, lag=lag)
         out.append(p)
     return out
+
+
+def _reproducible(run: FieldRun, plants: list[Any]) -> tuple[list[Any], int]:
+    """The plants whose discrete model can reproduce the logged states (the inversion the
+    coupled replay needs), and how many could not."""
+    import numpy as np
+
+    from trackan.model.plant import invert
+
+    X = np.stack([run.side("left", "omega"), run.side("right", "omega"),
+                  run.data["v"].to_numpy(dtype=np.float64),
+                  run.data["yaw_rate"].to_numpy(dtype=np.float64)], axis=1)
+    U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
+    keep = []
+    for p in plants:
+        _, defect = invert(X, U, p, run.dt)
+        if defect < 1e-6:
+            keep.append(p)
+    return keep, len(plants) - len(keep)

@@ -12,8 +12,11 @@ replay's own discrete model (``"exact"``) side by side in one run: the median an
 relative error of RMSE, MAXE and tv_rate over the cross-controller predictions, the ranking of
 the three controllers (by RMSE) right per (log, side), and the self-replay error (A on A's log).
 
-The plant the replay uses is the nominal drive, which is the simulator's drive: what is measured
-here is the load model alone, not identification. This is trackan's own simulator, not an
+The one-track rows use the nominal drive, which is the simulator's drive: what they measure is
+the load model alone, not identification. The coupled row is the new default end to end
+(`trackan.pipeline.analyse`: the coupled plant identified from the log, the logged
+controller found, the loop's dead time calibrated on it, intervals), so it also carries the
+identification's errors; its interval coverage is printed. This is trackan's own simulator, not an
 independent robot: agreement here is necessary, not sufficient.
 
     python benchmarks/bench_fidelity.py [--duration 40] [--quick]
@@ -28,13 +31,15 @@ import time
 import numpy as np
 
 import trackan as ta
+from trackan.pipeline import analyse
 from trackan.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": None,  # Table 1
          "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
 CTRLS = tuple(GAINS)
-LOADS = {"smoothed (default)": "reconstructed", "exact residual": "exact"}
+LOADS = {"one-track, smoothed load": "reconstructed", "one-track, exact residual": "exact",
+         "coupled (new default)": "pipeline"}
 
 
 def _references(path: str, duration: float) -> dict[str, np.ndarray]:
@@ -71,14 +76,20 @@ def main() -> None:
     selfe: dict[str, list[float]] = {k: [] for k in LOADS}
     rank_ok: dict[str, list[bool]] = {k: [] for k in LOADS}
     worst: dict[str, tuple[float, str]] = {k: (0.0, "") for k in LOADS}
+    cover: dict[str, list[bool]] = {"rmse": [], "tv_rate": []}
+    widths: list[float] = []
     for path, soil, noisy in itertools.product(paths, soils, (False, True)):
         ref = _references(path, a.duration)
         runs = {c: _drive(ref, soil, c, noisy, seed=3) for c in CTRLS}
         truth = {c: ta.replay(runs[c], [c], gains={c: GAINS[c]} if GAINS[c] else None
                               ).metrics.loc["logged"] for c in CTRLS}
         for logc, (label, dist) in itertools.product(CTRLS, LOADS.items()):
-            res = ta.replay(runs[logc], list(CTRLS),
-                            gains={c: g for c, g in GAINS.items() if g}, disturbance=dist)
+            if dist == "pipeline":  # what `trackan replay LOG --gains G.toml` does now
+                res = analyse(runs[logc], controllers=CTRLS,
+                              gains={c: g or {} for c, g in GAINS.items()}).result
+            else:
+                res = ta.replay(runs[logc], list(CTRLS),
+                                gains={c: g for c, g in GAINS.items() if g}, disturbance=dist)
             for side in ("left", "right"):
                 pred_rank = sorted(CTRLS, key=lambda c: res.metrics.loc[(c, side), "rmse"])
                 true_rank = sorted(CTRLS, key=lambda c: truth[c].loc[side, "rmse"])
@@ -91,6 +102,13 @@ def main() -> None:
                         continue
                     for k, v in e.items():
                         err[label][k].append(v)
+                    row = res.metrics.loc[(c, side)]
+                    for k, hits in cover.items():
+                        if f"{k}_lo" in row.index and np.isfinite(float(row[f"{k}_lo"])):
+                            tv = float(truth[c].loc[side, k])
+                            hits.append(float(row[f"{k}_lo"]) <= tv <= float(row[f"{k}_hi"]))
+                            widths.append((float(row[f"{k}_hi"]) - float(row[f"{k}_lo"]))
+                                          / max(float(row[k]), 1e-12))
                     if e["rmse"] > worst[label][0]:
                         worst[label] = (e["rmse"], f"{path}/{soil}/{'noisy' if noisy else 'clean'}"
                                         f" log {logc} → {c} {side}")
@@ -108,7 +126,10 @@ def main() -> None:
               f"{sum(r):>6d} of {len(r):<5d} {100 * max(selfe[label]):16.2e} %")
     for label in LOADS:
         print(f"worst RMSE prediction, {label}: {100 * worst[label][0]:.1f} % ({worst[label][1]})")
-    print("intervals: not computed yet (issue 13, item 4)")
+    for k, v in cover.items():
+        print(f"90 % intervals (coupled): {k} covers the driven value in {sum(v)} of {len(v)}")
+    if widths:
+        print(f"interval median width: {100 * np.median(widths):.0f} % of the value")
 
 
 if __name__ == "__main__":

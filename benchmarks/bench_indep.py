@@ -18,6 +18,7 @@ import argparse
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--soils", default="firm,soft")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--encoder", default="counts", choices=("counts", "sampled"),
+                    help="ω from counts differenced per period, or sampled on the count grid")
     a = ap.parse_args()
     t0 = time.perf_counter()
     err: dict[str, list[float]] = {"rmse": [], "maxe": [], "tv_rate": []}
@@ -55,7 +58,7 @@ def main() -> None:
     idents: list[str] = []
     plants: set[str] = set()
     for soil in a.soils.split(","):
-        rb = SOILS[soil]
+        rb = replace(SOILS[soil], encoder=a.encoder)
         ref = references(a.duration, rb=rb)
         runs = {c: drive(c, GAINS[c], ref, rb=rb, seed=a.seed + i) for i, c in enumerate(CTRLS)}
         an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS) for c in CTRLS}
@@ -99,8 +102,8 @@ def main() -> None:
                         worst = (e["rmse"], f"{soil} log {logc} → {c} {side}: predicted "
                                  f"{float(row['rmse']):.4f}, drove "
                                  f"{float(truth[c].loc[side, 'rmse']):.4f}")
-    print(f"bench_indep: soils {a.soils}, {a.duration:g} s, plants used {sorted(plants)} "
-          f"({time.perf_counter() - t0:.0f} s)")
+    print(f"bench_indep: soils {a.soils}, encoder {a.encoder}, {a.duration:g} s, plants used "
+          f"{sorted(plants)} ({time.perf_counter() - t0:.0f} s)")
     for k, errs in err.items():
         print(f"  {k:8s} cross-controller error median {100 * np.median(errs):6.1f} %, "
               f"worst {100 * np.max(errs):6.1f} %")

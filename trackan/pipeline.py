@@ -276,8 +276,28 @@ def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, 
             out.notes.append(f"one-track plant: {why}")
         return None
     plant, notes = replay_plant(out.coupled_fit)
+    bad = _implausible(plant, out.coupled_fit)
+    if bad:
+        out.notes.append(f"one-track plant: the coupled identification is not usable ({bad})")
+        return None
     out.notes.extend(notes)
     return plant.with_(substeps=COUPLED_SUBSTEPS)
+
+
+def _implausible(plant: Any, fit: Any) -> str | None:
+    """Why a coupled fit cannot be replayed on, or None: a drive inertia that is a small part
+    of the effective inertia m_eff the log determines, or a thrust curve that collapsed (a slip
+    stiffness below the drive's own damping: the track would barely push)."""
+    for s in SIDES:
+        me = float(fit.m_eff[s][0])
+        if not plant.drive(s).m >= 0.3 * me:
+            return (f"{s} drive m = {plant.drive(s).m:.3g} is under 30 % of its effective "
+                    f"inertia {me:.3g}")
+    n = min(plant.left.n, plant.right.n)
+    if not plant.slip_stiffness * plant.sprocket_radius >= 0.5 * n * 0.1:
+        return (f"the thrust curve collapsed (slip stiffness {plant.slip_stiffness:.3g} V, "
+                f"T_max {plant.thrust_max:.3g} V)")
+    return None
 
 
 def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],

@@ -13,7 +13,7 @@ relative error of RMSE, MAXE and tv_rate over the cross-controller predictions, 
 the three controllers (by RMSE) right per (log, side), and the self-replay error (A on A's log).
 
 The one-track rows use the nominal drive, which is the simulator's drive: what they measure is
-the load model alone, not identification. The coupled row is the new default end to end
+the load model alone, not identification. The coupled row is ``--plant-model auto`` end to end
 (`trackan.pipeline.analyse`: the coupled plant identified from the log, the logged
 controller found, the loop's dead time calibrated on it, intervals), so it also carries the
 identification's errors; its interval coverage is printed. This is trackan's own simulator, not an
@@ -39,7 +39,7 @@ GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
 CTRLS = tuple(GAINS)
 LOADS = {"one-track, smoothed load": "reconstructed", "one-track, exact residual": "exact",
-         "coupled (new default)": "pipeline"}
+         "coupled (--plant-model auto)": "pipeline"}
 
 
 def _references(path: str, duration: float) -> dict[str, np.ndarray]:
@@ -84,8 +84,8 @@ def main() -> None:
         truth = {c: ta.replay(runs[c], [c], gains={c: GAINS[c]} if GAINS[c] else None
                               ).metrics.loc["logged"] for c in CTRLS}
         for logc, (label, dist) in itertools.product(CTRLS, LOADS.items()):
-            if dist == "pipeline":  # what `trackan replay LOG --gains G.toml` does now
-                res = analyse(runs[logc], controllers=CTRLS,
+            if dist == "pipeline":  # `trackan replay LOG --gains G.toml --plant-model auto`
+                res = analyse(runs[logc], controllers=CTRLS, plant_model="auto",
                               gains={c: g or {} for c, g in GAINS.items()}).result
             else:
                 res = ta.replay(runs[logc], list(CTRLS),

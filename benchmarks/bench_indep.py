@@ -45,6 +45,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=40.0)
     ap.add_argument("--soils", default="firm,soft")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--plant-model", default="auto", choices=("auto", "one-track"),
+                    help="the replay's plant (auto: coupled when the log allows)")
     ap.add_argument("--encoder", default="counts", choices=("counts", "sampled"),
                     help="ω from counts differenced per period, or sampled on the count grid")
     a = ap.parse_args()
@@ -61,7 +63,8 @@ def main() -> None:
         rb = replace(SOILS[soil], encoder=a.encoder)
         ref = references(a.duration, rb=rb)
         runs = {c: drive(c, GAINS[c], ref, rb=rb, seed=a.seed + i) for i, c in enumerate(CTRLS)}
-        an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS) for c in CTRLS}
+        an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS, plant_model=a.plant_model)
+              for c in CTRLS}
         truth = {c: an[c].result.metrics.loc["logged"] for c in CTRLS}
         for logc in CTRLS:
             res = an[logc].result

@@ -35,7 +35,7 @@ def test_the_logged_controller_is_found_and_only_with_its_own_gains(runs, plants
         assert who == c, (c, miss)
         assert miss[c] < 1e-9, miss
         assert all(v > 1e-3 for k, v in miss.items() if k != c), miss
-    other = {**GAINS, "pid": {"kp": 2.2, "ki": 20.0, "kd": 0.01}}
+    other = {**GAINS, "pid": {"kp": 4.0, "ki": 5.0, "kd": 0.01}}
     who, miss = detect_logged(runs["pid"], ("pid",), other, plants["pid"])
     assert who is None and miss["pid"] > 1e-3
 
@@ -74,7 +74,8 @@ def test_a_calibrated_dead_time_predicts_better_than_the_prior(runs, plants) -> 
 
 
 def test_analyse_replays_on_the_coupled_plant_with_intervals(runs) -> None:
-    an = analyse(runs["smc"], controllers=tuple(GAINS), gains=GAINS, interval_draws=8)
+    an = analyse(runs["smc"], controllers=tuple(GAINS), gains=GAINS, interval_draws=8,
+                 plant_model="auto")
     assert an.plant_model == "coupled" and an.logged_controller == "smc"
     assert an.result.plant_model == "coupled"
     m = an.result.metrics
@@ -97,6 +98,6 @@ def test_a_log_without_body_signals_falls_back_to_one_track(runs) -> None:
     run = runs["pid"]
     df = run.data.drop(columns=["v", "yaw_rate"])  # type: ignore[attr-defined]
     bare = FieldRun.from_frame(df, dt=run.dt, source="no-body", meta=run.meta)  # type: ignore
-    an = analyse(bare, controllers=("pid",), gains=GAINS)
+    an = analyse(bare, controllers=("pid",), gains=GAINS, plant_model="auto")
     assert an.plant_model == "one-track"
     assert any("no v, yaw_rate" in n for n in an.notes), an.notes

@@ -42,11 +42,12 @@ from trackan.run import SIDES, FieldRun
 
 __all__ = ["LagFit", "calibrate_lag", "detect_logged"]
 
-#: relative RMS difference of the replayed and logged commands below which a controller is the
-#: one that made the log: the exact replay matches to ~1e-12 when the replay feeds it the same
-#: reference derivative the robot did; a robot that differenced its reference otherwise (a path
-#: follower's backward difference) misses by a few per cent; a different gain set or
-#: controller misses by more (and the best must be clearly ahead of the next: `SEPARATION`)
+#: relative RMS difference of the replayed and logged command changes (Δu) below which a
+#: controller is the one that made the log: the exact replay matches to ~1e-12 when the replay
+#: feeds it the reference derivative the robot used; a robot that differenced its reference
+#: otherwise (a path follower's backward difference) misses by far more, and is then not
+#: recognised (the dead time stays at its prior, said so); the best must also be clearly ahead
+#: of the next (`SEPARATION`)
 MATCH_TOL = 0.05
 SEPARATION = 3.0
 
@@ -63,7 +64,8 @@ def detect_logged(run: FieldRun, controllers: Sequence[str], gains: Mapping[str,
                   plant: CoupledPlant, *, u_max: float = 24.0, tol: float = MATCH_TOL
                   ) -> tuple[str | None, dict[str, float]]:
     """The controller among ``controllers`` (with ``gains``) that made the log, or None; and
-    each candidate's relative RMS command mismatch."""
+    each candidate's mismatch: the RMS difference of the replayed and logged command changes
+    Δu, relative to the RMS of the logged Δu."""
     from trackan.engine import replay
 
     res = replay(run, controllers=tuple(controllers), gains=dict(gains), plant=plant,
@@ -74,9 +76,12 @@ def detect_logged(run: FieldRun, controllers: Sequence[str], gains: Mapping[str,
         for s in SIDES:
             u_rep = res.trace(c, s)["u"].to_numpy(dtype=np.float64)
             u_log = run.side(s, "u")[: u_rep.size]
-            ok = np.isfinite(u_rep) & np.isfinite(u_log)
-            num += float(np.sum((u_rep[ok] - u_log[ok]) ** 2))
-            den += float(np.sum(u_log[ok] ** 2))
+            # the command's changes: what a controller does beyond holding the load (a gain set
+            # that differs shows there first; the mean load is the same for every controller)
+            d_rep, d_log = np.diff(u_rep), np.diff(u_log)
+            ok = np.isfinite(d_rep) & np.isfinite(d_log)
+            num += float(np.sum((d_rep[ok] - d_log[ok]) ** 2))
+            den += float(np.sum(d_log[ok] ** 2))
         miss[c] = math.sqrt(num / den) if den > 0 else math.inf
     ranked = sorted(miss, key=lambda c: miss[c])
     if not ranked or not miss[ranked[0]] < tol:

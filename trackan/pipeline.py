@@ -8,14 +8,16 @@ The plant rule, in one place (`choose_plant`): a plant given by the caller is us
 else the identified one when identification ran and determined m and n on both sides; else the
 nominal TR400 drive. `Analysis.plant_source` says which.
 
-The plant model, in one place (`analyse`'s ``plant_model``): ``"auto"`` (the default) replays
-on the coupled plant (`trackan.model.plant`: both drives, their thrust on slip and the body)
+The plant model, in one place (`analyse`'s ``plant_model``): ``"one-track"`` (the default,
+for now: the sweep does not run the coupled plant yet, and the replay and the sweep keep one
+plant rule) or ``"auto"``/``"coupled"``, which replay on the coupled plant
+(`trackan.model.plant`: both drives, their thrust on slip and the body)
 when the log has both sides' ω and u and the body's ``v`` and ``yaw_rate`` and the coupled
 identification (`trackan.identify.identify_coupled`) succeeds; then the controller that made
 the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
 time is calibrated on it (`trackan.calibrate.calibrate_lag`), and each prediction carries a 90 %
-interval over the plant's uncertainty (`trackan.predict`). Otherwise, or with
-``"one-track"``, the one-track plant of `choose_plant`. `Analysis.plant_model` says which, and
+interval over the plant's uncertainty (`trackan.predict`). Otherwise the one-track plant of
+`choose_plant`. `Analysis.plant_model` says which, and
 its notes why.
 
 The gains rule, in one place (`choose_gains`): ``"auto"`` (the default) designs gains for each
@@ -166,7 +168,7 @@ def analyse(
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
     sweep: SweepRequest | None = None,
     replay_options: Mapping[str, Any] | None = None,
-    plant_model: str = "auto",
+    plant_model: str = "one-track",
     interval_draws: int = 24,
     logged: tuple[str, Any] | None = None,
 ) -> Analysis:
@@ -185,7 +187,8 @@ def analyse(
         plant: a plant for the replays instead of the rule of `choose_plant`.
         sweep: a sweep to run on the same plant.
         replay_options: further keyword arguments of `trackan.engine.replay`.
-        plant_model: ``"auto"``, ``"coupled"`` or ``"one-track"`` (module docstring).
+        plant_model: ``"one-track"`` (default), ``"auto"`` or ``"coupled"`` (module docstring;
+            ``"auto"`` falls back to one track quietly, ``"coupled"`` says why).
         interval_draws: plant draws for the coupled replay's intervals (0: none).
         logged: (controller, gains) that made the log, when the caller knows it (checked
             against the log, not trusted): the coupled replay calibrates the loop's dead time
@@ -230,9 +233,17 @@ def analyse(
             said = logged_controller(run)
             logged = (said[0], said[1]) if said is not None else None
         if coupled is not None:
-            _coupled_replay(out, run, tuple(controllers), used, coupled, opts, interval_draws,
-                            logged)
-        else:
+            from trackan.errors import ReplayError
+
+            try:
+                _coupled_replay(out, run, tuple(controllers), used, coupled, opts,
+                                interval_draws, logged)
+            except ReplayError as err:
+                out.notes.append(f"coupled plant not possible ({err}): replayed on one track")
+                coupled = None
+                out.plant_model, out.coupled_plant, out.lag_fit = "one-track", None, None
+                out.logged_controller, out.prediction = None, None
+        if coupled is None:
             out.result = replay(run, controllers=tuple(controllers), gains=used,
                                 plant=out.plant, **opts)
     elif controllers:

@@ -62,6 +62,10 @@ def replay_cmd(
     load: str = typer.Option("reconstructed", "--load",
                              help="Load from the log: reconstructed (smoothed), exact (the "
                                   "residual that replays the log as itself) or none."),
+    plant_model: str = typer.Option(
+        "one-track", "--plant-model",
+        help="one-track (default), coupled (both drives, thrust on slip and the body, "
+             "identified from the log; needs v and yaw_rate) or auto (coupled when possible)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
     emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
     node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
@@ -103,6 +107,7 @@ def replay_cmd(
         raise ConfigError(f"--controllers: unknown controller(s) {unknown}; choose from "
                           f"{list(CONTROLLERS)}")
     an = analyse(run, identify=pl is None, controllers=names, gains=g, plant=pl,
+                 plant_model=plant_model,
                  replay_options={"u_max": u_max, "window": parse_window(window),
                                  "noise": noise or None, "seed": seed, "rate_hz": rate_hz,
                                  "disturbance": load})

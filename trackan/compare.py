@@ -525,6 +525,7 @@ def compare_runs(
     preset: str | None = None,
     signal_map: Any = None,
     vehicle: Any = None,
+    plant_model: str = "one-track",
 ) -> Comparison:
     """Compare field runs (module docstring).
 
@@ -538,6 +539,8 @@ def compare_runs(
             with measured metrics).
         plant: a plant for every replay instead of `trackan.pipeline.choose_plant`'s rule
             (DriveParams or side → DriveParams).
+        plant_model: the replays' plant model (`trackan.pipeline.analyse`: ``"one-track"``,
+            ``"auto"`` or ``"coupled"``).
         identify: identify the plant on each log (the default plant rule needs it).
         ref_tol: references tolerance (`references_agree`).
         u_max: command limit [V]; window: (t0, t1) [s] of the metrics.
@@ -612,7 +615,7 @@ def compare_runs(
             try:
                 an = analyse(fr, identify=identify and plant is None, controllers=list(gains),
                              gains=gains, plant=plant, replay_options=opts,
-                             logged=own[i])
+                             logged=own[i], plant_model=plant_model)
             except TrackanError as err:
                 for c, (_g, js) in rd.items():
                     for j in js:

@@ -62,6 +62,9 @@ def compare_cmd(
     u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
     window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
     ref_tol: float = typer.Option(0.02, "--ref-tol", help="References agree when their RMS difference is at most this share of the reference's RMS."),  # noqa: E501
+    plant_model: str = typer.Option(
+        "one-track", "--plant-model",
+        help="The replays' plant: one-track (default), coupled or auto (see trackan replay)."),
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
@@ -95,7 +98,7 @@ def compare_cmd(
                           f"{', '.join(map(str, logs))})")
     cmp = compare_runs(list(logs), gf, baseline=baseline, plant=pl, ref_tol=ref_tol,
                        u_max=u_max, window=parse_window(window), preset=preset,
-                       signal_map=map_path, vehicle=vehicle)
+                       signal_map=map_path, vehicle=vehicle, plant_model=plant_model)
     if not any(r.run is not None for r in cmp.runs):
         raise ConfigError("no log could be read: " + "; ".join(
             f"{r.name}: {r.error}" for r in cmp.runs))

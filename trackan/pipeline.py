@@ -367,10 +367,16 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
     if draws >= 2:
         from trackan.predict import predict
 
-        plants, dropped = _reproducible(run, _draws(out.coupled_fit, point, draws, (lo, hi)))
+        # rejection: a draw whose model cannot reproduce the logged states (a thrust limit
+        # below the load the log carried, say) is one the log rules out; draw twice as many and
+        # keep the first ``draws`` the log allows
+        cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi))
+        plants, dropped = _reproducible(run, cand)
+        plants = plants[:draws]
         if dropped:
-            out.notes.append(f"intervals: {dropped} of {draws} plant draws cannot reproduce the "
-                             f"logged states (the inversion fails) and were left out")
+            out.notes.append(f"intervals: {dropped} of {len(cand)} plant draws are ruled out "
+                             f"by the log (their model cannot reproduce the logged states); "
+                             f"{len(plants)} kept")
         try:
             out.prediction = predict(run, controllers, dict(used), plants, point_plant=point,
                                      disturbance="exact", **kw)

@@ -14,17 +14,15 @@ identification alone:
   which the plant still acts on the previous command. It sums the motor's electrical lag, the
   computation and, above all, the measurement: a speed differenced from encoder counts is the
   mean ω over the last period, which to the loop is half a period of dead time. A chattering
-  controller's amplitude is set by it: 1 ms of it moves an SMC's RMSE by ~15 %. It cannot be
-  read from an open-loop fit of a closed-loop log; it is calibrated on the log's own closed
-  loop: for each candidate lag, the residual of the model with that lag is smoothed (what is
-  exogenous — the soil, the body's slow loads — stays, the loop's own chatter goes), the logged
-  controller is replayed on it, and its RMSE is compared with the log's. The lag where the
-  two agree is the estimate (linear interpolation of log(RMSE ratio) between grid points); the
-  90 % interval is where they agree within the criterion's own spread (the two sides' ratios
-  differ by about that much); a log whose controller does not react to the lag (a smooth PID
-  far from its limits) leaves it "not determined", its interval the whole period.
+  controller's amplitude is set by it: 1 ms of it moves an SMC's RMSE by ~15 %. With a wrong
+  dead time the residual of the discrete model keeps part of every command change; the
+  estimate is the dead time at which the residual's changes stop following the command's
+  (an instrumental regression, the previous command change as the instrument, so that the
+  measurement noise of the next samples cannot bias it). Its 90 % interval comes from the
+  spread over stretches of the log.
 
-Both need the logged controller's gains; neither changes the plant's other parameters.
+The detection needs the candidates' gains; the dead time needs only the log. Neither changes
+the plant's other parameters.
 """
 
 from __future__ import annotations
@@ -36,7 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from trackan.errors import ReplayError
 from trackan.model.plant import CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
@@ -118,97 +115,90 @@ class LagFit:
                 "notes": list(self.notes)}
 
 
-def _smooth(D: np.ndarray, n: int) -> np.ndarray:
-    from scipy.signal import savgol_filter
-
-    w = n if n % 2 else n + 1
-    if D.shape[0] <= w:
-        return np.repeat(D.mean(axis=0, keepdims=True), D.shape[0], axis=0)
-    return np.asarray(savgol_filter(D, w, 2, axis=0))
-
-
 def prior(dt: float) -> tuple[float, tuple[float, float]]:
     """The dead time when the log cannot say: half a period (a speed differenced per period),
     anywhere in [0, 0.95·dt]."""
     return 0.5 * dt, (0.0, 0.95 * dt)
 
 
-def calibrate_lag(run: FieldRun, controller: str, gains: Any, plant: CoupledPlant, *,
-                  u_max: float = 24.0, points: int = 20, smooth_s: float = 0.3) -> LagFit:
-    """The loop's dead time calibrated on the logged controller's own closed loop (module
-    docstring). ``plant``'s other parameters are kept."""
-    from trackan.engine import replay
+def _iv_slope(D: np.ndarray, U: np.ndarray, j: int) -> tuple[float, float]:
+    """Σ Δd[k]·Δu[k−1] and Σ Δu[k]·Δu[k−1] of side j (the instrumental regression of the
+    residual's changes on the command's, instrumented by the previous command change)."""
+    dd = np.diff(D[:, j])
+    du = np.diff(U[:, j])
+    z, x, y = du[:-2], du[1:-1], dd[1:-1]
+    ok = np.isfinite(z) & np.isfinite(x) & np.isfinite(y)
+    return float(np.dot(y[ok], z[ok])), float(np.dot(x[ok], z[ok]))
 
+
+def _crossing(grid: np.ndarray, c: np.ndarray) -> float | None:
+    """The first falling zero crossing of c over grid, interpolated; None without one."""
+    for i in range(len(grid) - 1):
+        a, b = c[i], c[i + 1]
+        if np.isfinite(a) and np.isfinite(b) and a >= 0.0 >= b and a > b:
+            return float(grid[i] + (grid[i + 1] - grid[i]) * a / (a - b))
+    return None
+
+
+def calibrate_lag(run: FieldRun, controller: str | None, gains: Any, plant: CoupledPlant, *,
+                  u_max: float = 24.0, points: int = 20, segments: int = 8) -> LagFit:
+    """The loop's dead time from the log (module docstring): the dead time at which the
+    residual of the discrete model stops following the command.
+
+    A wrong dead time leaves part of each command change in the residual: too little, and the
+    residual moves with the command (its changes correlate with Δu); too much, against it. The
+    estimate is where the instrumental regression of the residual's changes on the command's
+    changes, instrumented by the previous command change (which the measurement noise at the
+    next samples cannot reach), crosses zero — on a grid of dead times in [0, 0.95·dt],
+    interpolated. It needs no controller: ``controller`` and ``gains`` only name it in the
+    notes. Its 90 % interval comes from the spread of the same estimate over ``segments``
+    contiguous stretches of the log (Student t over the segments' mean); a log whose commands
+    barely change leaves it "not determined"."""
+    _ = (gains, u_max)
     dt = run.dt
     X, U = _states(run)
+    n = X.shape[0]
     grid = np.linspace(0.0, 0.95 * dt, points)
-    win = max(5, round(smooth_s / dt))
-    logged = None
-    ratios: list[tuple[float, float]] = []
-    for lag in grid:
-        p = plant.with_(lag=float(lag))
-        try:
-            D, _ = invert(X, U, p, dt)
-        except Exception as err:
-            raise ReplayError(f"lag calibration: inversion failed at lag {lag:g} s: {err}"
-                              ) from err
-        Ds = _smooth(D, win)
-        dist = {"left": Ds[:, 0], "right": Ds[:, 1], "R": Ds[:, 2], "Mz": Ds[:, 3]}
-        res = replay(run, controllers=(controller,), gains={controller: gains}, plant=p,
-                     disturbance=dist, u_max=u_max, logged=logged is None)
-        if logged is None:
-            logged = res.metrics.loc["logged"]
-        r = []
-        for s in SIDES:
-            rep = float(res.metrics["rmse"].to_numpy()[res.metrics.index.get_loc(
-                (controller, s))])
-            log = float(logged["rmse"].to_numpy()[logged.index.get_loc(s)])
-            r.append(math.log(rep / log) if rep > 0 and log > 0 and math.isfinite(rep)
-                     else math.inf)
-        ratios.append((r[0], r[1]))
-    R = np.array(ratios)
-    mean = R.mean(axis=1)
-    spread = float(np.nanmedian(np.abs(R[:, 0] - R[:, 1]))) if np.isfinite(R).all() else 0.0
-    tol = max(0.03, spread)
     lag0, (lo0, hi0) = prior(dt)
-    finite = np.isfinite(mean)
-    notes = [f"calibrated on {controller}'s own closed loop ({points} lags in [0, 0.95·dt], "
-             f"residual smoothed over {win * dt:g} s)"]
-    if finite.sum() < 3 or (np.nanmax(mean[finite]) - np.nanmin(mean[finite])) < 2 * tol:
-        notes.append("the logged controller's RMSE hardly depends on the dead time: not "
-                     "determined")
-        return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid),
-                      tuple(map(tuple, R.tolist())), tuple(notes))
-    # the crossing of zero where more dead time means more error (the physical branch: a
-    # crossing the other way sits between two chatter regimes), the first from small lags up
-    est = None
-    k_est = 0
-    for i in range(len(grid) - 1):
-        a, b = mean[i], mean[i + 1]
-        if np.isfinite(a) and np.isfinite(b) and a <= 0.0 <= b and b > a:
-            est = float(grid[i] + (grid[i + 1] - grid[i]) * (0 - a) / (b - a))
-            k_est = i if -a <= b else i + 1
-            break
-    if est is None:
-        k_est = int(np.nanargmin(np.abs(mean)))
-        est = float(grid[k_est])
-        notes.append(f"the replay never agrees with the log (closest at {est * 1e3:.2g} ms, "
-                     f"RMSE off by {100 * math.expm1(abs(mean[k_est])):.0f} %): interval widened")
-        inside = np.abs(mean - mean[k_est]) <= tol
-    else:
-        inside = np.abs(mean) <= tol
-    inside[k_est] = True
-    # the interval: the contiguous grid span around the estimate where replay and log agree
-    lo_i = hi_i = k_est
-    while lo_i > 0 and inside[lo_i - 1]:
-        lo_i -= 1
-    while hi_i < len(grid) - 1 and inside[hi_i + 1]:
-        hi_i += 1
-    step = float(grid[1] - grid[0])
-    lo = max(0.0, min(float(grid[lo_i]), est) - step / 2)
-    hi = min(0.95 * dt, max(float(grid[hi_i]), est) + step / 2)
+    bounds = np.linspace(0, n, segments + 1).astype(int)
+    num = np.zeros((points, segments + 1))
+    den = np.zeros((points, segments + 1))
+    for i, lag in enumerate(grid):
+        D, defect = invert(X, U, plant.with_(lag=float(lag)), dt)
+        if not defect < 1e-6:
+            num[i], den[i] = np.nan, np.nan
+            continue
+        for q in range(segments):
+            a, b = bounds[q], bounds[q + 1]
+            for j in (0, 1):
+                y, x = _iv_slope(D[a:b], U[a:b], j)
+                num[i, q] += y
+                den[i, q] += x
+        num[i, segments] = num[i, :segments].sum()
+        den[i, segments] = den[i, :segments].sum()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coef = num / den
+    notes = [f"dead time where the residual's changes stop following the command's "
+             f"(instrumental regression, {points} dead times in [0, 0.95·dt]); interval from "
+             f"{segments} stretches of the log"]
+    if controller is not None:
+        notes.append(f"the log's controller: {controller}")
+    est = _crossing(grid, coef[:, segments])
+    per = [_crossing(grid, coef[:, q]) for q in range(segments)]
+    found = [x for x in per if x is not None]
+    if est is None or len(found) < max(3, segments // 2):
+        notes.append("the log does not determine it (no crossing, or too few stretches with "
+                     "one)")
+        return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid), (),
+                      tuple(notes))
+    from scipy.stats import t as student_t
+
+    k = len(found)
+    sd = float(np.std(found, ddof=1))
+    half = float(student_t.ppf(0.95, k - 1)) * sd / math.sqrt(k)
+    lo, hi = max(0.0, est - half), min(0.95 * dt, est + half)
     return LagFit(est, (lo, hi), "ok", controller, tuple(grid),
-                  tuple(map(tuple, R.tolist())), tuple(notes))
+                  tuple((float(c), float(c)) for c in coef[:, segments]), tuple(notes))
 
 
 #: share of the effective inertia given to the body when the log does not split m and M

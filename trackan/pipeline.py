@@ -346,20 +346,18 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
                             **opts)
         return
     out.logged_controller = who
+    out.lag_fit = calibrate_lag(run, who, who_gains, plant, u_max=u_max)
+    lag = out.lag_fit.lag
+    lo, hi = out.lag_fit.interval
     if who is not None:
-        out.lag_fit = calibrate_lag(run, who, who_gains, plant, u_max=u_max)
-        lag = out.lag_fit.lag
-        lo, hi = out.lag_fit.interval
         out.notes.append(f"the log was made by {who} with the gains checked (its replay "
-                         f"matches the logged command to {100 * miss[who]:.2g} % RMS); loop "
-                         f"dead time {lag * 1e3:.2f} ms "
-                         f"[{lo * 1e3:.2f}, {hi * 1e3:.2f}] ({out.lag_fit.status})")
+                         f"matches the logged command to {100 * miss[who]:.2g} % RMS)")
     else:
-        lag, (lo, hi) = prior(dt)
         best = min(miss.values()) if miss else float("nan")
         out.notes.append(f"none of the replayed controllers made this log (closest command "
-                         f"mismatch {100 * best:.1f} %): loop dead time not calibrated, "
-                         f"{lag * 1e3:.2f} ms assumed in [{lo * 1e3:.2f}, {hi * 1e3:.2f}]")
+                         f"mismatch {100 * best:.1f} %)")
+    out.notes.append(f"loop dead time {lag * 1e3:.2f} ms [{lo * 1e3:.2f}, {hi * 1e3:.2f}] "
+                     f"({out.lag_fit.status}; from the log's residual and commands)")
     point = plant.with_(lag=lag)
     out.coupled_plant = point
     out.plant_model = "coupled"

@@ -15,7 +15,7 @@ the three controllers (by RMSE) right per (log, side), and the self-replay error
 The one-track rows use the nominal drive, which is the simulator's drive: what they measure is
 the load model alone, not identification. The coupled row is ``--plant-model auto`` end to end
 (`trackan.pipeline.analyse`: the coupled plant identified from the log, the logged
-controller found, the loop's dead time calibrated on it, intervals), so it also carries the
+controller found, the loop's dead time estimated from the log, intervals), so it also carries the
 identification's errors; its interval coverage is printed. This is trackan's own simulator, not an
 independent robot: agreement here is necessary, not sufficient.
 

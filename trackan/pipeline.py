@@ -15,7 +15,7 @@ plant rule) or ``"auto"``/``"coupled"``, which replay on the coupled plant
 when the log has both sides' ω and u and the body's ``v`` and ``yaw_rate`` and the coupled
 identification (`trackan.identify.identify_coupled`) succeeds; then the controller that made
 the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
-time is calibrated on it (`trackan.calibrate.calibrate_lag`), and each prediction carries a 90 %
+time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a 90 %
 interval over the plant's uncertainty (`trackan.predict`). Otherwise the one-track plant of
 `choose_plant`. `Analysis.plant_model` says which, and
 its notes why.
@@ -314,7 +314,7 @@ def _implausible(plant: Any, fit: Any) -> str | None:
 def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
                     used: Mapping[str, Any], plant: Any, opts: Mapping[str, Any],
                     draws: int, logged: tuple[str, Any] | None = None) -> None:
-    """Detect the logged controller, calibrate the dead time on it, replay on the coupled plant
+    """Detect the logged controller, estimate the dead time, replay on the coupled plant
     and put intervals on the predictions."""
     from trackan.calibrate import calibrate_lag, detect_logged, prior
     from trackan.engine import replay

@@ -45,7 +45,7 @@ def test_the_dead_time_of_a_chattering_log_is_found(runs, plants) -> None:
     τ·(1 − e^(−dt/τ)) ≈ 3.7 ms of dead time on the share of the command it delays; the SMC
     log pins it within its interval, and the interval is narrower than the prior's (the whole
     period)."""
-    lf = calibrate_lag(runs["smc"], "smc", GAINS["smc"], plants["smc"])
+    lf = calibrate_lag(runs["smc"], plants["smc"], controller="smc")
     assert lf.status == "ok", lf
     lo, hi = lf.interval
     assert lo <= lf.lag <= hi
@@ -59,7 +59,7 @@ def test_a_calibrated_dead_time_predicts_better_than_the_prior(runs, plants) -> 
     the calibrated dead time's errors are smaller than the half-period prior's."""
     from trackan.engine import replay
 
-    lf = calibrate_lag(runs["smc"], "smc", GAINS["smc"], plants["smc"])
+    lf = calibrate_lag(runs["smc"], plants["smc"], controller="smc")
     truth = {c: replay(runs[c], [c], gains={c: GAINS[c]}).metrics.loc["logged"]
              for c in ("aitsm", "pid")}
 

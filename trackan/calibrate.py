@@ -37,7 +37,7 @@ import numpy as np
 from trackan.model.plant import CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["LagFit", "calibrate_lag", "detect_logged"]
+__all__ = ["LagFit", "calibrate_lag", "detect_logged", "logged_states"]
 
 #: relative RMS difference of the replayed and logged command changes (Δu) below which a
 #: controller is the one that made the log: the exact replay matches to ~1e-12 when the replay
@@ -49,7 +49,9 @@ MATCH_TOL = 0.05
 SEPARATION = 3.0
 
 
-def _states(run: FieldRun) -> tuple[np.ndarray, np.ndarray]:
+def logged_states(run: FieldRun) -> tuple[np.ndarray, np.ndarray]:
+    """The logged states (N, 4: ω_L, ω_R, v, yaw rate) and commands (N, 2) of the coupled
+    plant."""
     X = np.stack([run.side("left", "omega"), run.side("right", "omega"),
                   run.data["v"].to_numpy(dtype=np.float64),
                   run.data["yaw_rate"].to_numpy(dtype=np.float64)], axis=1)
@@ -140,8 +142,8 @@ def _crossing(grid: np.ndarray, c: np.ndarray) -> float | None:
     return None
 
 
-def calibrate_lag(run: FieldRun, controller: str | None, gains: Any, plant: CoupledPlant, *,
-                  u_max: float = 24.0, points: int = 20, segments: int = 8) -> LagFit:
+def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,
+                  points: int = 20, segments: int = 8) -> LagFit:
     """The loop's dead time from the log (module docstring): the dead time at which the
     residual of the discrete model stops following the command.
 
@@ -150,13 +152,12 @@ def calibrate_lag(run: FieldRun, controller: str | None, gains: Any, plant: Coup
     estimate is where the instrumental regression of the residual's changes on the command's
     changes, instrumented by the previous command change (which the measurement noise at the
     next samples cannot reach), crosses zero — on a grid of dead times in [0, 0.95·dt],
-    interpolated. It needs no controller: ``controller`` and ``gains`` only name it in the
+    interpolated. It needs no controller: ``controller`` only names the log's in the
     notes. Its 90 % interval comes from the spread of the same estimate over ``segments``
     contiguous stretches of the log (Student t over the segments' mean); a log whose commands
     barely change leaves it "not determined"."""
-    _ = (gains, u_max)
     dt = run.dt
-    X, U = _states(run)
+    X, U = logged_states(run)
     n = X.shape[0]
     grid = np.linspace(0.0, 0.95 * dt, points)
     lag0, (lo0, hi0) = prior(dt)

@@ -327,26 +327,23 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
     try:
         who: str | None = None
         miss: dict[str, float] = {}
-        who_gains: Any = None
         if logged is not None:
             from trackan.control import coerce_gains
 
             lg = coerce_gains(logged[0], logged[1])
             who, miss = detect_logged(run, (logged[0],), {logged[0]: lg}, plant.with_(lag=lag0),
                                       u_max=u_max)
-            who_gains = lg
         if who is None:
             who, more = detect_logged(run, controllers, used, plant.with_(lag=lag0),
                                       u_max=u_max)
             miss.update(more)
-            who_gains = used.get(who) if who is not None else None
     except ReplayError as err:
         out.notes.append(f"coupled plant not possible ({err}): replayed on one track")
         out.result = replay(run, controllers=controllers, gains=dict(used), plant=out.plant,
                             **opts)
         return
     out.logged_controller = who
-    out.lag_fit = calibrate_lag(run, who, who_gains, plant, u_max=u_max)
+    out.lag_fit = calibrate_lag(run, plant, controller=who)
     lag = out.lag_fit.lag
     lo, hi = out.lag_fit.interval
     if who is not None:
@@ -424,14 +421,10 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float]) -> list
 def _reproducible(run: FieldRun, plants: list[Any]) -> tuple[list[Any], int]:
     """The plants whose discrete model can reproduce the logged states (the inversion the
     coupled replay needs), and how many could not."""
-    import numpy as np
-
+    from trackan.calibrate import logged_states
     from trackan.model.plant import invert
 
-    X = np.stack([run.side("left", "omega"), run.side("right", "omega"),
-                  run.data["v"].to_numpy(dtype=np.float64),
-                  run.data["yaw_rate"].to_numpy(dtype=np.float64)], axis=1)
-    U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
+    X, U = logged_states(run)
     keep = []
     for p in plants:
         _, defect = invert(X, U, p, run.dt)

@@ -34,10 +34,11 @@ from typing import Any
 
 import numpy as np
 
-from trackan.model.plant import CoupledPlant, invert
+from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["LagFit", "calibrate_lag", "detect_logged", "logged_states"]
+__all__ = ["LagFit", "calibrate_lag", "detect_logged", "identify_with_dead_time",
+           "logged_states", "replay_plant", "split_plant"]
 
 #: relative RMS difference of the replayed and logged command changes (Δu) below which a
 #: controller is the one that made the log: the exact replay matches to ~1e-12 when the replay
@@ -166,7 +167,7 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     den = np.zeros((points, segments + 1))
     for i, lag in enumerate(grid):
         D, defect = invert(X, U, plant.with_(lag=float(lag)), dt)
-        if not defect < 1e-6:
+        if not defect < DEFECT_TOL:
             num[i], den[i] = np.nan, np.nan
             continue
         for q in range(segments):
@@ -178,7 +179,12 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
         num[i, segments] = num[i, :segments].sum()
         den[i, segments] = den[i, :segments].sum()
     with np.errstate(invalid="ignore", divide="ignore"):
-        coef = num / den
+        # the residual's changes against the previous command change, Σ Δd[k]·Δu[k−1], rise
+        # through zero at the dead time whatever the command's own autocorrelation; scaled by
+        # |Σ Δu[k]·Δu[k−1]| (whose sign is the command's: negative when it chatters, positive
+        # when it is smooth) it is the instrumental slope with that sign taken out, so it
+        # falls the same way on every log (the slope's own sign flips with the command's)
+        coef = -num / np.abs(den)
     notes = [f"dead time where the residual's changes stop following the command's "
              f"(instrumental regression, {points} dead times in [0, 0.95·dt]); interval from "
              f"{segments} stretches of the log"]
@@ -212,21 +218,54 @@ def replay_plant(fit: Any) -> tuple[CoupledPlant, tuple[str, ...]]:
     m_eff = m + M·r_s/2 between drive and body and the estimate is not physical (M or I not
     positive): then m_eff is kept and split by a stated prior (`BODY_SHARE_PRIOR` to the body),
     the yaw inertia from the body mass and the gauge (a uniform box), and the notes say so."""
-    from trackan.model.drive import DriveParams
-
     p: CoupledPlant = fit.plant
     est = fit.estimate
     notes: list[str] = []
     if est.get("body_mass", 0.0) > 0 and est.get("body_inertia", 0.0) > 0 and all(
             est.get(f"{s}.m", 0.0) > 0 for s in SIDES):
         return p, ()
-    rs, half = p.sprocket_radius, p.track_gauge / 2
     me = {s: float(fit.m_eff[s][0]) for s in SIDES}
-    mass = BODY_SHARE_PRIOR * 2 * (me["left"] + me["right"]) / 2 / rs
-    inertia = mass * half * half * 1.3
-    drives = {s: DriveParams((1 - BODY_SHARE_PRIOR) * me[s], p.drive(s).n) for s in SIDES}
     notes.append(f"the log does not split the effective inertia between drive and body: "
                  f"m_eff kept, {100 * BODY_SHARE_PRIOR:.0f} % of it given to the body (a "
                  f"prior), the yaw inertia from the body mass and the gauge")
-    return p.with_(left=drives["left"], right=drives["right"], body_mass=mass,
-                   body_inertia=inertia), tuple(notes)
+    return split_plant(p, me, {s: p.drive(s).n for s in SIDES}, BODY_SHARE_PRIOR), tuple(notes)
+
+
+def split_plant(p: CoupledPlant, m_eff: Mapping[str, float], n: Mapping[str, float],
+                share: float) -> CoupledPlant:
+    """``p`` with each side's effective inertia ``m_eff`` split: ``share`` of it to the body
+    (M = share·2·mean(m_eff)/r_s, so that m + M·r_s/2 = m_eff on average), the rest the drive's
+    m; the yaw inertia that of a uniform box of the body mass over the gauge (×1.3)."""
+    from trackan.model.drive import DriveParams
+
+    rs, half = p.sprocket_radius, p.track_gauge / 2
+    mass = share * 2 * (m_eff["left"] + m_eff["right"]) / 2 / rs
+    return p.with_(left=DriveParams((1 - share) * m_eff["left"], n["left"]),
+                   right=DriveParams((1 - share) * m_eff["right"], n["right"]),
+                   body_mass=mass, body_inertia=mass * half * half * 1.3)
+
+
+def identify_with_dead_time(run: FieldRun, *, window: tuple[float, float] | None = None,
+                            substeps: int = 4) -> tuple[Any, CoupledPlant, LagFit,
+                                                        tuple[str, ...]]:
+    """The coupled identification and the loop's dead time, each with the other.
+
+    The fit (`trackan.identify.identify_coupled`) assumes a command acts at once; the dead time
+    (`calibrate_lag`) needs a plant. So: fit as if without dead time, calibrate the dead time on
+    that plant, fit again with the period's mean command under that dead time, and calibrate
+    once more on the new plant. On logs whose speed is differenced from encoder counts (half a
+    period of delay) the second fit moves the effective inertia m_eff by 5–12 % — to within
+    2 % of an independent robot model's, on both sides alike, where the first fit split them
+    by 12 % (benchmarks/bench_indep.py). Returns the fit, the replay plant (`replay_plant`,
+    ``substeps`` per period, with the final dead time), the dead-time fit and the notes."""
+    from trackan.identify import identify_coupled
+
+    fit = identify_coupled(run, window=window)
+    plant, _ = replay_plant(fit)
+    first = calibrate_lag(run, plant.with_(substeps=substeps))
+    if first.status == "ok" and first.lag > 0:
+        fit = identify_coupled(run, window=window, dead_time=first.lag)
+    plant, notes = replay_plant(fit)
+    plant = plant.with_(substeps=substeps)
+    lag = calibrate_lag(run, plant)
+    return fit, plant.with_(lag=lag.lag), lag, notes

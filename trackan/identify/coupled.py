@@ -131,6 +131,30 @@ class CoupledFit:
         """The estimate of ``name`` when it is determined, else None."""
         return self.estimate[name] if self.status.get(name) == "ok" else None
 
+    def effective_draws(self, n: int, seed: int = 0) -> np.ndarray:
+        """``n`` draws of what a log determines when it does not split m and M: rows of
+        (m_eff_L, m_eff_R, n_L, n_R), from the linear stage's uncertainty without the
+        physical truncation of `draws` (m and M are nearly −1 correlated there, so keeping
+        only M > 0 moves m_eff far from what the log says), the m_eff spread widened to its
+        stated 90 % interval (which also spans the fit's filter and instrument variants)."""
+        rng = np.random.default_rng(seed)
+        th0 = np.array([self.estimate[k] for k in LINEAR_NAMES])
+        cov = (self.cov + self.cov.T) / 2 * self.scale**2
+        th = rng.multivariate_normal(th0, cov, size=n, method="svd", check_valid="ignore")
+        rs = self.plant.sprocket_radius
+        out = np.empty((n, 4))
+        for i, s in enumerate(SIDES):
+            g = np.zeros(len(LINEAR_NAMES))
+            g[i], g[4] = 1.0, rs / 2
+            me, (lo, hi) = self.m_eff[s]
+            dev = th @ g - float(g @ th0)
+            sd = math.sqrt(max(float(g @ cov @ g), 0.0))
+            want = (hi - lo) / 2 / Z90
+            widen = want / sd if sd > 0 and math.isfinite(want) and want > sd else 1.0
+            out[:, i] = me + widen * dev
+            out[:, 2 + i] = th[:, 2 + i]
+        return out
+
     def draws(self, n: int, seed: int = 0) -> list[CoupledPlant]:
         """``n`` plants sampled from the parameters' uncertainty (module docstring)."""
         rng = np.random.default_rng(seed)
@@ -344,6 +368,7 @@ def identify_coupled(
     instrument_lag: float = INSTRUMENT_LAG_S,
     thrust_hz: float = THRUST_HZ,
     u_max: float | None = None,
+    dead_time: float = 0.0,
 ) -> CoupledFit:
     """Identify the coupled plant of ``run`` (module docstring).
 
@@ -353,6 +378,13 @@ def identify_coupled(
         instrument_lag: time constant of the kinematic instruments of v̇ and ṙ [s].
         thrust_hz: the (lower) cut-off of the thrust stage's filter [Hz].
         u_max: the command limit, for the saturation check (default: the largest |u| logged).
+        dead_time: the loop's dead time [s] (`trackan.calibrate.calibrate_lag`; in
+            [0, dt)): over each period the drives felt the previous command for this long, so
+            the fit's equations take the period's mean command ``u − (dead_time/dt)·Δu``. A
+            speed differenced from encoder counts lags the command by about half a period;
+            fitted as if the command acted at once, that delay moves m_eff by 10 % and
+            differently per side (`trackan.calibrate.identify_with_dead_time` estimates both).
+            The plant returned carries it as its ``lag``.
     """
     src = run.meta.source
     need = [f"{s}.{x}" for s in SIDES for x in ("omega", "u")] + ["v", "yaw_rate"]
@@ -368,6 +400,13 @@ def identify_coupled(
     if window is not None:
         sel &= (t >= window[0]) & (t <= window[1])
     sig = {c: run.data[c].to_numpy(np.float64) for c in need}
+    if not (math.isfinite(dead_time) and 0.0 <= dead_time < dt):
+        raise IdentificationError(f"dead_time must lie in [0, dt = {dt:g} s), got {dead_time!r}")
+    if dead_time > 0:
+        share = dead_time / dt
+        for s in SIDES:
+            u = sig[f"{s}.u"]
+            sig[f"{s}.u"] = u - share * (u - np.concatenate([u[:1], u[:-1]]))
     ok = sel & np.logical_and.reduce([np.isfinite(x) for x in sig.values()])
     a, b = _longest_finite(ok)
     edge = max(1, round(EDGE_S / dt))
@@ -516,8 +555,11 @@ def identify_coupled(
         thrust_max=est["thrust_max"], slip_scale=est["slip_scale"],
         body_mass=pos(est["body_mass"], 2 * max(me_l, me_r) / rs),
         body_inertia=pos(est["body_inertia"], gauge**2 * max(me_l, me_r) / rs),
-        sprocket_radius=rs, track_gauge=gauge, slip_eps=V_EPS,
+        sprocket_radius=rs, track_gauge=gauge, slip_eps=V_EPS, lag=float(dead_time),
         notes=("identified by trackan.identify.identify_coupled",))
+    if dead_time > 0:
+        notes.append(f"fitted with the loop's dead time {dead_time * 1e3:.3g} ms (the period's "
+                     "mean command)")
     m_n = ("left.m", "right.m", "left.n", "right.n")
     verdict = "saturated" if saturated else (
         "ok" if all(status[x] == "ok" for x in m_n) else "not-excited")

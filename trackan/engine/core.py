@@ -71,7 +71,7 @@ from trackan.metrics import (
     window_slice,
 )
 from trackan.model.drive import DriveParams, invert_load, reconstruct_load
-from trackan.model.plant import N_PLANT, CoupledPlant, invert_exact
+from trackan.model.plant import DEFECT_TOL, N_PLANT, CoupledPlant, invert_exact
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
@@ -452,7 +452,7 @@ def _prepare_coupled(
         X = _logged_states(run, state_filter)
         U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
         D, defect, E = invert_exact(X, U, plant, dt_log)
-        if not (defect < 1e-6):
+        if not (defect < DEFECT_TOL):
             raise ReplayError(
                 f"{run.meta.source}: the coupled plant cannot reproduce the logged states "
                 f"(inversion defect {defect:.3g}); check the plant's parameters and units")

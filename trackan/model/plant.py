@@ -45,12 +45,18 @@ from trackan._numba import njit
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, zoh
 
-__all__ = ["N_PLANT", "CoupledPlant", "coupled_period", "invert", "invert_exact", "simulate",
-           "substep", "thrust"]
+__all__ = ["DEFECT_TOL", "N_PLANT", "CoupledPlant", "coupled_period", "invert", "invert_exact",
+           "simulate", "substep", "thrust"]
 
 #: parameters of a compiled plant row (`CoupledPlant.row`)
 #: Newton iterations per period of `invert` (a few to converge, the rest polish the last bits)
 MAX_NEWTON = 40
+#: the largest inversion defect [state units: rad/s, m/s] accepted. Newton meets the logged
+#: state to rounding almost everywhere; at a kink of the slip's regularisation it can stall a
+#: few 1e-5 short, and that miss is then kept with the rounding (`invert_exact`'s E), so the
+#: replay still meets the logged state — a tenth of a good encoder's noise. More than this is a
+#: period the model cannot reproduce (wrong units, a non-finite state): refused.
+DEFECT_TOL = 1e-3
 
 (P_AL, P_BL, P_AR, P_BR, P_TMAX, P_KAPPA, P_M, P_I, P_HALF, P_RS, P_VEPS, P_H, P_LAG,
  P_NSUB) = range(14)
@@ -281,11 +287,11 @@ def _invert(X: np.ndarray, U: np.ndarray, P: np.ndarray, D: np.ndarray,  # pragm
         D[k] = d
         defect[k] = best
         # what is left is rounding (u − d rounds at the command's last bit, coarser than the
-        # state's): the exact float difference to the logged state (Sterbenz), so that
-        # period + E[k] gives the logged state to the bit
+        # state's), or a stalled Newton's miss below DEFECT_TOL: the exact float difference to
+        # the logged state (Sterbenz), so that period + E[k] gives the logged state to the bit
         _miss(X, U, P, k, upl, upr, d, f)
         for q in range(4):
-            E[k, q] = -f[q] if best < 1e-9 else 0.0
+            E[k, q] = -f[q] if best < DEFECT_TOL else 0.0
     D[n - 1] = D[n - 2] if n > 1 else d
     defect[n - 1] = 0.0
 

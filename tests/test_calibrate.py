@@ -101,3 +101,33 @@ def test_a_log_without_body_signals_falls_back_to_one_track(runs) -> None:
     an = analyse(bare, controllers=("pid",), gains=GAINS, plant_model="auto")
     assert an.plant_model == "one-track"
     assert any("no v, yaw_rate" in n for n in an.notes), an.notes
+
+
+def test_measured_and_noise_free_metrics_match_the_driven_runs(runs) -> None:
+    """From a noisy PID log, the replayed PID's metrics are the measured ones (what its next
+    noisy log shows: a PID reacts to the encoder noise, so its tv_rate is well above the
+    noise-free one), and ``*_noise_free`` what it drives without the sensor noise — both
+    against the simulator's own runs, with the noise and without."""
+    ref = wave_reference(14.0)
+    noisy = simulate_field_run("L", "sandy-loam", "pid", gains=GAINS["pid"], seed=2,
+                               reference=ref, motor_lag=0.004, noise=SensorModel())
+    an = analyse(noisy, controllers=("pid",), gains=GAINS, interval_draws=0)
+    assert an.plant_model == "coupled" and an.sensor is not None
+    assert all(e.sigma_total > 0 for e in an.sensor.values())
+    assert any("noise_free" in n for n in an.notes)
+    m = an.result.metrics
+    clean = runs["pid"].data  # type: ignore[attr-defined]
+    for s in ("left", "right"):
+        u = clean[f"{s}.u"].to_numpy()
+        tv_clean = np.sum(np.abs(np.diff(u))) / (u.size * noisy.dt)
+        e = clean[f"{s}.omega_ref"].to_numpy() - clean[f"{s}.omega"].to_numpy()
+        rmse_clean = float(np.sqrt(np.mean(e ** 2)))
+        row = m.loc[("pid", s)]
+        assert np.isnan(m.loc[("logged", s), "rmse_noise_free"])
+        # measured: the noisy log's own (the replay of the logged controller reproduces it)
+        assert row["tv_rate"] == pytest.approx(m.loc[("logged", s), "tv_rate"], rel=1e-6)
+        assert row["tv_rate"] > 1.3 * tv_clean, (row["tv_rate"], tv_clean)
+        # noise-free: the run driven without the sensor noise
+        assert row["tv_rate_noise_free"] == pytest.approx(tv_clean, rel=0.3), (
+            s, row["tv_rate_noise_free"], tv_clean)
+        assert row["rmse_noise_free"] == pytest.approx(rmse_clean, rel=0.1), s

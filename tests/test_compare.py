@@ -115,7 +115,17 @@ def test_audit_errors_are_replay_against_measured(cmp: Comparison, runs: list[Fi
                     assert row[f"measured_{m}"] == pytest.approx(meas[m], rel=1e-9)
                     assert row[f"{m}_err"] == pytest.approx((pred - meas[m]) / meas[m],
                                                             rel=1e-8)
-                    assert row[f"{m}_inside"] is None  # no intervals in today's replay
+                    lo = an.result.metrics.loc[(tgt.controller, s)].get(f"{m}_lo")
+                    hi = an.result.metrics.loc[(tgt.controller, s)].get(f"{m}_hi")
+                    if lo is None or not math.isfinite(lo):  # a one-track replay
+                        assert row[f"{m}_inside"] is None
+                    else:  # the coupled plant's interval, judged
+                        assert row[f"predicted_{m}_lo"] == pytest.approx(lo, rel=1e-12)
+                        assert row[f"predicted_{m}_hi"] == pytest.approx(hi, rel=1e-12)
+                        assert row[f"{m}_inside"] is not None and bool(
+                            row[f"{m}_inside"]) == bool(
+                            row[f"predicted_{m}_lo"] <= row[f"measured_{m}"]
+                            <= row[f"predicted_{m}_hi"])
 
 
 def test_ranking_follows_the_numbers(cmp: Comparison) -> None:
@@ -186,7 +196,8 @@ def test_gains_for(runs: list[FieldRun], tmp_path: Path) -> None:
 def test_intervals_say_whether_the_measured_value_is_inside(cmp: Comparison) -> None:
     """A replay whose metrics carry ``<m>_lo``/``<m>_hi`` (the interval work of issue 13)
     gets ``<m>_inside``: the measured value within the interval."""
-    pr = cmp.predictions.copy()
+    pr = cmp.predictions.drop(columns=[c for c in cmp.predictions.columns
+                                       if c.endswith(("_lo", "_hi"))])
     pr["rmse_lo"] = pr["rmse"] * 0.9
     pr["rmse_hi"] = pr["rmse"] * 1.1
     aud = dataclasses.replace(cmp, predictions=pr).audit()
@@ -211,7 +222,9 @@ def test_to_dict_schema(cmp: Comparison) -> None:
         audit_keys |= {f"measured_{m}", f"predicted_{m}", f"predicted_{m}_lo",
                        f"predicted_{m}_hi", f"{m}_err", f"{m}_inside"}
     assert all(set(r) == audit_keys for r in doc["audit"])
-    assert doc["audit"][0]["predicted_rmse_lo"] is None
+    a0 = doc["audit"][0]
+    assert a0["predicted_rmse_lo"] is None or (
+        a0["predicted_rmse_lo"] <= a0["predicted_rmse"] <= a0["predicted_rmse_hi"])
     assert set(doc["ranking"][0]) == {"from_run", "side", "by", "measured", "predicted",
                                       "agrees", "runs"}
     assert doc["runs"][0]["gains"]["k1"] == 0.5

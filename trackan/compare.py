@@ -525,7 +525,7 @@ def compare_runs(
     preset: str | None = None,
     signal_map: Any = None,
     vehicle: Any = None,
-    plant_model: str = "one-track",
+    plant_model: str = "auto",
 ) -> Comparison:
     """Compare field runs (module docstring).
 

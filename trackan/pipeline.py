@@ -8,17 +8,18 @@ The plant rule, in one place (`choose_plant`): a plant given by the caller is us
 else the identified one when identification ran and determined m and n on both sides; else the
 nominal TR400 drive. `Analysis.plant_source` says which.
 
-The plant model, in one place (`analyse`'s ``plant_model``): ``"one-track"`` (the default,
-for now: the sweep does not run the coupled plant yet, and the replay and the sweep keep one
-plant rule) or ``"auto"``/``"coupled"``, which replay on the coupled plant
+The plant model, in one place (`analyse`'s ``plant_model``): ``"auto"`` (the default) and
+``"coupled"`` replay — and sweep — on the coupled plant
 (`trackan.model.plant`: both drives, their thrust on slip and the body)
 when the log has both sides' ω and u and the body's ``v`` and ``yaw_rate`` and the coupled
 identification (`trackan.identify.identify_coupled`) succeeds; then the controller that made
 the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
-time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a 90 %
-interval over the plant's uncertainty (`trackan.predict`). Otherwise the one-track plant of
-`choose_plant`. `Analysis.plant_model` says which, and
-its notes why.
+time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a
+90 % interval over the plant's uncertainty (`trackan.predict`); the metrics are the measured
+ones, with ``<metric>_noise_free`` beside them (`_noise_free`). Otherwise — or with
+``"one-track"`` — the one-track plant of `choose_plant` (each drive alone under the logged load
+as a time series). `Analysis.plant_model` says which, and its notes why. A sweep runs on the
+same plant as the replays (`coupled_plant` gives it without replaying, for `trackan sweep`).
 
 The gains rule, in one place (`choose_gains`): ``"auto"`` (the default) designs gains for each
 controller from the plant the replays use and the log's rate (`trackan.control.design_gains`:
@@ -29,6 +30,7 @@ a mapping gives some controllers' gains, and the others get ``"auto"``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +41,7 @@ from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["GAINS_CHOICES", "PLANT_MODELS", "Analysis", "SweepRequest", "analyse", "choose_gains",
-           "choose_plant"]
+           "choose_plant", "coupled_plant"]
 
 #: The named gain choices (besides a mapping of gains).
 GAINS_CHOICES = ("auto", "paper")
@@ -83,6 +85,8 @@ class Analysis:
         logged_controller: the replayed controller found to have made the log, else None.
         lag_fit: the dead time's calibration (`trackan.calibrate.LagFit`), when it ran.
         prediction: the intervals (`trackan.predict.Prediction`), when they were computed.
+        sensor: channel → `trackan.identify.sensor.SensorEstimate` (the log's measurement
+            noise and quantisation), when the coupled replay estimated them.
     """
 
     run: FieldRun
@@ -98,6 +102,7 @@ class Analysis:
     coupled_fit: Any = None
     coupled_plant: Any = None
     logged_controller: str | None = None
+    sensor: Any = None
     lag_fit: Any = None
     prediction: Any = None
 
@@ -168,7 +173,7 @@ def analyse(
     plant: DriveParams | Mapping[str, DriveParams] | None = None,
     sweep: SweepRequest | None = None,
     replay_options: Mapping[str, Any] | None = None,
-    plant_model: str = "one-track",
+    plant_model: str = "auto",
     interval_draws: int = 24,
     logged: tuple[str, Any] | None = None,
 ) -> Analysis:
@@ -187,8 +192,9 @@ def analyse(
         plant: a plant for the replays instead of the rule of `choose_plant`.
         sweep: a sweep to run on the same plant.
         replay_options: further keyword arguments of `trackan.engine.replay`.
-        plant_model: ``"one-track"`` (default), ``"auto"`` or ``"coupled"`` (module docstring;
-            ``"auto"`` falls back to one track quietly, ``"coupled"`` says why).
+        plant_model: ``"auto"`` (default), ``"coupled"`` or ``"one-track"`` (module
+            docstring; ``"auto"`` notes why it fell back to one track, ``"coupled"`` says it
+            could not).
         interval_draws: plant draws for the coupled replay's intervals (0: none).
         logged: (controller, gains) that made the log, when the caller knows it (checked
             against the log, not trusted): the coupled replay calibrates the loop's dead time
@@ -253,16 +259,56 @@ def analyse(
         from trackan.tune import sweep as run_sweep
 
         space = Space.from_mapping(sweep.controller, sweep.space)
+        splant: Any = out.coupled_plant
+        if splant is None and not controllers and plant is None and identify \
+                and plant_model != "one-track":
+            splant = _sweep_plant(out, run, plant_model)
         out.sweep = run_sweep(run, sweep.controller, space, method=sweep.method, n=sweep.n,
-                              seed=sweep.seed, plant=out.plant, progress=False)
+                              seed=sweep.seed, plant=splant if splant is not None else out.plant,
+                              progress=False)
+    return out
+
+
+def _sweep_plant(out: Analysis, run: FieldRun, plant_model: str) -> Any:
+    """The coupled plant with the log's dead time for a sweep without replays, or None."""
+    cp = _coupled(out, run, plant_model, {})
+    if cp is None or out.lag_fit is None:
+        return None
+    lo, hi = out.lag_fit.interval
+    out.notes.append(f"loop dead time {out.lag_fit.lag * 1e3:.2f} ms [{lo * 1e3:.2f}, "
+                     f"{hi * 1e3:.2f}] ({out.lag_fit.status}; from the log's residual and "
+                     f"commands)")
+    out.coupled_plant = cp
+    out.plant_model, out.plant_source = "coupled", "identified"
+    return out.coupled_plant
+
+
+def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,
+                  preset: str | None = None, signal_map: Any = None, vehicle: Any = None
+                  ) -> Analysis:
+    """The plant a sweep of ``source`` runs on, without replaying anything: the coupled plant
+    identified from the log with its dead time (``Analysis.coupled_plant``,
+    ``plant_model == "coupled"``) when ``plant_model`` allows it and the log has what it needs,
+    else the one-track plant of `choose_plant` (``Analysis.plant``), with the notes saying
+    why."""
+    from trackan.errors import ConfigError
+
+    if plant_model not in PLANT_MODELS:
+        raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
+                          f"{plant_model!r}")
+    out = analyse(source, controllers=(), plant_model="one-track", preset=preset,
+                  signal_map=signal_map, vehicle=vehicle)
+    if plant_model != "one-track":
+        _sweep_plant(out, out.run, plant_model)
     return out
 
 
 def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, Any]) -> Any:
-    """The coupled replay plant identified from ``run``, or None (with a note) when the log or
-    the options do not allow it (module docstring)."""
-    from trackan.calibrate import replay_plant
-    from trackan.identify import identify_coupled
+    """The coupled replay plant identified from ``run`` with the loop's dead time (both
+    estimated from the log, each with the other: `trackan.calibrate.identify_with_dead_time`;
+    ``out.lag_fit`` says how sure the dead time is), or None (with a note) when the log or the
+    options do not allow it (module docstring)."""
+    from trackan.calibrate import identify_with_dead_time
 
     cols = run.data.columns
     need = [f"{s}.{g}" for s in SIDES for g in ("omega", "u")] + ["v", "yaw_rate"]
@@ -275,9 +321,12 @@ def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, 
         why = "the options ask for a one-track replay (a given load, another rate or one side)"
     elif not run.data[need].notna().all().all():
         why = "the log has gaps in the signals the coupled plant needs"
+    plant = lag_fit = None
+    notes: tuple[str, ...] = ()
     if why is None:
         try:
-            out.coupled_fit = identify_coupled(run)
+            out.coupled_fit, plant, lag_fit, notes = identify_with_dead_time(
+                run, substeps=COUPLED_SUBSTEPS)
         except IdentificationError as err:
             why = f"the coupled identification failed: {err}"
     if why is not None:
@@ -286,13 +335,13 @@ def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, 
         else:
             out.notes.append(f"one-track plant: {why}")
         return None
-    plant, notes = replay_plant(out.coupled_fit)
     bad = _implausible(plant, out.coupled_fit)
     if bad:
         out.notes.append(f"one-track plant: the coupled identification is not usable ({bad})")
         return None
     out.notes.extend(notes)
-    return plant.with_(substeps=COUPLED_SUBSTEPS)
+    out.lag_fit = lag_fit
+    return plant
 
 
 def _implausible(plant: Any, fit: Any) -> str | None:
@@ -314,16 +363,15 @@ def _implausible(plant: Any, fit: Any) -> str | None:
 def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
                     used: Mapping[str, Any], plant: Any, opts: Mapping[str, Any],
                     draws: int, logged: tuple[str, Any] | None = None) -> None:
-    """Detect the logged controller, estimate the dead time, replay on the coupled plant
-    and put intervals on the predictions."""
-    from trackan.calibrate import calibrate_lag, detect_logged, prior
+    """Detect the logged controller, replay on the coupled plant (its dead time estimated
+    with it, `_coupled`) and put intervals on the predictions."""
+    from trackan.calibrate import detect_logged
     from trackan.engine import replay
     from trackan.errors import ReplayError
 
     kw = {k: v for k, v in opts.items() if k not in ("disturbance", "rate_hz", "sides")}
     u_max = float(kw.get("u_max", 24.0))
     dt = run.dt
-    lag0, _ = prior(dt)
     try:
         who: str | None = None
         miss: dict[str, float] = {}
@@ -331,10 +379,10 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
             from trackan.control import coerce_gains
 
             lg = coerce_gains(logged[0], logged[1])
-            who, miss = detect_logged(run, (logged[0],), {logged[0]: lg}, plant.with_(lag=lag0),
+            who, miss = detect_logged(run, (logged[0],), {logged[0]: lg}, plant,
                                       u_max=u_max)
         if who is None:
-            who, more = detect_logged(run, controllers, used, plant.with_(lag=lag0),
+            who, more = detect_logged(run, controllers, used, plant,
                                       u_max=u_max)
             miss.update(more)
     except ReplayError as err:
@@ -343,7 +391,8 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
                             **opts)
         return
     out.logged_controller = who
-    out.lag_fit = calibrate_lag(run, plant, controller=who)
+    if out.lag_fit is None:
+        raise ReplayError("the coupled plant came without its dead time")
     lag = out.lag_fit.lag
     lo, hi = out.lag_fit.interval
     if who is not None:
@@ -365,7 +414,9 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
         # rejection: a draw whose model cannot reproduce the logged states (a thrust limit
         # below the load the log carried, say) is one the log rules out; draw twice as many and
         # keep the first ``draws`` the log allows
-        cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi))
+        knots = (_lag_of_share(run, out.coupled_fit, point)
+                 if _split_prior(out.coupled_fit) else None)
+        cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi), knots, dt)
         plants, dropped = _reproducible(run, cand)
         plants = plants[:draws]
         if dropped:
@@ -378,42 +429,137 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
             from dataclasses import replace
 
             out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
+            _noise_free(out, run, controllers, used, point, kw)
             return
         except ReplayError as err:
             out.notes.append(f"no intervals: {err}")
     out.result = replay(run, controllers=controllers, gains=dict(used), plant=point, **kw)
+    _noise_free(out, run, controllers, used, point, kw)
 
 
-def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float]) -> list[Any]:
-    """Coupled plants spread as the log leaves them: the fit's own draws of the drives and the
-    thrust, the split of the effective inertia between drive and body over [0.1, 0.5] when the
-    log does not determine it (the prior of `trackan.calibrate.replay_plant`), and the dead
-    time uniform over its interval."""
+#: the metrics also given without the measurement's noise (``<metric>_noise_free``)
+NOISE_FREE_METRICS = ("rmse", "maxe", "tv_rate")
+#: realisations of the extra measurement noise the noise-free metrics are estimated with
+NOISE_FREE_DRAWS = 4
+
+
+def _noise_free(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
+                used: Mapping[str, Any], point: Any, kw: Mapping[str, Any]) -> None:
+    """Add ``<metric>_noise_free`` columns to the replays' metrics: what each controller would
+    show without the log's measurement noise.
+
+    The default metrics are the measured ones: the log's sensor noise, inverted into the
+    residual, reaches every replayed controller as it reached the logged one (for a linear
+    loop a disturbance and a measurement error that are the same at the output give the same
+    measured error S·e and the same command), as it will reach them on the next log. The noise
+    of each track's ω (σ_tot, quantisation included: `trackan.identify.sensor`) is estimated
+    from the log; the replays are run again with a second, independent realisation of it added
+    to the ω the controllers see (`NOISE_FREE_DRAWS` times), and since independent
+    contributions add in mean square, the noise-free value is ``sqrt(max(2·x² − mean(x₂²),
+    0))`` (x the measured metric, x₂ with the extra noise). Checked against the simulator's
+    runs driven with and without the sensor noise (tests/test_calibrate.py). The logged row has
+    none."""
+    from dataclasses import replace
+
     import numpy as np
 
-    from trackan.calibrate import BODY_SHARE_PRIOR
-    from trackan.model.drive import DriveParams
+    from trackan.engine import replay
+    from trackan.errors import ReplayError
+    from trackan.identify.sensor import estimate_sensors
+
+    if kw.get("noise") is not None:
+        out.notes.append("no noise-free metrics: the replays already add a measurement noise "
+                         "of their own (--noise)")
+        return
+    kw = {k: v for k, v in kw.items() if k not in ("noise", "seed")}
+    try:
+        est = estimate_sensors(run)
+    except IdentificationError as err:
+        out.notes.append(f"no noise-free metrics: {err}")
+        return
+    out.sensor = est
+    sig = {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total) else 0.0
+           for s in SIDES}
+    m = out.result.metrics.copy()
+    n = len(run.data)
+    sq: dict[str, Any] = {k: 0.0 for k in NOISE_FREE_METRICS}
+    try:
+        for r in range(NOISE_FREE_DRAWS):
+            noise = {s: sig[s] * np.random.default_rng([7919, r, i]).standard_normal(n)
+                     for i, s in enumerate(SIDES)}
+            two = replay(run, controllers=controllers, gains=dict(used), plant=point,
+                         noise=noise, logged=False, **kw).metrics
+            for k in NOISE_FREE_METRICS:
+                sq[k] = sq[k] + two[k].reindex(m.index).astype(np.float64) ** 2
+    except ReplayError as err:
+        out.notes.append(f"no noise-free metrics: {err}")
+        return
+    logged = m.index.get_level_values(0) == "logged"
+    for k in NOISE_FREE_METRICS:
+        x = m[k].astype(np.float64)
+        v = np.sqrt(np.maximum(2.0 * x ** 2 - sq[k] / NOISE_FREE_DRAWS, 0.0))
+        v[logged] = np.nan
+        m[f"{k}_noise_free"] = v
+    out.result = replace(out.result, metrics=m)
+    parts = [f"{c} σ {e.sigma_total:.3g} {e.unit}" + (f" (step {e.q:.3g})" if e.q > 0 else "")
+             for c, e in est.items() if c in SIDES]
+    out.notes.append("metrics as the next log would measure them (the log's sensor noise "
+                     "included); *_noise_free without it, from replays with that noise "
+                     "added once more. Measured ω noise: " + "; ".join(parts))
+
+
+#: body shares at which the dead time is calibrated again for the interval draws (the two
+#: trade off: a lighter drive chatters as a longer dead time would)
+SHARE_KNOTS = (0.1, 0.3, 0.5)
+
+
+def _split_prior(fit: Any) -> bool:
+    """Whether the log left the split of m_eff between drive and body to the prior."""
+    return not (fit.estimate.get("body_mass", 0.0) > 0
+                and fit.estimate.get("body_inertia", 0.0) > 0)
+
+
+def _lag_of_share(run: FieldRun, fit: Any, point: Any) -> list[float]:
+    """The dead time calibrated on the point plant re-split at each of `SHARE_KNOTS`."""
+    from trackan.calibrate import calibrate_lag, split_plant
+
+    me = {s: float(fit.m_eff[s][0]) for s in SIDES}
+    nn = {s: point.drive(s).n for s in SIDES}
+    return [calibrate_lag(run, split_plant(point, me, nn, sh)).lag for sh in SHARE_KNOTS]
+
+
+def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
+           lag_knots: Sequence[float] | None = None, dt: float | None = None) -> list[Any]:
+    """Coupled plants spread as the log leaves them: the fit's own draws of the drives and the
+    thrust; when the log does not split the effective inertia between drive and body, m_eff and
+    n drawn as the log determines them (`CoupledFit.effective_draws`) and split over
+    [0.1, 0.5] (around the prior of `trackan.calibrate.replay_plant`); the dead time uniform
+    over its interval — about the dead time the log gives at the draw's split (``lag_knots``
+    at `SHARE_KNOTS`, interpolated) when those are given, else about the point's."""
+    import numpy as np
+
+    from trackan.calibrate import split_plant
 
     rng = np.random.default_rng(12345)
-    prior_split = not (fit.estimate.get("body_mass", 0.0) > 0
-                       and fit.estimate.get("body_inertia", 0.0) > 0)
+    prior_split = _split_prior(fit)
     out = []
-    rs, half = point.sprocket_radius, point.track_gauge / 2
-    for d in fit.draws(n, seed=7):
-        lag = float(rng.uniform(*lag_range))
+    lag0 = point.lag
+    top = 0.95 * dt if dt is not None else lag_range[1]
+    # the split undetermined: m_eff and n as the log determines them (not the truncated m, M)
+    eff = fit.effective_draws(n, seed=11) if prior_split else None
+    for i, d in enumerate(fit.draws(n, seed=7)):
+        off = float(rng.uniform(lag_range[0] - lag0, lag_range[1] - lag0))
         share = float(rng.uniform(0.1, 0.5)) if prior_split else None
-        if share is None:
-            p = d.with_(lag=lag, substeps=point.substeps, slip_eps=point.slip_eps)
+        if share is None or eff is None:
+            p = d.with_(lag=lag0 + off, substeps=point.substeps, slip_eps=point.slip_eps)
         else:
-            # the fit's m is then m_eff: the point's m_eff, moved as the draw moves it
-            me = {s: point.drive(s).m / (1 - BODY_SHARE_PRIOR) * d.drive(s).m
-                  / max(fit.plant.drive(s).m, 1e-12) for s in SIDES}
-            mass = share * 2 * (me["left"] + me["right"]) / 2 / rs
-            p = point.with_(
-                left=DriveParams((1 - share) * me["left"], d.left.n),
-                right=DriveParams((1 - share) * me["right"], d.right.n),
-                thrust_max=d.thrust_max, slip_scale=d.slip_scale, body_mass=mass,
-                body_inertia=mass * half * half * 1.3, lag=lag)
+            me = {"left": max(float(eff[i, 0]), 1e-9), "right": max(float(eff[i, 1]), 1e-9)}
+            nn = {"left": max(float(eff[i, 2]), 1e-9), "right": max(float(eff[i, 3]), 1e-9)}
+            centre = (float(np.interp(share, SHARE_KNOTS, lag_knots)) if lag_knots is not None
+                      else lag0)
+            lag = min(max(centre + off, 0.0), top)
+            p = split_plant(point, me, nn, share).with_(
+                thrust_max=d.thrust_max, slip_scale=d.slip_scale, lag=lag)
         out.append(p)
     return out
 
@@ -422,12 +568,12 @@ def _reproducible(run: FieldRun, plants: list[Any]) -> tuple[list[Any], int]:
     """The plants whose discrete model can reproduce the logged states (the inversion the
     coupled replay needs), and how many could not."""
     from trackan.calibrate import logged_states
-    from trackan.model.plant import invert
+    from trackan.model.plant import DEFECT_TOL, invert
 
     X, U = logged_states(run)
     keep = []
     for p in plants:
         _, defect = invert(X, U, p, run.dt)
-        if defect < 1e-6:
+        if defect < DEFECT_TOL:
             keep.append(p)
     return keep, len(plants) - len(keep)

@@ -20,7 +20,10 @@ the chattering index. The controller's default gains (for AITSM and SMC, the pap
 are included as row 0 unless ``include_defaults=False``, so a sweep's table says how they fare.
 With ``base`` (a gains file's set), the gains the space leaves alone come from it rather than
 from the defaults, and it is replayed as a reference row too. Ties for the best are flagged
-(`SweepResult.ties`, `tied_rows`).
+(`SweepResult.ties`, `tied_rows`). With a coupled plant (`trackan.model.plant.CoupledPlant`,
+what `trackan.pipeline` identifies from a log with the body's speed and yaw rate) both sides
+run together on it in every gain set, as the replay does; the stability is predicted on each
+side's drive alone.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import pandas as pd
 from trackan._toml import read_toml
 from trackan.errors import ConfigError
 from trackan.model.drive import DriveParams
+from trackan.model.plant import CoupledPlant
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["METHODS", "Axis", "Space", "SweepResult", "parse_constraint", "parse_grid", "sweep",
@@ -387,13 +391,17 @@ def _pareto_mask(obj: np.ndarray, chat: np.ndarray, ok: np.ndarray) -> np.ndarra
     return mask
 
 
-def _plant_for(plant: DriveParams | Mapping[str, DriveParams] | None, side: str
-               ) -> DriveParams:
+def _plant_for(plant: Any, side: str) -> DriveParams:
+    """The drive (m, n) a side's stability is predicted on: on the coupled plant its drive
+    alone (the fast dynamics that set chatter and stability; the thrust only damps it)."""
     if plant is None:
         return DriveParams.nominal()
     if isinstance(plant, DriveParams):
         return plant
-    return plant[side]
+    if isinstance(plant, CoupledPlant):
+        return plant.drive(side)
+    drive: DriveParams = plant[side]
+    return drive
 
 
 def sweep(
@@ -409,7 +417,7 @@ def sweep(
     n: int | None = None,
     seed: int = 0,
     include_defaults: bool = True,
-    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    plant: DriveParams | Mapping[str, DriveParams] | CoupledPlant | None = None,
     u_max: float = 24.0,
     window: tuple[float, float] | None = None,
     chunk: int = 2048,

@@ -90,7 +90,12 @@ def test_json_schema_and_numbers(doc: dict, logs: dict[str, Path]) -> None:
         for m in AUDITED:
             want = (a[f"predicted_{m}"] - a[f"measured_{m}"]) / a[f"measured_{m}"]
             assert a[f"{m}_err"] == pytest.approx(want, rel=1e-9)
-            assert a[f"{m}_inside"] is None
+            lo, hi = a[f"predicted_{m}_lo"], a[f"predicted_{m}_hi"]
+            if lo is None or hi is None:  # a one-track replay gives no interval
+                assert a[f"{m}_inside"] is None
+            else:  # the coupled plant's (the default): judged against the interval
+                assert lo <= a[f"predicted_{m}"] <= hi
+                assert a[f"{m}_inside"] is (lo <= a[f"measured_{m}"] <= hi)
     assert len(doc["ranking"]) == 3 * 2
     assert all(isinstance(r["agrees"], bool) for r in doc["ranking"])
 

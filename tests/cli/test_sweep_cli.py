@@ -59,14 +59,15 @@ def test_sweep_cli_gains_file_alias_and_ties(tmp_path: Path) -> None:
     # k1 listed twice: two identical sets, tied for the best
     r = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controllers", "aitsm",
                                  "--gains", str(gains), "--grid", "k1=0.8,0.8",
-                                 "--emit-gains", str(best)])
+                                 "--emit-gains", str(best), "--plant-model", "one-track"])
     assert r.exit_code == 0, r.output
     assert "tie: row(s) 3 have the same rmse and tv_rate as the best" in r.output
     assert f"unswept gains as they are (row 1, given ({gains}))" in r.output
     emitted = tomllib.loads(best.read_text())["aitsm"]
     assert emitted["eta2"] == 7.0 and emitted["lambda0"] == 5.0 and emitted["k1"] == 0.8
     j = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "aitsm", "--gains",
-                                 str(gains), "--grid", "k1=0.8,0.8", "--json"])
+                                 str(gains), "--grid", "k1=0.8,0.8", "--json",
+                                 "--plant-model", "one-track"])
     assert j.exit_code == 0, j.output
     doc = json.loads(j.output)
     assert doc["best"]["row"] == 2 and doc["ties"] == [3]
@@ -75,3 +76,30 @@ def test_sweep_cli_gains_file_alias_and_ties(tmp_path: Path) -> None:
                                    str(gains), "--grid", "k=1,2"])
     assert bad.exit_code == 2 and "no [smc] table" in bad.output
     assert np.isfinite(doc["best"]["metrics"]["left"]["rmse"])
+
+
+def test_sweep_cli_runs_the_coupled_plant_replay_uses(tmp_path: Path) -> None:
+    """By default the sweep runs on the plant the replay identifies — the coupled one, on a
+    log with the body's v and yaw rate — and its rows equal that replay's metrics."""
+    from trackan.pipeline import analyse
+
+    gains = tmp_path / "g.toml"
+    gains.write_text("[aitsm]\nk1 = 1.0\nk2 = 2.0\nlambda0 = 5.0\neta2 = 7.0\n")
+    j = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "aitsm", "--gains",
+                                 str(gains), "--grid", "k1=0.8,1.6", "--json"])
+    assert j.exit_code == 0, j.output
+    doc = json.loads(j.output)
+    assert doc["plant_model"] == "coupled" and doc["coupled_plant"]["lag_s"] > 0
+    assert any("dead time" in n for n in doc["notes"])
+    an = analyse(SAMPLE, controllers=("aitsm",),
+                 gains={"aitsm": {**doc["best"]["gains"]}}, interval_draws=0)
+    assert an.plant_model == "coupled"
+    assert an.coupled_plant.lag == pytest.approx(doc["coupled_plant"]["lag_s"], rel=1e-12)
+    for s in ("left", "right"):
+        assert doc["best"]["metrics"][s]["rmse"] == pytest.approx(
+            float(an.result.metrics.loc[("aitsm", s), "rmse"]), rel=1e-9)
+    one = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "aitsm", "--gains",
+                                   str(gains), "--grid", "k1=0.8,1.6", "--json",
+                                   "--plant-model", "one-track"])
+    assert one.exit_code == 0, one.output
+    assert json.loads(one.output)["plant_model"] == "one-track"

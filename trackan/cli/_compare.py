@@ -63,8 +63,8 @@ def compare_cmd(
     window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
     ref_tol: float = typer.Option(0.02, "--ref-tol", help="References agree when their RMS difference is at most this share of the reference's RMS."),  # noqa: E501
     plant_model: str = typer.Option(
-        "one-track", "--plant-model",
-        help="The replays' plant: one-track (default), coupled or auto (see trackan replay)."),
+        "auto", "--plant-model",
+        help="The replays' plant: auto (default), coupled or one-track (see trackan replay)."),
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008

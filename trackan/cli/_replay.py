@@ -63,9 +63,11 @@ def replay_cmd(
                              help="Load from the log: reconstructed (smoothed), exact (the "
                                   "residual that replays the log as itself) or none."),
     plant_model: str = typer.Option(
-        "one-track", "--plant-model",
-        help="one-track (default), coupled (both drives, thrust on slip and the body, "
-             "identified from the log; needs v and yaw_rate) or auto (coupled when possible)."),
+        "auto", "--plant-model",
+        help="auto (default: coupled when the log allows, else one-track, and the notes say "
+             "why), coupled (both drives, thrust on slip and the body, identified from the "
+             "log; needs both sides' ω, u and v, yaw_rate) or one-track (each drive alone "
+             "under the logged load)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
     emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
     node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
@@ -129,11 +131,22 @@ def replay_cmd(
                     "logged_controller": an.logged_controller,
                     "dead_time": an.lag_fit.to_dict() if an.lag_fit is not None else None,
                     "intervals": list(an.prediction.notes) if an.prediction is not None
-                    else None})
+                    else None,
+                    "sensor": _sensor_dict(an.sensor)})
         return
     _print_table(run_path, res, records, an)
     for line in [*wrc_lines, *([wrote] if wrote else [])]:
         print(clean(line))
+
+
+def _sensor_dict(est: Any) -> dict[str, Any] | None:
+    """The log's measurement per channel (`trackan.identify.sensor`) for JSON."""
+    if est is None:
+        return None
+    return {c: {"unit": e.unit, "quant_step": e.q, "quant_verdict": e.q_verdict,
+                "sigma": e.sigma, "sigma_lo": e.sigma_ci[0], "sigma_hi": e.sigma_ci[1],
+                "sigma_total": e.sigma_total, "sigma_verdict": e.sigma_verdict}
+            for c, e in est.items()}
 
 
 def _records(df: Any) -> list[dict[str, Any]]:

@@ -14,6 +14,7 @@ from trackan.cli._common import (
     check_count,
     check_output,
     cli_errors,
+    coupled_dict,
     load_run,
     parse_plant,
     parse_window,
@@ -51,6 +52,11 @@ def sweep_cmd(
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    plant_model: str = typer.Option(
+        "auto", "--plant-model",
+        help="auto (default: coupled when the log has both sides' ω, u and the body's v and "
+             "yaw rate, as replay), coupled, or one-track (each drive alone under the logged "
+             "load)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
     emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
     node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
@@ -82,12 +88,18 @@ def sweep_cmd(
         space = Space(controller, tuple(parse_grid(g) for g in grid))
     if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
         space.size(method, samples)  # before the run is read or anything allocated
-    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
-    from trackan.pipeline import analyse, choose_gains
+    from trackan.pipeline import PLANT_MODELS, analyse, choose_gains, coupled_plant
 
-    # one plant rule with replay and report: given, else identified when the log determines
-    # it, else nominal; the unswept gains, when no file gives them, designed for that plant
-    an = analyse(run, identify=pl is None, controllers=(), plant=pl)
+    if plant_model not in PLANT_MODELS:
+        raise ConfigError(f"--plant-model must be one of {', '.join(PLANT_MODELS)}, got "
+                          f"{plant_model!r}")
+    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    # one plant rule with replay and report: given, else the coupled plant identified from the
+    # log when it has the body signals, else the identified one-track plant when the log
+    # determines it, else nominal; the unswept gains, when no file gives them, designed for
+    # the drive (m, n)
+    an = (analyse(run, identify=False, controllers=(), plant=pl) if pl is not None
+          else coupled_plant(run, plant_model))
     if wrc_base is not None:
         base, base_src = wrc_base, "the log's own (WRC_* parameters, battery voltage)"
     elif base is None:
@@ -96,9 +108,10 @@ def sweep_cmd(
     else:
         base_src = f"given ({gains})"
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
-                constraints=constraint, method=method, n=samples, seed=seed, plant=an.plant,
+                constraints=constraint, method=method, n=samples, seed=seed,
+                plant=an.coupled_plant if an.coupled_plant is not None else an.plant,
                 u_max=u_max, window=parse_window(window), base=base)
-    context = [plant_line(an), f"unswept gains: {base_src}"]
+    context = [plant_line(an), *an.notes, f"unswept gains: {base_src}"]
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
@@ -110,7 +123,9 @@ def sweep_cmd(
                               f"{res.objective} {float(res.table['objective'].iloc[res.best]):.4g}")
     if as_json:
         doc = res.summary(str(out) if out is not None else None)
-        doc.update(plant_source=an.plant_source, unswept_gains=base_src)
+        doc.update(plant_source=an.plant_source, plant_model=an.plant_model,
+                   coupled_plant=coupled_dict(an.coupled_plant), unswept_gains=base_src,
+                   notes=list(an.notes))
         print_json(doc)
         return
     _print(res, top, out, emit_gains, base_src)

@@ -17,9 +17,10 @@ identification alone:
   controller's amplitude is set by it: 1 ms of it moves an SMC's RMSE by ~15 %. With a wrong
   dead time the residual of the discrete model keeps part of every command change; the
   estimate is the dead time at which the residual's changes stop following the command's
-  (an instrumental regression, the previous command change as the instrument, so that the
-  measurement noise of the next samples cannot bias it). Its 90 % interval comes from the
-  spread over stretches of the log.
+  earlier changes (a method of moments with the command's changes 3–7 periods back as
+  instruments, which the measurement noise in the residual — white, or an encoder's
+  differenced counts — cannot reach). Its 90 % interval comes from the spread over stretches of
+  the log.
 
 The detection needs the candidates' gains; the dead time needs only the log. Neither changes
 the plant's other parameters.
@@ -100,7 +101,7 @@ class LagFit:
         interval: its 90 % interval [s].
         status: ``"ok"`` or ``"not determined"``.
         controller: the logged controller it was calibrated on.
-        grid: the candidate lags [s]; ratio: log(replayed/logged RMSE) at each, per side.
+        grid: the candidate lags [s]; ratio: the sum of squares of the moments at each, per side.
         notes: how it came out.
     """
 
@@ -124,23 +125,48 @@ def prior(dt: float) -> tuple[float, tuple[float, float]]:
     return 0.5 * dt, (0.0, 0.95 * dt)
 
 
-def _iv_slope(D: np.ndarray, U: np.ndarray, j: int) -> tuple[float, float]:
-    """Σ Δd[k]·Δu[k−1] and Σ Δu[k]·Δu[k−1] of side j (the instrumental regression of the
-    residual's changes on the command's, instrumented by the previous command change)."""
-    dd = np.diff(D[:, j])
-    du = np.diff(U[:, j])
-    z, x, y = du[:-2], du[1:-1], dd[1:-1]
-    ok = np.isfinite(z) & np.isfinite(x) & np.isfinite(y)
-    return float(np.dot(y[ok], z[ok])), float(np.dot(x[ok], z[ok]))
+#: the instruments: the command's changes this many periods before the residual's change.
+#: Δd[k] holds the measurements at k−1, k and k+1; the command at k−L was computed from the
+#: measurements up to k−L. L ≥ 2 keeps white measurement noise out of the moments, L ≥ 3 also
+#: the error of a speed differenced from encoder counts per period (the difference of two
+#: quantisation errors: neighbouring samples share one). The previous command change (L = 1)
+#: shares the noise of sample k−1 with the residual and took the dead time 1 ms low on such
+#: logs. Several lags keep the instruments strong on smooth and chattering commands alike.
+IV_LAGS = (3, 4, 5, 6, 7)
 
 
-def _crossing(grid: np.ndarray, c: np.ndarray) -> float | None:
-    """The first falling zero crossing of c over grid, interpolated; None without one."""
-    for i in range(len(grid) - 1):
-        a, b = c[i], c[i + 1]
-        if np.isfinite(a) and np.isfinite(b) and a >= 0.0 >= b and a > b:
-            return float(grid[i] + (grid[i + 1] - grid[i]) * a / (a - b))
-    return None
+def _moments(D: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Σ Δd[k]·Δu[k−L] per side and L of `IV_LAGS` (2·len(IV_LAGS),), over the rows given."""
+    out = np.zeros(2 * len(IV_LAGS))
+    top = max(IV_LAGS)
+    for j in (0, 1):
+        dd = np.diff(D[:, j])
+        du = np.diff(U[:, j])
+        for q, lag in enumerate(IV_LAGS):
+            y, z = dd[top:], du[top - lag:du.size - lag]
+            ok = np.isfinite(y) & np.isfinite(z)
+            out[j * len(IV_LAGS) + q] = float(np.dot(y[ok], z[ok]))
+    return out
+
+
+def _minimum(grid: np.ndarray, J: np.ndarray) -> float | None:
+    """The minimum of J over grid, refined by the parabola through its neighbours; at the
+    grid's first point, that point (no dead time: the log asks for none beyond what the plant's
+    inertia holds); None at the last (more than the period can hold: the model cannot place
+    it) or when J is not finite at and around it."""
+    ok = np.isfinite(J)
+    if ok.sum() < 3:
+        return None
+    i = int(np.nanargmin(np.where(ok, J, np.nan)))
+    if i == 0:
+        return float(grid[0])
+    if i == len(grid) - 1 or not (ok[i - 1] and ok[i + 1]):
+        return None
+    y0, y1, y2 = J[i - 1], J[i], J[i + 1]
+    h = grid[i + 1] - grid[i]
+    curv = y0 - 2 * y1 + y2
+    shift = 0.5 * (y0 - y2) / curv if curv > 0 else 0.0
+    return float(grid[i] + h * min(max(shift, -0.5), 0.5))
 
 
 def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,
@@ -149,53 +175,42 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     residual of the discrete model stops following the command.
 
     A wrong dead time leaves part of each command change in the residual: too little, and the
-    residual moves with the command (its changes correlate with Δu); too much, against it. The
-    estimate is where the instrumental regression of the residual's changes on the command's
-    changes, instrumented by the previous command change (which the measurement noise at the
-    next samples cannot reach), crosses zero — on a grid of dead times in [0, 0.95·dt],
-    interpolated. It needs no controller: ``controller`` only names the log's in the
-    notes. Its 90 % interval comes from the spread of the same estimate over ``segments``
-    contiguous stretches of the log (Student t over the segments' mean); a log whose commands
-    barely change leaves it "not determined"."""
+    residual moves with the command; too much, against it. At the right one the residual's
+    changes are uncorrelated with the command's earlier changes (`IV_LAGS` periods back, which
+    the measurement noise in the residual cannot reach). The estimate minimises the sum of
+    squares of those moments (a method-of-moments fit with several instruments) over a grid of
+    dead times in [0, 0.95·dt], refined by a parabola. It needs no controller: ``controller``
+    only names the log's in the notes. Its 90 % interval comes from the spread of the same
+    estimate over ``segments`` contiguous stretches of the log (Student t over the segments'
+    mean); a log whose commands barely change, or that asks for a period or more, leaves it
+    "not determined". A minimum at no dead time is taken as 0, and said so."""
     dt = run.dt
     X, U = logged_states(run)
     n = X.shape[0]
     grid = np.linspace(0.0, 0.95 * dt, points)
     lag0, (lo0, hi0) = prior(dt)
     bounds = np.linspace(0, n, segments + 1).astype(int)
-    num = np.zeros((points, segments + 1))
-    den = np.zeros((points, segments + 1))
+    g = np.full((points, segments, 2 * len(IV_LAGS)), np.nan)
     for i, lag in enumerate(grid):
         D, defect = invert(X, U, plant.with_(lag=float(lag)), dt)
         if not defect < DEFECT_TOL:
-            num[i], den[i] = np.nan, np.nan
             continue
         for q in range(segments):
             a, b = bounds[q], bounds[q + 1]
-            for j in (0, 1):
-                y, x = _iv_slope(D[a:b], U[a:b], j)
-                num[i, q] += y
-                den[i, q] += x
-        num[i, segments] = num[i, :segments].sum()
-        den[i, segments] = den[i, :segments].sum()
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # the residual's changes against the previous command change, Σ Δd[k]·Δu[k−1], rise
-        # through zero at the dead time whatever the command's own autocorrelation; scaled by
-        # |Σ Δu[k]·Δu[k−1]| (whose sign is the command's: negative when it chatters, positive
-        # when it is smooth) it is the instrumental slope with that sign taken out, so it
-        # falls the same way on every log (the slope's own sign flips with the command's)
-        coef = -num / np.abs(den)
-    notes = [f"dead time where the residual's changes stop following the command's "
-             f"(instrumental regression, {points} dead times in [0, 0.95·dt]); interval from "
-             f"{segments} stretches of the log"]
+            g[i, q] = _moments(D[a:b], U[a:b])
+    whole = g.sum(axis=1)  # NaN where the inversion failed
+    J = (whole ** 2).sum(axis=1)
+    notes = [f"dead time where the residual's changes stop following the command's earlier "
+             f"changes (moments of {len(IV_LAGS)} instruments per side, {points} dead times in "
+             f"[0, 0.95·dt]); interval from {segments} stretches of the log"]
     if controller is not None:
         notes.append(f"the log's controller: {controller}")
-    est = _crossing(grid, coef[:, segments])
-    per = [_crossing(grid, coef[:, q]) for q in range(segments)]
+    est = _minimum(grid, J)
+    per = [_minimum(grid, (g[:, q] ** 2).sum(axis=1)) for q in range(segments)]
     found = [x for x in per if x is not None]
     if est is None or len(found) < max(3, segments // 2):
-        notes.append("the log does not determine it (no crossing, or too few stretches with "
-                     "one)")
+        notes.append("the log does not determine it (too few stretches of the log with a "
+                     "minimum)")
         return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid), (),
                       tuple(notes))
     from scipy.stats import t as student_t
@@ -204,8 +219,12 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     sd = float(np.std(found, ddof=1))
     half = float(student_t.ppf(0.95, k - 1)) * sd / math.sqrt(k)
     lo, hi = max(0.0, est - half), min(0.95 * dt, est + half)
-    return LagFit(est, (lo, hi), "ok", controller, tuple(grid),
-                  tuple((float(c), float(c)) for c in coef[:, segments]), tuple(notes))
+    if est == grid[0]:
+        notes.append("the moments are smallest at no dead time: the log asks for none beyond "
+                     "what the plant's inertia holds")
+    side = [(float(np.sum(w[:len(IV_LAGS)] ** 2)), float(np.sum(w[len(IV_LAGS):] ** 2)))
+            for w in whole]
+    return LagFit(est, (lo, hi), "ok", controller, tuple(grid), tuple(side), tuple(notes))
 
 
 #: share of the effective inertia given to the body when the log does not split m and M

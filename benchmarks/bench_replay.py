@@ -30,6 +30,7 @@ from _timing import timed
 import trackan as ta
 from trackan.control._pow import mode_of, pow_of
 from trackan.model.plant import CoupledPlant
+from trackan.pipeline import COUPLED_SUBSTEPS
 from trackan.simulate import reference_profile
 
 
@@ -144,7 +145,8 @@ def _control_system(name: str, g: Any, plant: ta.DriveParams, dt: float, ref: np
     return sys, x0
 
 
-def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]:
+def bench(name: str, sets: int, seconds: float, repeat: int, substeps: int = 2
+          ) -> dict[str, float]:
     dt = 0.01
     n = round(seconds / dt)
     t = np.arange(n) * dt
@@ -212,13 +214,14 @@ def bench(name: str, sets: int, seconds: float, repeat: int) -> dict[str, float]
             "left.omega": ref, "right.omega": 0.9 * ref + 0.3}
     both = ta.FieldRun.from_frame(pd.DataFrame(cols, index=pd.Index(t, name="t")))
     cp = CoupledPlant(plant, plant, thrust_max=1.8, slip_scale=20.0, body_mass=0.4,
-                      body_inertia=0.02)
+                      body_inertia=0.02, substeps=substeps)
     dist = {"left": load, "right": load, "R": 0.5 * load}
     ta.replay_batch(both.window(0, 1), name, table.head(64), plant=cp,
                     disturbance={k: v[:101] for k, v in dist.items()})
     el2 = timed(lambda: ta.replay_batch(both, name, table, plant=cp, disturbance=dist),
                 repeat)
-    out[f"trackan replay_batch coupled ({sets} sets × 2 sides)"] = 2 * sets * n / el2
+    out[f"trackan replay_batch coupled ({sets} sets × 2 sides, {substeps} substeps)"] = (
+        2 * sets * n / el2)
     out["_coupled_seconds"] = el2
     return out
 
@@ -229,13 +232,16 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=600.0, help="run length [s] at 100 Hz")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--controllers", default="aitsm,pid,ardupilot-wrc")
+    ap.add_argument("--substeps", type=int, default=COUPLED_SUBSTEPS,
+                    help="the coupled plant's substeps per period (default: what trackan's "
+                         "replays and sweeps of a log use)")
     args = ap.parse_args()
     import numba
 
     print(f"numba {numba.__version__}, threads {numba.get_num_threads()}; "
           f"{args.sets} sets × {round(args.seconds / 0.01)} steps; medians of {args.repeat}")
     for name in args.controllers.split(","):
-        res = bench(name, args.sets, args.seconds, args.repeat)
+        res = bench(name, args.sets, args.seconds, args.repeat, args.substeps)
         base = res["plain Python loop (1 set)"]
         print(f"\n{name.upper()}  (controller-steps/s, ratio to the plain-Python loop)")
         for k, v in res.items():

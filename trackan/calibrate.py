@@ -264,8 +264,24 @@ def split_plant(p: CoupledPlant, m_eff: Mapping[str, float], n: Mapping[str, flo
                    body_mass=mass, body_inertia=mass * half * half * 1.3)
 
 
+#: the substeps per period tried for the coupled plant, fewest first
+SUBSTEP_CHOICES = (2, 4, 8, 16)
+
+
+def _substeps(run: FieldRun, plant: CoupledPlant, least: int) -> int | None:
+    """The fewest substeps (of `SUBSTEP_CHOICES`, at least ``least``) at which the discrete
+    model reproduces the logged states under ``plant`` (a stiff slip needs finer steps), or
+    None."""
+    X, U = logged_states(run)
+    for n in (k for k in SUBSTEP_CHOICES if k >= least):
+        _, defect = invert(X, U, plant.with_(substeps=n), run.dt)
+        if defect < DEFECT_TOL:
+            return n
+    return None
+
+
 def identify_with_dead_time(run: FieldRun, *, window: tuple[float, float] | None = None,
-                            substeps: int = 4) -> tuple[Any, CoupledPlant, LagFit,
+                            substeps: int = 2) -> tuple[Any, CoupledPlant, LagFit,
                                                         tuple[str, ...]]:
     """The coupled identification and the loop's dead time, each with the other.
 
@@ -275,16 +291,37 @@ def identify_with_dead_time(run: FieldRun, *, window: tuple[float, float] | None
     once more on the new plant. On logs whose speed is differenced from encoder counts (half a
     period of delay) the second fit moves the effective inertia m_eff by 5–12 % — to within
     2 % of an independent robot model's, on both sides alike, where the first fit split them
-    by 12 % (benchmarks/bench_indep.py). Returns the fit, the replay plant (`replay_plant`,
-    ``substeps`` per period, with the final dead time), the dead-time fit and the notes."""
+    by 12 % (benchmarks/bench_indep.py). The plant integrates with ``substeps`` per period, or
+    the fewest more (`SUBSTEP_CHOICES`) at which it reproduces the log (a stiff slip needs
+    finer steps; said so). Returns the fit, the replay plant (`replay_plant`, with the final
+    dead time), the dead-time fit and the notes. Raises `IdentificationError` when no substep
+    count reproduces the log."""
+    from trackan.errors import IdentificationError
     from trackan.identify import identify_coupled
+
+    def steps(p: CoupledPlant) -> int:
+        n = _substeps(run, p, substeps)
+        if n is None:
+            raise IdentificationError(
+                f"{run.meta.source}: the identified coupled plant cannot reproduce the logged "
+                f"states at up to {SUBSTEP_CHOICES[-1]} substeps per period")
+        return n
 
     fit = identify_coupled(run, window=window)
     plant, _ = replay_plant(fit)
-    first = calibrate_lag(run, plant.with_(substeps=substeps))
+    plant = plant.with_(lag=prior(run.dt)[0])
+    first = calibrate_lag(run, plant.with_(substeps=steps(plant)))
     if first.status == "ok" and first.lag > 0:
         fit = identify_coupled(run, window=window, dead_time=first.lag)
     plant, notes = replay_plant(fit)
-    plant = plant.with_(substeps=substeps)
-    lag = calibrate_lag(run, plant)
-    return fit, plant.with_(lag=lag.lag), lag, notes
+    plant = plant.with_(lag=first.lag)
+    n = steps(plant)
+    lag = calibrate_lag(run, plant.with_(substeps=n))
+    plant = plant.with_(substeps=n, lag=lag.lag)
+    n2 = steps(plant)
+    if n2 != n:
+        plant = plant.with_(substeps=n2)
+    if plant.substeps != substeps:
+        notes = (*notes, f"the coupled plant integrates with {plant.substeps} substeps per "
+                         f"period (the slip is too stiff for {substeps})")
+    return fit, plant, lag, notes

@@ -47,10 +47,12 @@ __all__ = ["GAINS_CHOICES", "PLANT_MODELS", "Analysis", "SweepRequest", "analyse
 GAINS_CHOICES = ("auto", "paper")
 #: The plant models `analyse` can replay on.
 PLANT_MODELS = ("auto", "coupled", "one-track")
-#: Integration substeps of the coupled replay plant per control period (the slip is stiff:
-#: 2 substeps moved the cross-controller RMSE errors on the simulator to 7 % / 42 %, 10 to
-#: 3 % / 20 %; benchmarks/probe_coupled.py)
-COUPLED_SUBSTEPS = 4
+#: Integration substeps of the coupled replay plant per control period. The slip is stiff, but
+#: the dead time calibrated on the same discrete model takes up what a coarse step misses: on
+#: the independent robot (benchmarks/bench_indep.py, encoder counts) 2 substeps gave RMSE errors
+#: 2.6 % / 10.8 % (median / worst) and 4 gave 2.8 % / 10.5 %, at 1.4× the sweep speed
+#: (benchmarks/bench_replay.py: AITSM 5.5e7 against 3.9e7 controller-steps/s)
+COUPLED_SUBSTEPS = 2
 
 
 @dataclass(frozen=True)

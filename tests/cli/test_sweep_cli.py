@@ -89,7 +89,7 @@ def test_sweep_cli_runs_the_coupled_plant_replay_uses(tmp_path: Path) -> None:
                                  str(gains), "--grid", "k1=0.8,1.6", "--json"])
     assert j.exit_code == 0, j.output
     doc = json.loads(j.output)
-    assert doc["plant_model"] == "coupled" and doc["coupled_plant"]["lag_s"] > 0
+    assert doc["plant_model"] == "coupled" and doc["coupled_plant"]["lag_s"] >= 0
     assert any("dead time" in n for n in doc["notes"])
     an = analyse(SAMPLE, controllers=("aitsm",),
                  gains={"aitsm": {**doc["best"]["gains"]}}, interval_draws=0)

@@ -94,21 +94,8 @@ def hac_covariance(jac: np.ndarray, resid: np.ndarray,
     ``bounds`` are the [start, stop) rows of the contiguous pieces (lags never cross them);
     ``lag`` defaults to `andrews_bandwidth`. Scaled by N/(N − p) like ``s²``.
     """
-    n, p = jac.shape
-    bounds = list(bounds) if bounds is not None else [(0, n)]
-    g = jac * resid[:, None]
-    big_l = andrews_bandwidth(g, bounds) if lag is None else lag
-    meat = _bartlett_meat(g, big_l, bounds)
-    jtj = jac.T @ jac
-    try:
-        bread = np.linalg.inv(jtj)
-    except np.linalg.LinAlgError:
-        bread = np.linalg.pinv(jtj)
-    cov = bread @ meat @ bread * (n / max(n - p, 1))
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
-    return cov, se, np.where(np.isfinite(corr), corr, 0.0), big_l
+    # least squares is the instrumental fit with every regressor its own instrument
+    return iv_hac_covariance(jac, jac, resid, bounds, lag)
 
 
 def fixed_b_critical(b: float) -> float:

@@ -759,8 +759,15 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
         client = _connect(scheduler, connect_timeout)
 
     def finish(fut: Any, p: Path, slot: Path, key: str, final: bool) -> bool:
-        """Record one finished task; False when its worker died and it is worth a retry."""
-        out = fut.result() if fut.status == "finished" else None
+        """Record one finished task; False when its worker died and it is worth a retry.
+
+        ``result()``, not the status: a worker that dies after computing a file loses its
+        result before the client gathers it, and the future is then pending again (the
+        scheduler recomputes it elsewhere) although ``as_completed`` yielded it."""
+        try:
+            out, err = fut.result(), None
+        except Exception as e:  # the task's own failure, or its workers' deaths
+            out, err = None, e
         if isinstance(out, list):
             results[str(p)] = out
             failures.pop(str(p), None)
@@ -774,8 +781,8 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
             if isinstance(out, dict):
                 msg = out["error"]
             else:
-                err = fut.exception()
-                if type(err).__name__ == "KilledWorker" and not final:
+                if type(err).__name__ in ("KilledWorker", "CancelledError",
+                                          "FutureCancelledError") and not final:
                     fut.release()
                     return False
                 msg = f"{type(err).__name__}: {err}".strip()

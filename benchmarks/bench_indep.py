@@ -49,6 +49,9 @@ def main() -> None:
                     help="the replay's plant (auto: coupled when the log allows)")
     ap.add_argument("--encoder", default="counts", choices=("counts", "sampled"),
                     help="ω from counts differenced per period, or sampled on the count grid")
+    ap.add_argument("--cases", action="store_true", help="print every prediction")
+    ap.add_argument("--no-body", action="store_true",
+                    help="drop v, yaw rate and x, y from the logs (the one-track fallback)")
     a = ap.parse_args()
     t0 = time.perf_counter()
     err: dict[str, list[float]] = {"rmse": [], "maxe": [], "tv_rate": []}
@@ -63,6 +66,10 @@ def main() -> None:
         rb = replace(SOILS[soil], encoder=a.encoder)
         ref = references(a.duration, rb=rb)
         runs = {c: drive(c, GAINS[c], ref, rb=rb, seed=a.seed + i) for i, c in enumerate(CTRLS)}
+        if a.no_body:
+            for c, r in runs.items():
+                body = [x for x in ("v", "yaw_rate", "x", "y", "yaw") if x in r.data.columns]
+                r.data = r.data.drop(columns=body)
         an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS, plant_model=a.plant_model)
               for c in CTRLS}
         truth = {c: an[c].result.metrics.loc["logged"] for c in CTRLS}
@@ -94,6 +101,12 @@ def main() -> None:
                         continue
                     for k, errs in err.items():
                         errs.append(e[k])
+                    if a.cases:
+                        print(f"  {soil:5s} log {logc:6s} → {c:6s} {side:5s} rmse "
+                              f"{float(row['rmse']):.4f} drove "
+                              f"{float(truth[c].loc[side, 'rmse']):.4f} ({100 * e['rmse']:+.1f} % "
+                              f"abs), tv {float(row['tv_rate']):.3g} drove "
+                              f"{float(truth[c].loc[side, 'tv_rate']):.3g}")
                     for k, lim in (("rmse", 0.2), ("tv_rate", 0.3)):
                         inside = False
                         if f"{k}_lo" in row.index and math.isfinite(float(row[f"{k}_lo"])):

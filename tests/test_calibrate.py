@@ -54,6 +54,27 @@ def test_the_dead_time_of_a_chattering_log_is_found(runs, plants) -> None:
     assert hi - lo < 0.7 * (phi - plo)
 
 
+def test_noisy_body_sensors_do_not_swamp_the_dead_time_of_a_smooth_log() -> None:
+    """A PID log with the simulator's default sensors (σ_v 2 cm/s, gyro 0.002 rad/s): inverted
+    as logged, the body's noise (times the slip stiffness) swamped the moments and put the dead
+    time at 6 ms over most of the period, against the 2 ms motor lag; on the body-denoised
+    states (`lag_states`) it is within 1 ms of the lag, and the interval is what the log gives
+    — narrower than on the logged states."""
+    from trackan.calibrate import identify_with_dead_time, lag_states
+
+    ref = wave_reference(30.0)
+    run = simulate_field_run("L", "dry-sand", "pid", gains=GAINS["pid"], seed=3, reference=ref,
+                             motor_lag=0.002)
+    xs = lag_states(run)
+    assert not np.array_equal(xs[:, 2:], np.c_[run.data["v"], run.data["yaw_rate"]])
+    assert np.array_equal(xs[:, :2], np.c_[run.side("left", "omega"),
+                                           run.side("right", "omega")])  # wheels untouched
+    _, plant, lf, _ = identify_with_dead_time(run)
+    raw = calibrate_lag(run, plant)
+    assert lf.status == "ok" and 0.001 <= lf.lag <= 0.003, lf
+    assert np.ptp(lf.interval) < np.ptp(raw.interval), (lf, raw)
+
+
 def test_a_calibrated_dead_time_predicts_better_than_the_prior(runs, plants) -> None:
     """Replays from the SMC log of the two other controllers against their own driven logs:
     the calibrated dead time's errors are smaller than the half-period prior's."""

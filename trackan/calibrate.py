@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["LagFit", "calibrate_lag", "detect_logged", "identify_with_dead_time",
-           "logged_states", "replay_plant", "split_plant"]
+           "lag_states", "logged_states", "replay_plant", "split_plant"]
 
 #: relative RMS difference of the replayed and logged command changes (Δu) below which a
 #: controller is the one that made the log: the exact replay matches to ~1e-12 when the replay
@@ -103,6 +103,7 @@ class LagFit:
         controller: the logged controller it was calibrated on.
         grid: the candidate lags [s]; ratio: the sum of squares of the moments at each, per side.
         notes: how it came out.
+        states: the states inverted (`lag_states`), for a re-calibration on another plant.
     """
 
     lag: float
@@ -112,6 +113,7 @@ class LagFit:
     grid: tuple[float, ...] = ()
     ratio: tuple[tuple[float, float], ...] = ()
     notes: tuple[str, ...] = ()
+    states: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {"lag_s": self.lag, "lag_lo_s": self.interval[0], "lag_hi_s": self.interval[1],
@@ -133,6 +135,32 @@ def prior(dt: float) -> tuple[float, tuple[float, float]]:
 #: shares the noise of sample k−1 with the residual and took the dead time 1 ms low on such
 #: logs. Several lags keep the instruments strong on smooth and chattering commands alike.
 IV_LAGS = (3, 4, 5, 6, 7)
+def lag_states(run: FieldRun) -> np.ndarray:
+    """The states (N, 4) `calibrate_lag` inverts: the logged ones, with the body's (v, yaw
+    rate) through their sensors' denoiser (`trackan.identify.state_filter`, from the noise
+    `trackan.identify.estimate_sensor` measures on each).
+
+    An odometry or GNSS speed carries noise of cm/s, and the thrust's slip stiffness turns it
+    into volts of drive residual (σ_v 2 cm/s: ~0.5 V on the simulator), far above what a dead
+    time leaves of a smooth command's changes: on a PID log the estimate wandered over most of
+    the period (6.0 ms [1.8, 9.5] against a 2 ms motor lag; 2.4 ms [1.5, 3.3] with the
+    denoiser). The noise is not in the instruments either way (the commands react to the
+    wheels' sensors), so the denoiser only removes variance; a noise-free channel passes as it
+    is (a low-pass there only removes real motion, which biased a clean PID log's estimate to
+    6 ms). The wheels' speeds are not filtered: a zero-phase filter would spread their noise
+    into the samples the instruments are taken from. The replay itself inverts the logged
+    states as they are."""
+    from trackan.errors import IdentificationError
+    from trackan.identify.sensor import estimate_sensors, state_filter
+
+    X, _ = logged_states(run)
+    try:
+        body = state_filter(estimate_sensors(run, ["v", "yaw_rate"]))
+    except IdentificationError:
+        return X
+    out = X.copy()
+    out[:, 2:] = np.asarray(body(X))[:, 2:]
+    return out
 
 
 def _moments(D: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -170,7 +198,8 @@ def _minimum(grid: np.ndarray, J: np.ndarray) -> float | None:
 
 
 def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,
-                  points: int = 20, segments: int = 8) -> LagFit:
+                  points: int = 20, segments: int = 8, states: np.ndarray | None = None
+                  ) -> LagFit:
     """The loop's dead time from the log (module docstring): the dead time at which the
     residual of the discrete model stops following the command.
 
@@ -179,13 +208,18 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     changes are uncorrelated with the command's earlier changes (`IV_LAGS` periods back, which
     the measurement noise in the residual cannot reach). The estimate minimises the sum of
     squares of those moments (a method-of-moments fit with several instruments) over a grid of
-    dead times in [0, 0.95·dt], refined by a parabola. It needs no controller: ``controller``
+    dead times in [0, 0.95·dt], refined by a parabola. ``states`` (N, 4) are what is
+    inverted: pass `lag_states` (the body's sensors denoised; their noise, amplified by the
+    slip stiffness, swamps the moments of a smooth log); default the logged states as they
+    are. It needs no controller: ``controller``
     only names the log's in the notes. Its 90 % interval comes from the spread of the same
     estimate over ``segments`` contiguous stretches of the log (Student t over the segments'
     mean); a log whose commands barely change, or that asks for a period or more, leaves it
     "not determined". A minimum at no dead time is taken as 0, and said so."""
     dt = run.dt
     X, U = logged_states(run)
+    if states is not None:
+        X = np.asarray(states, dtype=np.float64)
     n = X.shape[0]
     grid = np.linspace(0.0, 0.95 * dt, points)
     lag0, (lo0, hi0) = prior(dt)
@@ -202,7 +236,8 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     J = (whole ** 2).sum(axis=1)
     notes = [f"dead time where the residual's changes stop following the command's earlier "
              f"changes (moments of {len(IV_LAGS)} instruments per side, {points} dead times in "
-             f"[0, 0.95·dt]); interval from {segments} stretches of the log"]
+             f"[0, 0.95·dt], the body's v and yaw rate denoised for it); "
+             f"interval from {segments} stretches of the log"]
     if controller is not None:
         notes.append(f"the log's controller: {controller}")
     est = _minimum(grid, J)
@@ -212,7 +247,7 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
         notes.append("the log does not determine it (too few stretches of the log with a "
                      "minimum)")
         return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid), (),
-                      tuple(notes))
+                      tuple(notes), states)
     from scipy.stats import t as student_t
 
     k = len(found)
@@ -224,7 +259,8 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
                      "what the plant's inertia holds")
     side = [(float(np.sum(w[:len(IV_LAGS)] ** 2)), float(np.sum(w[len(IV_LAGS):] ** 2)))
             for w in whole]
-    return LagFit(est, (lo, hi), "ok", controller, tuple(grid), tuple(side), tuple(notes))
+    return LagFit(est, (lo, hi), "ok", controller, tuple(grid), tuple(side), tuple(notes),
+                  states)
 
 
 #: share of the effective inertia given to the body when the log does not split m and M
@@ -280,6 +316,27 @@ def _substeps(run: FieldRun, plant: CoupledPlant, least: int) -> int | None:
     return None
 
 
+def _precise_lag(run: FieldRun, plant: CoupledPlant, denoised: np.ndarray) -> LagFit:
+    """`calibrate_lag` on the logged states and on the body-denoised ones (`lag_states`):
+    both are consistent (the instruments reach neither the body's sensor noise nor the
+    denoiser's smoothing), so the one the log determines more precisely — the narrower 90 %
+    interval of the two that are determined — is kept, and said so. The denoiser wins where the
+    body's noise swamps a smooth log's moments (a noisy PID log on the simulator: 2.4 ms
+    [1.5, 3.3] against 6.0 ms [1.8, 9.5]); where the body's signals are clean enough, smoothing
+    them only takes real motion out of the residual, and the logged states win (5.7 ms
+    [5.4, 6.0] against 6.3 ms [5.9, 6.8] on a log of the independent robot)."""
+    raw = calibrate_lag(run, plant)
+    if denoised is raw.states or np.array_equal(denoised, logged_states(run)[0]):
+        return raw
+    den = calibrate_lag(run, plant, states=denoised)
+    if den.status != "ok" or (raw.status == "ok" and np.ptp(raw.interval) <= np.ptp(den.interval)):
+        return raw
+    return replace(den, notes=(*den.notes, "on the body's denoised states (the interval is "
+                                           f"narrower: {np.ptp(den.interval) * 1e3:.3g} ms "
+                                           f"wide against {np.ptp(raw.interval) * 1e3:.3g} ms "
+                                           "on the logged ones)"))
+
+
 def identify_with_dead_time(run: FieldRun, *, window: tuple[float, float] | None = None,
                             substeps: int = 2) -> tuple[Any, CoupledPlant, LagFit,
                                                         tuple[str, ...]]:
@@ -310,13 +367,14 @@ def identify_with_dead_time(run: FieldRun, *, window: tuple[float, float] | None
     fit = identify_coupled(run, window=window)
     plant, _ = replay_plant(fit)
     plant = plant.with_(lag=prior(run.dt)[0])
-    first = calibrate_lag(run, plant.with_(substeps=steps(plant)))
+    xs = lag_states(run)
+    first = _precise_lag(run, plant.with_(substeps=steps(plant)), xs)
     if first.status == "ok" and first.lag > 0:
         fit = identify_coupled(run, window=window, dead_time=first.lag)
     plant, notes = replay_plant(fit)
     plant = plant.with_(lag=first.lag)
     n = steps(plant)
-    lag = calibrate_lag(run, plant.with_(substeps=n))
+    lag = _precise_lag(run, plant.with_(substeps=n), xs)
     plant = plant.with_(substeps=n, lag=lag.lag)
     n2 = steps(plant)
     if n2 != n:

@@ -416,7 +416,7 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
         # rejection: a draw whose model cannot reproduce the logged states (a thrust limit
         # below the load the log carried, say) is one the log rules out; draw twice as many and
         # keep the first ``draws`` the log allows
-        knots = (_lag_of_share(run, out.coupled_fit, point)
+        knots = (_lag_of_share(run, out.coupled_fit, point, out.lag_fit)
                  if _split_prior(out.coupled_fit) else None)
         cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi), knots, dt)
         plants, dropped = _reproducible(run, cand)
@@ -521,13 +521,16 @@ def _split_prior(fit: Any) -> bool:
                 and fit.estimate.get("body_inertia", 0.0) > 0)
 
 
-def _lag_of_share(run: FieldRun, fit: Any, point: Any) -> list[float]:
-    """The dead time calibrated on the point plant re-split at each of `SHARE_KNOTS`."""
+def _lag_of_share(run: FieldRun, fit: Any, point: Any, lag_fit: Any = None) -> list[float]:
+    """The dead time calibrated on the point plant re-split at each of `SHARE_KNOTS` (on the
+    states ``lag_fit`` inverted, when given)."""
     from trackan.calibrate import calibrate_lag, split_plant
 
     me = {s: float(fit.m_eff[s][0]) for s in SIDES}
     nn = {s: point.drive(s).n for s in SIDES}
-    return [calibrate_lag(run, split_plant(point, me, nn, sh)).lag for sh in SHARE_KNOTS]
+    xs = lag_fit.states if lag_fit is not None else None
+    return [calibrate_lag(run, split_plant(point, me, nn, sh), states=xs).lag
+            for sh in SHARE_KNOTS]
 
 
 def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],

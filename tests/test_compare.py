@@ -103,6 +103,12 @@ def test_audit_errors_are_replay_against_measured(cmp: Comparison, runs: list[Fi
             # what `trackan replay` does, told which controller made the log
             an = analyse(src, controllers=[tgt.controller],
                          gains={tgt.controller: tgt.gains}, logged=(own.controller, own.gains))
+            src_name, drives = names[i], cmp.plants[names[i]][1]
+            if an.plant_model == "coupled":  # the drives the replays ran on, not one-track's
+                assert cmp.plant_models[src_name].startswith("coupled, dead time")
+                assert all(drives[s] == an.coupled_plant.drive(s) for s in SIDES)
+            else:
+                assert cmp.plant_models[src_name] == "one-track"
             for s in SIDES:
                 row = aud[(aud["from_run"] == names[i]) & (aud["run"] == names[j])
                           & (aud["side"] == s)].iloc[0]
@@ -229,6 +235,8 @@ def test_to_dict_schema(cmp: Comparison) -> None:
                                       "agrees", "runs"}
     assert doc["runs"][0]["gains"]["k1"] == 0.5
     assert {p["plant_source"] for p in doc["plants"]} <= {"identified", "nominal"}
+    assert all(p["plant_model"] == "one-track" or p["plant_model"].startswith("coupled")
+               for p in doc["plants"])
     assert all(math.isfinite(r["value"]) for r in doc["table2"])
 
 

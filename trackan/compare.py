@@ -38,7 +38,7 @@ controller, and returns a `Comparison`:
                   "measured_<m>", "predicted_<m>", "predicted_<m>_lo", "predicted_<m>_hi",
                   "<m>_err", "<m>_inside"  for <m> in rmse, maxe, tv_rate}],
      "ranking": [{"from_run", "side", "by", "measured", "predicted", "agrees", "runs"}],
-     "plants":  [{"from_run", "plant_source", "plant": {side: {"m", "n"}}}],
+     "plants":  [{"from_run", "plant_source", "plant_model", "plant": {side: {"m", "n"}}}],
      "notes":   [str]}
 
 Every key is always present; a value that does not exist is null (an error where the measured
@@ -274,7 +274,10 @@ class Comparison:
         predictions: one row per (from_run, run, side) replay: ``controller``, ``status``,
             ``plant_source`` and the replay's metric columns (any ``<m>_lo``/``<m>_hi``
             intervals it carries included).
-        plants: from_run → (plant source, side → DriveParams) of its replays.
+        plants: from_run → (plant source, side → DriveParams) of its replays: the coupled
+            plant's drives when the replays ran on it (`plant_models` says which).
+        plant_models: from_run → the plant its replays ran on (``"coupled, dead time …"`` or
+            ``"one-track"``).
         ref_tol: the reference tolerance used.
         notes: what could not be done and why.
     """
@@ -283,6 +286,7 @@ class Comparison:
     baseline: str | None
     predictions: pd.DataFrame
     plants: Mapping[str, tuple[str, Mapping[str, Any]]] = field(default_factory=dict)
+    plant_models: Mapping[str, str] = field(default_factory=dict)
     ref_tol: float = DEFAULT_REF_TOL
     notes: tuple[str, ...] = ()
 
@@ -417,6 +421,7 @@ class Comparison:
             runs.append({**rec, "gains": None if r.gains is None else r.gains.to_dict(),
                          "error": r.error})
         plants = [{"from_run": k, "plant_source": src,
+                   "plant_model": self.plant_models.get(k),
                    "plant": {s: {"m": p.m, "n": p.n} for s, p in pl.items()}}
                   for k, (src, pl) in self.plants.items()]
         return {"schema": SCHEMA, "baseline": self.baseline, "ref_tol": self.ref_tol,
@@ -601,6 +606,7 @@ def compare_runs(
     measured: dict[int, pd.DataFrame | None] = {}
     pred_rows: list[dict[str, Any]] = []
     plants: dict[str, tuple[str, Mapping[str, Any]]] = {}
+    models: dict[str, str] = {}
     agree: dict[tuple[int, int], tuple[bool, str]] = {}
     for i, (fr, _err) in enumerate(loaded):
         if fr is None:
@@ -632,7 +638,11 @@ def compare_runs(
                                        "controller": c, "status": f"no replay: {why}",
                                        "plant_source": an.plant_source} for s in SIDES]
                 continue
-            plants.setdefault(names[i], (an.plant_source, dict(an.plant)))
+            cp = an.coupled_plant if an.plant_model == "coupled" else None
+            plants.setdefault(names[i], (an.plant_source, dict(an.plant) if cp is None else
+                                         {s: cp.drive(s) for s in SIDES}))
+            models.setdefault(names[i], "one-track" if cp is None else
+                              f"coupled, dead time {cp.lag * 1e3:.2f} ms")
             if i not in measured:
                 measured[i] = _logged_frame(res.metrics)
             for note in (*an.notes, *res.notes):
@@ -676,4 +686,5 @@ def compare_runs(
         preds = pd.DataFrame(columns=["from_run", "run", "side", "controller", "status",
                                       "plant_source"])
     return Comparison(runs=tuple(out_runs), baseline=base_name, predictions=preds,
-                      plants=plants, ref_tol=ref_tol, notes=tuple(dict.fromkeys(notes)))
+                      plants=plants, plant_models=models, ref_tol=ref_tol,
+                      notes=tuple(dict.fromkeys(notes)))

@@ -200,6 +200,8 @@ def _print(cmp: Any) -> None:
               "reversal_rate [1/s]", markup=False)
     for name, (src, pl) in cmp.plants.items():
         text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in pl.items())
-        con.print(clean(f"plant on {name}: {text} ({src})"), markup=False)
+        model = cmp.plant_models.get(name)
+        label = f"{model} plant: " if model else ""
+        con.print(clean(f"plant on {name}: {label}{text} ({src})"), markup=False)
     for n in cmp.notes:
         con.print(clean(f"note: {n}"), markup=False)

@@ -58,6 +58,7 @@ def main() -> None:
     selfe: list[float] = []
     rank: list[bool] = []
     ok: dict[str, list[bool]] = {"rmse": [], "tv_rate": []}
+    cover: dict[str, list[bool]] = {"rmse": [], "maxe": [], "tv_rate": []}
     width: list[float] = []
     worst = (0.0, "")
     idents: list[str] = []
@@ -67,7 +68,7 @@ def main() -> None:
         ref = references(a.duration, rb=rb)
         runs = {c: drive(c, GAINS[c], ref, rb=rb, seed=a.seed + i) for i, c in enumerate(CTRLS)}
         if a.no_body:
-            for c, r in runs.items():
+            for r in runs.values():
                 body = [x for x in ("v", "yaw_rate", "x", "y", "yaw") if x in r.data.columns]
                 r.data = r.data.drop(columns=body)
         an = {c: analyse(runs[c], controllers=CTRLS, gains=GAINS, plant_model=a.plant_model)
@@ -105,8 +106,14 @@ def main() -> None:
                         print(f"  {soil:5s} log {logc:6s} → {c:6s} {side:5s} rmse "
                               f"{float(row['rmse']):.4f} drove "
                               f"{float(truth[c].loc[side, 'rmse']):.4f} ({100 * e['rmse']:+.1f} % "
-                              f"abs), tv {float(row['tv_rate']):.3g} drove "
+                              f"abs) [{float(row.get('rmse_lo', math.nan)):.4f}, "
+                              f"{float(row.get('rmse_hi', math.nan)):.4f}], "
+                              f"tv {float(row['tv_rate']):.3g} drove "
                               f"{float(truth[c].loc[side, 'tv_rate']):.3g}")
+                    for k, hits in cover.items():
+                        if f"{k}_lo" in row.index and math.isfinite(float(row[f"{k}_lo"])):
+                            hits.append(float(row[f"{k}_lo"]) <= float(truth[c].loc[side, k])
+                                        <= float(row[f"{k}_hi"]))
                     for k, lim in (("rmse", 0.2), ("tv_rate", 0.3)):
                         inside = False
                         if f"{k}_lo" in row.index and math.isfinite(float(row[f"{k}_lo"])):
@@ -127,6 +134,9 @@ def main() -> None:
     print(f"  ranking right {sum(rank)} of {len(rank)} (log, side)")
     for k, v in ok.items():
         print(f"  {k:8s} within bar or inside interval: {sum(v)} of {len(v)}")
+    for k, hits in cover.items():
+        if hits:
+            print(f"  {k:8s} 90 % interval covers the driven value: {sum(hits)} of {len(hits)}")
     print(f"  interval median width: {100 * np.median(width):.0f} % of the value" if width
           else "  intervals: none given")
     print(f"  worst: {100 * worst[0]:.1f} % ({worst[1]})")

@@ -154,3 +154,23 @@ def test_measured_and_noise_free_metrics_match_the_driven_runs(runs) -> None:
         nf = row["tv_rate_noise_free"]
         assert abs(nf - tv_clean) < 0.5 * abs(row["tv_rate"] - tv_clean), (s, nf, tv_clean)
         assert row["rmse_noise_free"] == pytest.approx(rmse_clean, rel=0.1), s
+
+
+def test_the_residual_slope_recovers_a_damping_the_plant_misses(runs, plants) -> None:
+    """A plant whose drives lack 0.15 V·s/rad of damping leaves +0.15·ω in the residual load:
+    `calibrate_slope` finds that much more slope there than on the identified plant (both at
+    the dead time calibrated on the log), inside its interval."""
+    from trackan.calibrate import calibrate_slope
+    from trackan.model.drive import DriveParams
+
+    run = runs["smc"]
+    lf = calibrate_lag(run, plants["smc"])  # type: ignore[arg-type]
+    p = plants["smc"].with_(lag=lf.lag)  # type: ignore[attr-defined]
+    base = calibrate_slope(run, p)  # type: ignore[arg-type]
+    short = p.with_(left=DriveParams(p.left.m, p.left.n - 0.15),
+                    right=DriveParams(p.right.m, p.right.n - 0.15))
+    off = calibrate_slope(run, short)  # type: ignore[arg-type]
+    assert base.status == off.status == "ok", (base, off)
+    assert abs((off.slope - base.slope) - 0.15) < 0.03, (base, off)
+    for f in (base, off):
+        assert f.interval[0] <= f.slope <= f.interval[1], f

@@ -38,8 +38,9 @@ import numpy as np
 from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["LagFit", "calibrate_lag", "detect_logged", "identify_with_dead_time",
-           "lag_states", "logged_states", "replay_plant", "split_plant"]
+__all__ = ["LagFit", "SlopeFit", "calibrate_lag", "calibrate_slope", "detect_logged",
+           "identify_with_dead_time", "lag_states", "logged_states", "replay_plant",
+           "split_determined", "split_plant"]
 
 #: relative RMS difference of the replayed and logged command changes (Δu) below which a
 #: controller is the one that made the log: the exact replay matches to ~1e-12 when the replay
@@ -263,24 +264,137 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
                   states)
 
 
+#: the residual load slopes tried by `calibrate_slope`, as shares of the drives' mean n
+SLOPE_SHARES = np.linspace(-0.5, 0.5, 21)
+
+
+@dataclass(frozen=True)
+class SlopeFit:
+    """What the log says of the residual load's slope ∂d/∂ω on the plant (`calibrate_slope`).
+
+    Attributes:
+        slope: the estimate [V·s/rad] (0 when not determined).
+        interval: its 90 % interval [V·s/rad], over what the log leaves possible.
+        status: ``"ok"`` or ``"not determined"``.
+        notes: how it came out.
+    """
+
+    slope: float
+    interval: tuple[float, float]
+    status: str
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"slope": self.slope, "slope_lo": self.interval[0], "slope_hi": self.interval[1],
+                "status": self.status, "notes": list(self.notes)}
+
+
+def _interior_minimum(grid: np.ndarray, J: np.ndarray) -> float | None:
+    """`_minimum` for a grid with no natural end: a minimum at either end is None."""
+    ok = np.isfinite(J)
+    if ok.sum() < 3 or int(np.nanargmin(np.where(ok, J, np.nan))) == 0:
+        return None
+    return _minimum(grid, J)
+
+
+def calibrate_slope(run: FieldRun, plant: CoupledPlant, *, states: np.ndarray | None = None,
+                    segments: int = 8) -> SlopeFit:
+    """How much the residual load still moves with the wheel speed on ``plant``: the slope κ
+    with ``d = d₀ + κ·ω`` left after the model (the thrust's dependence on slip that the
+    fitted curve misses, a drive damping the log does not pin down).
+
+    The replay keeps the residual as a time series, so a controller that drives ω elsewhere
+    than the log did meets the same residual — right when κ = 0. A plant with damping n + κ
+    has the residual d − κ·ω: the estimate is the κ at which that residual's changes are
+    uncorrelated with the command's earlier changes — the moments and instruments of
+    `calibrate_lag`, at the plant's dead time — on a grid of `SLOPE_SHARES` of the drives'
+    mean n, refined by a parabola; the 90 % interval from the spread over ``segments``
+    stretches of the log (a segment whose minimum is off the grid counts at the grid's end).
+    κ trades off with the dead time (both move the residual with the command's changes), so it
+    is read at the dead time calibrated on the same log; on the independent robot's logs the
+    interval is ±0.06–0.18 V·s/rad from AITSM and SMC logs, ±0.2–0.3 from the smoother PID
+    ones. The replay's intervals carry it (`trackan.pipeline`); the point plant keeps κ = 0."""
+    from scipy.stats import t as student_t
+
+    from trackan.model.drive import DriveParams
+
+    X, U = logged_states(run)
+    if states is not None:
+        X = np.asarray(states, dtype=np.float64)
+    n = X.shape[0]
+    nbar = (plant.left.n + plant.right.n) / 2
+    grid = SLOPE_SHARES * nbar
+    bounds = np.linspace(0, n, segments + 1).astype(int)
+    g = np.full((grid.size, segments, 2 * len(IV_LAGS)), np.nan)
+    for i, kap in enumerate(grid):
+        if not (plant.left.n + kap > 0 and plant.right.n + kap > 0):
+            continue
+        p = plant.with_(left=DriveParams(plant.left.m, plant.left.n + float(kap)),
+                        right=DriveParams(plant.right.m, plant.right.n + float(kap)))
+        D, defect = invert(X, U, p, run.dt)
+        if not defect < DEFECT_TOL:
+            continue
+        for q in range(segments):
+            a, b = bounds[q], bounds[q + 1]
+            g[i, q] = _moments(D[a:b], U[a:b])
+    J = (g.sum(axis=1) ** 2).sum(axis=1)
+    off = grid - grid[0]
+    est = _interior_minimum(off, J)
+    per = []
+    for q in range(segments):
+        jq = (g[:, q] ** 2).sum(axis=1)
+        if np.isfinite(jq).sum() < 3:
+            continue
+        m = _interior_minimum(off, jq)
+        # off the grid: the segment asks for a slope beyond it; it counts at the nearer end
+        per.append(float(m) if m is not None else
+                   float(off[int(np.nanargmin(np.where(np.isfinite(jq), jq, np.nan)))]))
+    note = (f"residual load slope ∂d/∂ω from the moments of `calibrate_lag` over "
+            f"{grid[0]:.3g}…{grid[-1]:.3g} V·s/rad; interval from {segments} stretches")
+    if est is None or len(per) < max(3, segments // 2):
+        return SlopeFit(0.0, (float(grid[0]), float(grid[-1])), "not determined",
+                        (note, "the log does not determine it: drawn over the whole grid"))
+    k = len(per)
+    half = float(student_t.ppf(0.95, k - 1)) * float(np.std(per, ddof=1)) / math.sqrt(k)
+    c = float(est) + float(grid[0])
+    lo, hi = max(c - half, float(grid[0])), min(c + half, float(grid[-1]))
+    return SlopeFit(c, (lo, hi), "ok", (note,))
+
+
 #: share of the effective inertia given to the body when the log does not split m and M
 BODY_SHARE_PRIOR = 0.3
+
+
+#: a drive inertia under this share of the effective inertia m_eff is not a split the log
+#: determines: on a noisy SMC log the fit gave the drive 13 % of m_eff and the body the rest
+MIN_DRIVE_SHARE = 0.3
+
+
+def split_determined(fit: Any) -> bool:
+    """Whether the coupled fit's split of m_eff between drive and body is one to replay on: M,
+    I and both drives' m positive, and each m at least `MIN_DRIVE_SHARE` of its m_eff."""
+    est = fit.estimate
+    return bool(est.get("body_mass", 0.0) > 0 and est.get("body_inertia", 0.0) > 0 and all(
+        est.get(f"{s}.m", 0.0) >= MIN_DRIVE_SHARE * float(fit.m_eff[s][0]) > 0
+        for s in SIDES))
 
 
 def replay_plant(fit: Any) -> tuple[CoupledPlant, tuple[str, ...]]:
     """The coupled plant to replay on from an identification (`trackan.identify.CoupledFit`):
     its point plant, except where the log did not determine the split of the effective inertia
-    m_eff = m + M·r_s/2 between drive and body and the estimate is not physical (M or I not
-    positive): then m_eff is kept and split by a stated prior (`BODY_SHARE_PRIOR` to the body),
+    m_eff = m + M·r_s/2 between drive and body and the estimate is not one to replay on
+    (`split_determined`: M or I not positive, or a drive's m a small part of its m_eff): then
+    m_eff is kept and split by a stated prior (`BODY_SHARE_PRIOR` to the body),
     the yaw inertia from the body mass and the gauge (a uniform box), and the notes say so."""
     p: CoupledPlant = fit.plant
-    est = fit.estimate
     notes: list[str] = []
-    if est.get("body_mass", 0.0) > 0 and est.get("body_inertia", 0.0) > 0 and all(
-            est.get(f"{s}.m", 0.0) > 0 for s in SIDES):
+    if split_determined(fit):
         return p, ()
     me = {s: float(fit.m_eff[s][0]) for s in SIDES}
-    notes.append(f"the log does not split the effective inertia between drive and body: "
+    small = [s for s in SIDES if 0 < fit.estimate.get(f"{s}.m", 0.0) < MIN_DRIVE_SHARE * me[s]]
+    why = (f" ({', '.join(small)} drive m under {100 * MIN_DRIVE_SHARE:.0f} % of m_eff: the "
+           "fit handed the drive's inertia to the body)" if small else "")
+    notes.append(f"the log does not split the effective inertia between drive and body{why}: "
                  f"m_eff kept, {100 * BODY_SHARE_PRIOR:.0f} % of it given to the body (a "
                  f"prior), the yaw inertia from the body mass and the gauge")
     return split_plant(p, me, {s: p.drive(s).n for s in SIDES}, BODY_SHARE_PRIOR), tuple(notes)

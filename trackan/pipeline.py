@@ -86,6 +86,8 @@ class Analysis:
         coupled_plant: the coupled plant the replays used (with the calibrated dead time).
         logged_controller: the replayed controller found to have made the log, else None.
         lag_fit: the dead time's calibration (`trackan.calibrate.LagFit`), when it ran.
+        slope_fit: the residual load's slope left on the coupled plant
+            (`trackan.calibrate.SlopeFit`), when the intervals were drawn.
         prediction: the intervals (`trackan.predict.Prediction`), when they were computed.
         sensor: channel → `trackan.identify.sensor.SensorEstimate` (the log's measurement
             noise and quantisation), when the coupled replay estimated them.
@@ -106,6 +108,7 @@ class Analysis:
     logged_controller: str | None = None
     sensor: Any = None
     lag_fit: Any = None
+    slope_fit: Any = None
     prediction: Any = None
 
 
@@ -350,11 +353,13 @@ def _implausible(plant: Any, fit: Any) -> str | None:
     """Why a coupled fit cannot be replayed on, or None: a drive inertia that is a small part
     of the effective inertia m_eff the log determines, or a thrust curve that collapsed (a slip
     stiffness below the drive's own damping: the track would barely push)."""
+    from trackan.calibrate import MIN_DRIVE_SHARE
+
     for s in SIDES:
         me = float(fit.m_eff[s][0])
-        if not plant.drive(s).m >= 0.3 * me:
-            return (f"{s} drive m = {plant.drive(s).m:.3g} is under 30 % of its effective "
-                    f"inertia {me:.3g}")
+        if not plant.drive(s).m >= MIN_DRIVE_SHARE * me:
+            return (f"{s} drive m = {plant.drive(s).m:.3g} is under "
+                    f"{100 * MIN_DRIVE_SHARE:.0f} % of its effective inertia {me:.3g}")
     n = min(plant.left.n, plant.right.n)
     if not plant.slip_stiffness * plant.sprocket_radius >= 0.5 * n * 0.1:
         return (f"the thrust curve collapsed (slip stiffness {plant.slip_stiffness:.3g} V, "
@@ -418,7 +423,16 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
         # keep the first ``draws`` the log allows
         knots = (_lag_of_share(run, out.coupled_fit, point, out.lag_fit)
                  if _split_prior(out.coupled_fit) else None)
-        cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi), knots, dt)
+        from trackan.calibrate import calibrate_slope
+
+        out.slope_fit = sf = calibrate_slope(run, point, states=out.lag_fit.states)
+        slo, shi = min(sf.interval[0], 0.0), max(sf.interval[1], 0.0)
+        out.notes.append(f"residual load slope ∂d/∂ω {sf.slope:+.3g} V·s/rad "
+                         f"[{sf.interval[0]:+.3g}, {sf.interval[1]:+.3g}] ({sf.status}; what "
+                         "the plant leaves of the "
+                         f"load's dependence on ω): the intervals draw it over [{slo:+.3g}, "
+                         f"{shi:+.3g}]")
+        cand = _draws(out.coupled_fit, point, 2 * draws, (lo, hi), knots, dt, (slo, shi))
         plants, dropped = _reproducible(run, cand)
         plants = plants[:draws]
         if dropped:
@@ -517,8 +531,9 @@ SHARE_KNOTS = (0.1, 0.3, 0.5)
 
 def _split_prior(fit: Any) -> bool:
     """Whether the log left the split of m_eff between drive and body to the prior."""
-    return not (fit.estimate.get("body_mass", 0.0) > 0
-                and fit.estimate.get("body_inertia", 0.0) > 0)
+    from trackan.calibrate import split_determined
+
+    return not split_determined(fit)
 
 
 def _lag_of_share(run: FieldRun, fit: Any, point: Any, lag_fit: Any = None) -> list[float]:
@@ -534,13 +549,16 @@ def _lag_of_share(run: FieldRun, fit: Any, point: Any, lag_fit: Any = None) -> l
 
 
 def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
-           lag_knots: Sequence[float] | None = None, dt: float | None = None) -> list[Any]:
+           lag_knots: Sequence[float] | None = None, dt: float | None = None,
+           slope_range: tuple[float, float] = (0.0, 0.0)) -> list[Any]:
     """Coupled plants spread as the log leaves them: the fit's own draws of the drives and the
     thrust; when the log does not split the effective inertia between drive and body, m_eff and
     n drawn as the log determines them (`CoupledFit.effective_draws`) and split over
     [0.1, 0.5] (around the prior of `trackan.calibrate.replay_plant`); the dead time uniform
     over its interval — about the dead time the log gives at the draw's split (``lag_knots``
-    at `SHARE_KNOTS`, interpolated) when those are given, else about the point's."""
+    at `SHARE_KNOTS`, interpolated) when those are given, else about the point's; the
+    residual load's slope uniform over ``slope_range`` (`trackan.calibrate.calibrate_slope`:
+    the draw's drives damp by n + κ, so its residual is d − κ·ω)."""
     import numpy as np
 
     from trackan.calibrate import split_plant
@@ -565,6 +583,10 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
             lag = min(max(centre + off, 0.0), top)
             p = split_plant(point, me, nn, share).with_(
                 thrust_max=d.thrust_max, slip_scale=d.slip_scale, lag=lag)
+        kap = float(rng.uniform(*slope_range)) if slope_range[1] > slope_range[0] else 0.0
+        if kap:
+            p = p.with_(left=DriveParams(p.left.m, max(p.left.n + kap, 1e-3 * p.left.n)),
+                        right=DriveParams(p.right.m, max(p.right.n + kap, 1e-3 * p.right.n)))
         out.append(p)
     return out
 

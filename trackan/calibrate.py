@@ -438,12 +438,17 @@ def _precise_lag(run: FieldRun, plant: CoupledPlant, denoised: np.ndarray) -> La
     body's noise swamps a smooth log's moments (a noisy PID log on the simulator: 2.4 ms
     [1.5, 3.3] against 6.0 ms [1.8, 9.5]); where the body's signals are clean enough, smoothing
     them only takes real motion out of the residual, and the logged states win (5.7 ms
-    [5.4, 6.0] against 6.3 ms [5.9, 6.8] on a log of the independent robot)."""
+    [5.4, 6.0] against 6.3 ms [5.9, 6.8] on a log of the independent robot). A denoised
+    estimate at no dead time does not compete: its interval is cut at 0."""
     raw = calibrate_lag(run, plant)
     if denoised is raw.states or np.array_equal(denoised, logged_states(run)[0]):
         return raw
     den = calibrate_lag(run, plant, states=denoised)
-    if den.status != "ok" or (raw.status == "ok" and np.ptp(raw.interval) <= np.ptp(den.interval)):
+    # an estimate at no dead time has an interval cut at 0, narrower than what the log says
+    # (an SMC log: 0.00 [0.00, 0.10] on the denoised states against 0.88 [0.78, 0.98]): it
+    # does not win on width
+    if den.status != "ok" or den.lag <= 0.0 or (
+            raw.status == "ok" and np.ptp(raw.interval) <= np.ptp(den.interval)):
         return raw
     return replace(den, notes=(*den.notes, "on the body's denoised states (the interval is "
                                            f"narrower: {np.ptp(den.interval) * 1e3:.3g} ms "

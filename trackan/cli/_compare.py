@@ -201,7 +201,7 @@ def _print(cmp: Any) -> None:
     for name, (src, pl) in cmp.plants.items():
         text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in pl.items())
         model = cmp.plant_models.get(name)
-        label = f"{model} plant: " if model else ""
-        con.print(clean(f"plant on {name}: {label}{text} ({src})"), markup=False)
+        label = f"{model} plant, " if model else ""
+        con.print(clean(f"plant on {name}: {text} ({label}{src})"), markup=False)
     for n in cmp.notes:
         con.print(clean(f"note: {n}"), markup=False)

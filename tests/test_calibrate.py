@@ -174,3 +174,16 @@ def test_the_residual_slope_recovers_a_damping_the_plant_misses(runs, plants) ->
     assert abs((off.slope - base.slope) - 0.15) < 0.03, (base, off)
     for f in (base, off):
         assert f.interval[0] <= f.slope <= f.interval[1], f
+
+
+def test_a_dead_time_at_zero_does_not_win_on_a_cut_interval() -> None:
+    """On an SMC log with the default sensors the body-denoised states of the first pass put
+    the dead time at 0 with an interval cut there ([0, 0.1] ms), narrower than the logged
+    states' interior 0.9 ms [0.8, 1.0]; taken on width, the result was 0.00 ms (and the AITSM
+    prediction from the log +22 % instead of +5 %). The interior estimate is kept."""
+    from trackan.calibrate import identify_with_dead_time
+
+    run = simulate_field_run("L", "sandy-loam", "smc", seed=3, reference=wave_reference(20.0),
+                             motor_lag=0.002)
+    _, _, lf, _ = identify_with_dead_time(run)
+    assert lf.status == "ok" and 0.0005 <= lf.lag <= 0.0015, lf

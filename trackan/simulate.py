@@ -193,7 +193,10 @@ class SensorModel:
 
     Attributes:
         omega: wheel-speed noise [rad/s]. omega_counts: encoder counts per drive-wheel turn
-            (4096-count motor encoder behind a 30:1 gear), speed differenced per period.
+            (4096-count motor encoder behind a 30:1 gear): the noisy speed is sampled and
+            rounded to the lattice 2π/(counts·dt) a per-period count difference lies on. It is
+            not the mean over the period that a count difference is (no half-period delay;
+            `benchmarks/indep_robot.py` has that sensor).
         current: [A]. v: ground speed [m/s]. xy: position (RTK GNSS) [m].
         yaw_rate: [rad/s]. sinkage: [m].
     """

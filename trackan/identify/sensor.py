@@ -11,9 +11,10 @@ Channels: ``"left"`` and ``"right"`` (the logged ω [rad/s] of each track), ``"v
     y[k] = Q(x[k] + e[k]),    Q(z) = c + q·round((z − c)/q)
 
 with x the true signal, e white noise of sd σ, and Q a lattice of step q and offset c (q = 0:
-none). That is the simulator's model (`trackan.simulate.SensorModel`: noise, then the counts of
-a 4096-count encoder behind a 30:1 gear, differenced per period, so q = 2π/(4096·30·dt)), and
-the common one for an encoder read per period.
+none). That is the simulator's model (`trackan.simulate.SensorModel`: noise, then rounding to
+the lattice q = 2π/(4096·30·dt) of a 4096-count encoder behind a 30:1 gear read per period),
+and, as far as the lattice goes, the common one for an encoder read per period (whose count
+difference is also the mean over the period, which this model does not describe).
 
 **Quantisation** (`_lattice`). Every difference between two logged values of a lattice is a
 whole multiple of q, whatever c. Candidates for q are the smallest gaps between the sorted

@@ -136,6 +136,8 @@ def prior(dt: float) -> tuple[float, tuple[float, float]]:
 #: shares the noise of sample k−1 with the residual and took the dead time 1 ms low on such
 #: logs. Several lags keep the instruments strong on smooth and chattering commands alike.
 IV_LAGS = (3, 4, 5, 6, 7)
+
+
 def lag_states(run: FieldRun) -> np.ndarray:
     """The states (N, 4) `calibrate_lag` inverts: the logged ones, with the body's (v, yaw
     rate) through their sensors' denoiser (`trackan.identify.state_filter`, from the noise
@@ -176,6 +178,33 @@ def _moments(D: np.ndarray, U: np.ndarray) -> np.ndarray:
             ok = np.isfinite(y) & np.isfinite(z)
             out[j * len(IV_LAGS) + q] = float(np.dot(y[ok], z[ok]))
     return out
+
+
+def _moment_grid(X: np.ndarray, U: np.ndarray, plants: Sequence[CoupledPlant | None],
+                 dt: float, segments: int) -> np.ndarray:
+    """The moments (`_moments`) of the residual inverted on each plant, per contiguous
+    stretch of the log: (len(plants), segments, 2·len(IV_LAGS)); NaN for a plant that is None
+    or whose model cannot reproduce the states."""
+    bounds = np.linspace(0, X.shape[0], segments + 1).astype(int)
+    g = np.full((len(plants), segments, 2 * len(IV_LAGS)), np.nan)
+    for i, p in enumerate(plants):
+        if p is None:
+            continue
+        D, defect = invert(X, U, p, dt)
+        if not defect < DEFECT_TOL:
+            continue
+        for q in range(segments):
+            a, b = bounds[q], bounds[q + 1]
+            g[i, q] = _moments(D[a:b], U[a:b])
+    return g
+
+
+def _t_half(values: Sequence[float]) -> float:
+    """The 90 % half-width of the mean of ``values`` (Student t, len − 1 degrees of freedom)."""
+    from scipy.stats import t as student_t
+
+    k = len(values)
+    return float(student_t.ppf(0.95, k - 1)) * float(np.std(values, ddof=1)) / math.sqrt(k)
 
 
 def _minimum(grid: np.ndarray, J: np.ndarray) -> float | None:
@@ -221,24 +250,16 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     X, U = logged_states(run)
     if states is not None:
         X = np.asarray(states, dtype=np.float64)
-    n = X.shape[0]
     grid = np.linspace(0.0, 0.95 * dt, points)
     lag0, (lo0, hi0) = prior(dt)
-    bounds = np.linspace(0, n, segments + 1).astype(int)
-    g = np.full((points, segments, 2 * len(IV_LAGS)), np.nan)
-    for i, lag in enumerate(grid):
-        D, defect = invert(X, U, plant.with_(lag=float(lag)), dt)
-        if not defect < DEFECT_TOL:
-            continue
-        for q in range(segments):
-            a, b = bounds[q], bounds[q + 1]
-            g[i, q] = _moments(D[a:b], U[a:b])
+    g = _moment_grid(X, U, [plant.with_(lag=float(lag)) for lag in grid], dt, segments)
     whole = g.sum(axis=1)  # NaN where the inversion failed
     J = (whole ** 2).sum(axis=1)
+    on = ", on the given states (the body's v and yaw rate denoised)" if states is not None \
+        else ""
     notes = [f"dead time where the residual's changes stop following the command's earlier "
              f"changes (moments of {len(IV_LAGS)} instruments per side, {points} dead times in "
-             f"[0, 0.95·dt], the body's v and yaw rate denoised for it); "
-             f"interval from {segments} stretches of the log"]
+             f"[0, 0.95·dt]{on}); interval from {segments} stretches of the log"]
     if controller is not None:
         notes.append(f"the log's controller: {controller}")
     est = _minimum(grid, J)
@@ -249,11 +270,7 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
                      "minimum)")
         return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid), (),
                       tuple(notes), states)
-    from scipy.stats import t as student_t
-
-    k = len(found)
-    sd = float(np.std(found, ddof=1))
-    half = float(student_t.ppf(0.95, k - 1)) * sd / math.sqrt(k)
+    half = _t_half(found)
     lo, hi = max(0.0, est - half), min(0.95 * dt, est + half)
     if est == grid[0]:
         notes.append("the moments are smallest at no dead time: the log asks for none beyond "
@@ -314,29 +331,17 @@ def calibrate_slope(run: FieldRun, plant: CoupledPlant, *, states: np.ndarray | 
     is read at the dead time calibrated on the same log; on the independent robot's logs the
     interval is ±0.06–0.18 V·s/rad from AITSM and SMC logs, ±0.2–0.3 from the smoother PID
     ones. The replay's intervals carry it (`trackan.pipeline`); the point plant keeps κ = 0."""
-    from scipy.stats import t as student_t
-
     from trackan.model.drive import DriveParams
 
     X, U = logged_states(run)
     if states is not None:
         X = np.asarray(states, dtype=np.float64)
-    n = X.shape[0]
     nbar = (plant.left.n + plant.right.n) / 2
     grid = SLOPE_SHARES * nbar
-    bounds = np.linspace(0, n, segments + 1).astype(int)
-    g = np.full((grid.size, segments, 2 * len(IV_LAGS)), np.nan)
-    for i, kap in enumerate(grid):
-        if not (plant.left.n + kap > 0 and plant.right.n + kap > 0):
-            continue
-        p = plant.with_(left=DriveParams(plant.left.m, plant.left.n + float(kap)),
-                        right=DriveParams(plant.right.m, plant.right.n + float(kap)))
-        D, defect = invert(X, U, p, run.dt)
-        if not defect < DEFECT_TOL:
-            continue
-        for q in range(segments):
-            a, b = bounds[q], bounds[q + 1]
-            g[i, q] = _moments(D[a:b], U[a:b])
+    plants = [plant.with_(left=DriveParams(plant.left.m, plant.left.n + float(kap)),
+                          right=DriveParams(plant.right.m, plant.right.n + float(kap)))
+              if plant.left.n + kap > 0 and plant.right.n + kap > 0 else None for kap in grid]
+    g = _moment_grid(X, U, plants, run.dt, segments)
     J = (g.sum(axis=1) ** 2).sum(axis=1)
     off = grid - grid[0]
     est = _interior_minimum(off, J)
@@ -354,8 +359,7 @@ def calibrate_slope(run: FieldRun, plant: CoupledPlant, *, states: np.ndarray | 
     if est is None or len(per) < max(3, segments // 2):
         return SlopeFit(0.0, (float(grid[0]), float(grid[-1])), "not determined",
                         (note, "the log does not determine it: drawn over the whole grid"))
-    k = len(per)
-    half = float(student_t.ppf(0.95, k - 1)) * float(np.std(per, ddof=1)) / math.sqrt(k)
+    half = _t_half(per)
     c = float(est) + float(grid[0])
     lo, hi = max(c - half, float(grid[0])), min(c + half, float(grid[-1]))
     return SlopeFit(c, (lo, hi), "ok", (note,))
@@ -441,7 +445,7 @@ def _precise_lag(run: FieldRun, plant: CoupledPlant, denoised: np.ndarray) -> La
     [5.4, 6.0] against 6.3 ms [5.9, 6.8] on a log of the independent robot). A denoised
     estimate at no dead time does not compete: its interval is cut at 0."""
     raw = calibrate_lag(run, plant)
-    if denoised is raw.states or np.array_equal(denoised, logged_states(run)[0]):
+    if np.array_equal(denoised, logged_states(run)[0]):  # nothing was denoised
         return raw
     den = calibrate_lag(run, plant, states=denoised)
     # an estimate at no dead time has an interval cut at 0, narrower than what the log says

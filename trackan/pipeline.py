@@ -340,7 +340,7 @@ def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, 
         else:
             out.notes.append(f"one-track plant: {why}")
         return None
-    bad = _implausible(plant, out.coupled_fit)
+    bad = _implausible(plant)
     if bad:
         out.notes.append(f"one-track plant: the coupled identification is not usable ({bad})")
         return None
@@ -349,17 +349,11 @@ def _coupled(out: Analysis, run: FieldRun, plant_model: str, opts: Mapping[str, 
     return plant
 
 
-def _implausible(plant: Any, fit: Any) -> str | None:
-    """Why a coupled fit cannot be replayed on, or None: a drive inertia that is a small part
-    of the effective inertia m_eff the log determines, or a thrust curve that collapsed (a slip
-    stiffness below the drive's own damping: the track would barely push)."""
-    from trackan.calibrate import MIN_DRIVE_SHARE
-
-    for s in SIDES:
-        me = float(fit.m_eff[s][0])
-        if not plant.drive(s).m >= MIN_DRIVE_SHARE * me:
-            return (f"{s} drive m = {plant.drive(s).m:.3g} is under "
-                    f"{100 * MIN_DRIVE_SHARE:.0f} % of its effective inertia {me:.3g}")
+def _implausible(plant: Any) -> str | None:
+    """Why a coupled fit cannot be replayed on, or None: a thrust curve that collapsed (a slip
+    stiffness below the drive's own damping: the track would barely push). A drive inertia
+    that is a small part of m_eff is not refused here: `trackan.calibrate.replay_plant` splits
+    such a fit by its prior (`split_determined`)."""
     n = min(plant.left.n, plant.right.n)
     if not plant.slip_stiffness * plant.sprocket_radius >= 0.5 * n * 0.1:
         return (f"the thrust curve collapsed (slip stiffness {plant.slip_stiffness:.3g} V, "

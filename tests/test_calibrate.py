@@ -187,3 +187,39 @@ def test_a_dead_time_at_zero_does_not_win_on_a_cut_interval() -> None:
                              motor_lag=0.002)
     _, _, lf, _ = identify_with_dead_time(run)
     assert lf.status == "ok" and 0.0005 <= lf.lag <= 0.0015, lf
+
+
+def _moments_at(grid: np.ndarray, centres: np.ndarray, jitter: float, seed: int) -> np.ndarray:
+    """Synthetic moment grids (points, 8 stretches, 2·len(IV_LAGS)): instrument i's moment is
+    (lag − centre_i) plus a per-stretch offset of σ ``jitter`` [s], so its own minimum is at
+    centre_i (± jitter over a stretch)."""
+    rng = np.random.default_rng(seed)
+    off = rng.normal(0.0, jitter, (8, centres.size))
+    return grid[:, None, None] - centres[None, None, :] + off[None, :, :]
+
+
+def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -> None:
+    """`calibrate._consistency`, the over-identification check: instruments that agree (each
+    estimate within its own scatter) give a scale factor near 1; the odd lags' 5.5 ms against
+    the even lags' 7.0 ms (what a speed differenced per period does to a chattering log, whose
+    alternation the odd and even lags see with opposite signs), each ±0.05 ms over the
+    stretches, give S ≫ 1 — the interval must cover the spread of the two, not the 0.1 ms the
+    stretches' scatter of their mean claims."""
+    from trackan.calibrate import IV_LAGS, _consistency
+
+    grid = np.linspace(0.0, 0.0095, 20)
+    nl = len(IV_LAGS)
+    same = np.full(2 * nl, 0.006)
+    s1 = [_consistency(grid, _moments_at(grid, same, 2e-4, k))[0] for k in range(20)]
+    # S² is χ² over its degrees of freedom: it scatters about 1 when the groups agree
+    assert 0.3 < float(np.median(s1)) < 2.0, s1
+    split = np.array([0.0055 if lag % 2 else 0.0070 for lag in IV_LAGS] * 2)
+    s2, text = _consistency(grid, _moments_at(grid, split, 5e-5, 0))
+    assert s2 > 5.0, (s2, text)
+    import re
+
+    found = {(side, par): float(x) for side, par, x in re.findall(r"([LR]) (odd|even) ([\d.]+)±",
+                                                                    text)}
+    assert len(found) == 4, text
+    for (_, par), x in found.items():
+        assert abs(x - (5.5 if par == "odd" else 7.0)) < 0.1, text

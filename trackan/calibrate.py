@@ -20,7 +20,10 @@ identification alone:
   earlier changes (a method of moments with the command's changes 3–7 periods back as
   instruments, which the measurement noise in the residual — white, or an encoder's
   differenced counts — cannot reach). Its 90 % interval comes from the spread over stretches of
-  the log.
+  the log, widened by the instruments' scale factor where they disagree beyond that spread
+  (`_consistency`: the dead time a model needs is then not the same at every frequency the log
+  holds — on the independent robot's encoder-count logs an SMC log gives 5.5 ms from the odd
+  lags and 7.0 ms from the even ones, each ±0.1 ms).
 
 The detection needs the candidates' gains; the dead time needs only the log. Neither changes
 the plant's other parameters.
@@ -115,11 +118,19 @@ class LagFit:
     ratio: tuple[tuple[float, float], ...] = ()
     notes: tuple[str, ...] = ()
     states: np.ndarray | None = field(default=None, repr=False, compare=False)
+    scale: float = 1.0
+    spread: float = math.nan
+
+    @property
+    def precision(self) -> float:
+        """The interval's width before the instruments' scale factor (`_consistency`): how
+        precisely the log's stretches agree, the basis for choosing between two estimates."""
+        return self.spread if math.isfinite(self.spread) else float(np.ptp(self.interval))
 
     def to_dict(self) -> dict[str, Any]:
         return {"lag_s": self.lag, "lag_lo_s": self.interval[0], "lag_hi_s": self.interval[1],
                 "status": self.status, "controller": self.controller,
-                "notes": list(self.notes)}
+                "scale_factor": self.scale, "notes": list(self.notes)}
 
 
 def prior(dt: float) -> tuple[float, tuple[float, float]]:
@@ -227,6 +238,48 @@ def _minimum(grid: np.ndarray, J: np.ndarray) -> float | None:
     return float(grid[i] + h * min(max(shift, -0.5), 0.5))
 
 
+def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
+    """Whether the instruments agree on the dead time (an over-identification check): the
+    estimate of each side from its odd and from its even `IV_LAGS` alone, each with the
+    standard error of its spread over the log's stretches, and the scale factor
+    S = sqrt(χ²/(K − 1)) of those K estimates about their weighted mean (the Particle Data
+    Group's rule for averaging measurements that disagree: S > 1 says the errors are larger
+    than each claims, by S). A model whose dead time is right at every frequency gives S ≈ 1;
+    a model that is not — an encoder speed differenced per period is a period's mean, not a
+    dead time, and a chattering log's alternation sees it one way at odd lags and another at
+    even ones — gives S > 1, and the interval is widened by S. Groups the log does not determine
+    (fewer than half the stretches with a minimum) are left out. Returns (S, the estimates as
+    text); S = 1 with fewer than two groups."""
+    ns = len(IV_LAGS)
+    segments = g.shape[1]
+    est, var, text = [], [], []
+    for j, side in enumerate(("L", "R")):
+        for parity, name in ((1, "odd"), (0, "even")):
+            cols = [j * ns + q for q, lag in enumerate(IV_LAGS) if lag % 2 == parity]
+            if not cols:
+                continue
+            x = _minimum(grid, (g[:, :, cols].sum(axis=1) ** 2).sum(axis=1))
+            per = [_minimum(grid, (g[:, q, cols] ** 2).sum(axis=1)) for q in range(segments)]
+            found = [v for v in per if v is not None]
+            if x is None or len(found) < max(3, segments // 2):
+                continue
+            # a stretch's estimate is on the grid's parabola: no finer than a tenth of a step
+            floor = 0.1 * float(grid[1] - grid[0]) if grid.size > 1 else 0.0
+            se = max(float(np.std(found, ddof=1)) / math.sqrt(len(found)), floor)
+            if not se > 0:
+                continue
+            est.append(x)
+            var.append(se * se)
+            text.append(f"{side} {name} {x * 1e3:.2f}±{se * 1e3:.2f} ms")
+    if len(est) < 2:
+        return 1.0, ", ".join(text)
+    w = 1.0 / np.asarray(var)
+    xs = np.asarray(est)
+    mean = float(np.sum(w * xs) / np.sum(w))
+    chi2 = float(np.sum(w * (xs - mean) ** 2))
+    return math.sqrt(chi2 / (len(est) - 1)), ", ".join(text)
+
+
 def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,
                   points: int = 20, segments: int = 8, states: np.ndarray | None = None
                   ) -> LagFit:
@@ -271,6 +324,13 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
         return LagFit(lag0, (lo0, hi0), "not determined", controller, tuple(grid), (),
                       tuple(notes), states)
     half = _t_half(found)
+    spread = min(0.95 * dt, est + half) - max(0.0, est - half)
+    scale, parts = _consistency(grid, g)
+    if scale > 1.0:
+        notes.append(f"the instruments disagree beyond their own spread ({parts}): the "
+                     f"interval is widened by their scale factor {scale:.2g} (the model's "
+                     "dead time is not the same at every frequency the log holds)")
+        half *= scale
     lo, hi = max(0.0, est - half), min(0.95 * dt, est + half)
     if est == grid[0]:
         notes.append("the moments are smallest at no dead time: the log asks for none beyond "
@@ -278,7 +338,7 @@ def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None 
     side = [(float(np.sum(w[:len(IV_LAGS)] ** 2)), float(np.sum(w[len(IV_LAGS):] ** 2)))
             for w in whole]
     return LagFit(est, (lo, hi), "ok", controller, tuple(grid), tuple(side), tuple(notes),
-                  states)
+                  states, max(scale, 1.0), spread)
 
 
 #: the residual load slopes tried by `calibrate_slope`, as shares of the drives' mean n
@@ -452,11 +512,11 @@ def _precise_lag(run: FieldRun, plant: CoupledPlant, denoised: np.ndarray) -> La
     # (an SMC log: 0.00 [0.00, 0.10] on the denoised states against 0.88 [0.78, 0.98]): it
     # does not win on width
     if den.status != "ok" or den.lag <= 0.0 or (
-            raw.status == "ok" and np.ptp(raw.interval) <= np.ptp(den.interval)):
+            raw.status == "ok" and raw.precision <= den.precision):
         return raw
-    return replace(den, notes=(*den.notes, "on the body's denoised states (the interval is "
-                                           f"narrower: {np.ptp(den.interval) * 1e3:.3g} ms "
-                                           f"wide against {np.ptp(raw.interval) * 1e3:.3g} ms "
+    return replace(den, notes=(*den.notes, "on the body's denoised states (the stretches "
+                                           f"agree closer: {den.precision * 1e3:.3g} ms "
+                                           f"wide against {raw.precision * 1e3:.3g} ms "
                                            "on the logged ones)"))
 
 

@@ -223,3 +223,25 @@ def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -
     assert len(found) == 4, text
     for (_, par), x in found.items():
         assert abs(x - (5.5 if par == "odd" else 7.0)) < 0.1, text
+
+
+def test_the_coupled_model_term_measures_a_wrong_dead_time(runs, plants) -> None:
+    """The coupled intervals' model-error term (`pipeline._coupled_model_term`: each controller
+    on the residual's slow part with a fresh sensor noise, against the exact residual) is small
+    on the plant with the dead time the log gives, and grows when the plant's dead time is
+    wrong: the check can fail. For the logged controller the exact residual is its log."""
+    from trackan.calibrate import calibrate_lag
+    from trackan.pipeline import Analysis, _coupled_model_term
+
+    run, p = runs["smc"], plants["smc"]
+    good = p.with_(lag=calibrate_lag(run, p).lag)  # type: ignore[attr-defined]
+    terms = {}
+    for name, plant in (("good", good), ("wrong", good.with_(lag=0.0))):
+        out = Analysis(run)
+        terms[name] = _coupled_model_term(out, run, tuple(GAINS), GAINS, plant, {})
+        assert terms[name] is not None, out.notes
+        assert any("model-error term" in n for n in out.notes), out.notes
+        assert set(terms[name]) == {(c, s) for c in GAINS for s in ("left", "right")}
+    for s in ("left", "right"):
+        assert terms["good"][("smc", s)]["rmse"] < 0.1, terms
+        assert terms["wrong"][("smc", s)]["rmse"] > 2 * terms["good"][("smc", s)]["rmse"], terms

@@ -15,8 +15,9 @@ when the log has both sides' ω and u and the body's ``v`` and ``yaw_rate`` and 
 identification (`trackan.identify.identify_coupled`) succeeds; then the controller that made
 the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
 time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a
-90 % interval over the plant's uncertainty (`trackan.predict`); the metrics are the measured
-ones, with ``<metric>_noise_free`` beside them (`_noise_free`). Otherwise — or with
+90 % interval over the plant's uncertainty and the model's error (`trackan.predict`, with the
+term of `_coupled_model_term`); the metrics are the measured ones, with
+``<metric>_noise_free`` beside them (`_noise_free`). Otherwise — or with
 ``"one-track"`` — the one-track plant of `choose_plant` (each drive alone under the logged load
 as a time series). `Analysis.plant_model` says which, and its notes why. A sweep runs on the
 same plant as the replays (`coupled_plant` gives it without replaying, for `trackan sweep`).
@@ -34,7 +35,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from trackan.errors import IdentificationError
 from trackan.model.drive import DriveParams
@@ -433,9 +434,10 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
             out.notes.append(f"intervals: {dropped} of {len(cand)} plant draws are ruled out "
                              f"by the log (their model cannot reproduce the logged states); "
                              f"{len(plants)} kept")
+        term = _coupled_model_term(out, run, controllers, used, point, kw)
         try:
             out.prediction = predict(run, controllers, dict(used), plants, point_plant=point,
-                                     disturbance="exact", **kw)
+                                     disturbance="exact", model_term=term, **kw)
             from dataclasses import replace
 
             out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
@@ -445,6 +447,89 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
             out.notes.append(f"no intervals: {err}")
     out.result = replay(run, controllers=controllers, gains=dict(used), plant=point, **kw)
     _noise_free(out, run, controllers, used, point, kw)
+
+
+#: realisations of the sensor noise the coupled model-error term averages over
+MODEL_TERM_DRAWS = 3
+
+
+def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str],
+                        used: Mapping[str, Any], point: Any, kw: Mapping[str, Any]
+                        ) -> dict[tuple[str, str], dict[str, float]] | None:
+    """The model-error term of the coupled plant's intervals (term 3 of `trackan.predict`),
+    (controller, side) → metric → δ_m = |log(exact / split)|.
+
+    The replay re-applies the residual the model leaves, and part of it is fast. The model's
+    reading of that fast part is the sensors' noise: for a linear loop, noise inverted into
+    the residual reaches any controller as the noise itself would (`_noise_free`). Read that way,
+    the residual's slow part (Savitzky–Golay over `trackan.model.drive.SG_WINDOW_S`, as the
+    one-track load) plus a fresh realisation of the noise the log's sensors show
+    (`trackan.identify.sensor`: σ_tot per track) on what the controller sees must give each
+    controller the metrics the exact residual gives, up to the noise's chance. Where the two
+    readings disagree, the fast part holds something else — what the model gets wrong at the
+    frequencies the logged controller drove at (a dead time that is not one, a thrust the slip
+    does not follow), or a load faster than the window — and the log cannot say which reading
+    is right: the disagreement is the term, per controller (a PID's tv_rate answers to that fast
+    part, an SMC's hardly). For the logged controller it is its own replay against its log.
+    Mean over `MODEL_TERM_DRAWS` noise realisations. A smooth log says little of a chattering
+    controller's fast dynamics: that part is the dead time's interval (`calibrate_lag`,
+    widened where the instruments disagree)."""
+    import numpy as np
+    from scipy.signal import savgol_filter
+
+    from trackan.calibrate import logged_states
+    from trackan.engine import replay
+    from trackan.errors import ReplayError
+    from trackan.identify.sensor import estimate_sensors
+    from trackan.model.drive import SG_ORDER, SG_WINDOW_S, sg_window_samples
+    from trackan.model.plant import invert
+    from trackan.predict import INTERVAL_METRICS
+
+    if kw.get("noise") is not None or kw.get("rate_hz") is not None:
+        return None
+    controllers = tuple(controllers)
+    opts = {k: v for k, v in kw.items() if k not in ("noise", "seed", "disturbance")}
+    try:
+        est = estimate_sensors(run)
+        X, U = logged_states(run)
+        n = sg_window_samples(run.dt, SG_WINDOW_S, SG_ORDER)
+        if X.shape[0] < n:
+            return None
+        D, _ = invert(X, U, point, run.dt)
+        slow = savgol_filter(D, n, SG_ORDER, axis=0, mode="interp")
+        dist = {"left": slow[:, 0], "right": slow[:, 1], "R": slow[:, 2], "Mz": slow[:, 3]}
+        sig = {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total) else 0.0
+               for s in SIDES}
+        exact = replay(run, controllers=controllers, gains=dict(used), plant=point,
+                       logged=False, **opts).metrics
+        got: dict[tuple[str, str, str], list[float]] = {}
+        for r in range(MODEL_TERM_DRAWS):
+            noise = {s: sig[s] * np.random.default_rng([4099, r, i]).standard_normal(len(X))
+                     for i, s in enumerate(SIDES)}
+            m = replay(run, controllers=controllers, gains=dict(used), plant=point,
+                       disturbance=dist, noise=noise, logged=False, **opts).metrics
+            for c in controllers:
+                for s in SIDES:
+                    for k in INTERVAL_METRICS:
+                        got.setdefault((c, s, k), []).append(
+                            float(cast(float, m.loc[(c, s), k])))
+    except (ReplayError, IdentificationError, ValueError) as err:
+        out.notes.append(f"no model-error term: {err}")
+        return None
+    term: dict[tuple[str, str], dict[str, float]] = {}
+    for c in controllers:
+        for s in SIDES:
+            row = term.setdefault((c, s), {})
+            for k in INTERVAL_METRICS:
+                split = float(np.mean(got[(c, s, k)]))
+                full = float(cast(float, exact.loc[(c, s), k]))
+                ok = split > 0 and full > 0 and math.isfinite(split) and math.isfinite(full)
+                row[k] = abs(math.log(full / split)) if ok else 0.0
+    worst = max((v, c, s, k) for (c, s), d in term.items() for k, v in d.items())
+    out.notes.append("model-error term: each controller on the residual's slow part with a "
+                     "fresh sensor noise, against the exact residual; largest |log ratio| "
+                     f"{worst[0]:.3f} ({worst[1]} {worst[2]} {worst[3]})")
+    return term
 
 
 #: the metrics also given without the measurement's noise (``<metric>_noise_free``)

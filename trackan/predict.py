@@ -36,7 +36,9 @@ The rule, per controller, side and metric, in log space around the point value `
    which reproduces the log) makes this term vanish by construction, so it is measured with the
    smooth ``"reconstructed"`` load unless the caller asks otherwise (``model_disturbance``):
    a check that cannot fail measures nothing. Without ``logged`` there is no such term and a
-   note says so.
+   note says so. On the coupled plant the caller measures it (``model_term``): per controller,
+   the replay on the residual's slow part plus a fresh sensor noise against the replay on the
+   exact residual (`trackan.pipeline._coupled_model_term`).
 
 The terms are independent and add in quadrature: ``half_lo = sqrt(d_lo² + (z·δ_m)² [+ δ_s²])``
 and ``half_hi`` alike (d: term 1); ``lo = p·exp(−half_lo)``, ``hi = p·exp(half_hi)``. No
@@ -249,6 +251,7 @@ def predict(
     noise_draws: int = DEFAULT_NOISE_DRAWS,
     logged: tuple[str, Any] | None = None,
     model_disturbance: str | None = None,
+    model_term: Mapping[Any, Mapping[str, float]] | None = None,
     seed: int = 0,
     **replay_kwargs: Any,
 ) -> Prediction:
@@ -267,6 +270,10 @@ def predict(
         logged: (controller, gains) that made the log, for the model-error term.
         model_disturbance: the load of the self-replay (default: the replay's own unless that
             is ``"exact"``, then ``"reconstructed"``).
+        model_term: δ_m measured by the caller, (controller, side) or side → metric → δ
+            (term 3 for a plant whose check needs more than `replay` options:
+            `trackan.pipeline` measures it per controller on the coupled plant); instead of
+            ``logged``.
         seed: seed of the noise realisations.
         replay_kwargs: further options of `replay` (``disturbance``, ``u_max``, ``window``,
             ``rate_hz``, ``sides``, …), the same for every replay.
@@ -322,8 +329,13 @@ def predict(
     notes: list[str] = [f"{level:.0%} intervals from {len(plant_draws)} plant draws"
                         + (f", each with its own noise realisation (σ = {sigma:g} rad/s)"
                            if sigma > 0 else "; no noise level given, so no noise terms")]
-    model = _model_term(run, point, controllers, gains, sides, point_plant, logged,
-                        model_disturbance, disturbance, noise_k(0), window, kw, notes)
+    if model_term is not None:
+        if logged is not None:
+            raise ReplayError("predict takes logged= or model_term=, not both")
+        model = {k: dict(v) for k, v in model_term.items()}
+    else:
+        model = _model_term(run, point, controllers, gains, sides, point_plant, logged,
+                            model_disturbance, disturbance, noise_k(0), window, kw, notes)
     rows, term_rows = [], []
     row_notes: dict[tuple[str, str], list[str]] = {}
     for (c, s), v in pv.items():
@@ -335,7 +347,7 @@ def predict(
             d_lo, d_hi = _spread(cl, xs, q)
             shift = (float(np.mean(_log(np.array([d[(c, s)][m] for d in shifted]))
                                    - _log(xs[:len(shifted)]))) if shifted else 0.0)
-            mod = model.get(s, {}).get(m, 0.0)
+            mod = model.get((c, s), model.get(s, {})).get(m, 0.0)
             half_lo = math.sqrt(d_lo**2 + (z * mod)**2 + max(shift, 0.0)**2)
             half_hi = math.sqrt(d_hi**2 + (z * mod)**2 + max(-shift, 0.0)**2)
             lo, hi = p * math.exp(-half_lo), p * math.exp(half_hi)

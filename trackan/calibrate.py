@@ -248,8 +248,9 @@ def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
     a model that is not — an encoder speed differenced per period is a period's mean, not a
     dead time, and a chattering log's alternation sees it one way at odd lags and another at
     even ones — gives S > 1, and the interval is widened by S. Groups the log does not determine
-    (fewer than half the stretches with a minimum) are left out. Returns (S, the estimates as
-    text); S = 1 with fewer than two groups."""
+    (fewer than half the stretches with a minimum) are left out, and with three or more groups
+    S is the smallest over the sets with one group left out (one group alone does not make a
+    disagreement). Returns (S, the estimates as text); S = 1 with fewer than two groups."""
     ns = len(IV_LAGS)
     segments = g.shape[1]
     est, var, text = [], [], []
@@ -273,11 +274,20 @@ def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
             text.append(f"{side} {name} {x * 1e3:.2f}±{se * 1e3:.2f} ms")
     if len(est) < 2:
         return 1.0, ", ".join(text)
-    w = 1.0 / np.asarray(var)
-    xs = np.asarray(est)
-    mean = float(np.sum(w * xs) / np.sum(w))
-    chi2 = float(np.sum(w * (xs - mean) ** 2))
-    return math.sqrt(chi2 / (len(est) - 1)), ", ".join(text)
+
+    def scale(keep: list[int]) -> float:
+        w = 1.0 / np.asarray([var[i] for i in keep])
+        xs = np.asarray([est[i] for i in keep])
+        mean = float(np.sum(w * xs) / np.sum(w))
+        return math.sqrt(float(np.sum(w * (xs - mean) ** 2)) / (len(keep) - 1))
+
+    every = list(range(len(est)))
+    if len(est) < 3:
+        return scale(every), ", ".join(text)
+    # one group alone does not make the disagreement: a weak group's flat moments can put its
+    # minimum anywhere, with stretches that agree on it (an AITSM log's even lags at 9.0 ms
+    # against 0.0–0.5 ms from the three others); the factor is the smallest with one left out
+    return min(scale([i for i in every if i != j]) for j in every), ", ".join(text)
 
 
 def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,

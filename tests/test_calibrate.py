@@ -223,6 +223,17 @@ def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -
     assert len(found) == 4, text
     for (_, par), x in found.items():
         assert abs(x - (5.5 if par == "odd" else 7.0)) < 0.1, text
+    # with one group undetermined the split must stay visible: leaving out the lone even group
+    # would leave two odd ones that agree
+    three = _moments_at(grid, split, 5e-5, 0)
+    three[:, :, [nl + q for q, lag in enumerate(IV_LAGS) if lag % 2 == 0]] = np.nan
+    s3, text3 = _consistency(grid, three)
+    assert text3.count("±") == 3 and s3 > 5.0, (s3, text3)
+    # one stray group among four that agree does not widen (a weak group's flat moments)
+    stray = same.copy()
+    stray[[nl + q for q, lag in enumerate(IV_LAGS) if lag % 2 == 0]] = 0.009
+    s4, text4 = _consistency(grid, _moments_at(grid, stray, 2e-4, 1))
+    assert s4 < 2.0, (s4, text4)
 
 
 def test_the_coupled_model_term_measures_a_wrong_dead_time(runs, plants) -> None:
@@ -245,3 +256,15 @@ def test_the_coupled_model_term_measures_a_wrong_dead_time(runs, plants) -> None
     for s in ("left", "right"):
         assert terms["good"][("smc", s)]["rmse"] < 0.1, terms
         assert terms["wrong"][("smc", s)]["rmse"] > 2 * terms["good"][("smc", s)]["rmse"], terms
+    # with the simulator's sensors the split reading adds a noise of the log's σ, scored on
+    # the ω the controller measured (as the exact replay's ω carries the log's own): the
+    # logged controller's RMSE and MAXE terms stay small
+    noisy = simulate_field_run("L", "sandy-loam", "smc", seed=2, reference=wave_reference(14.0),
+                               motor_lag=0.004)
+    pn = replay_plant(identify_coupled(noisy))[0].with_(substeps=4)
+    pn = pn.with_(lag=calibrate_lag(noisy, pn).lag)
+    out = Analysis(noisy)
+    term = _coupled_model_term(out, noisy, ("smc",), {"smc": {}}, pn, {})
+    assert term is not None, out.notes
+    for s in ("left", "right"):
+        assert term[("smc", s)]["rmse"] < 0.1 and term[("smc", s)]["maxe"] < 0.3, term

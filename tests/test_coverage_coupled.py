@@ -33,10 +33,10 @@ def test_coupled_intervals_cover_the_driven_runs_over_seeds() -> None:
     (coverage 0.9) and the trials independent, fewer than 39 hits (80 %) would have a
     probability of about 2 % (binomial(48, 0.9): mean 43.2, sd 2.1); the sides and controllers
     of a seed share a log, so the trials are fewer in effect. Measured when written: RMSE 42,
-    tv_rate 42, MAXE 41 of 48; on the next 24 seeds (12–35) 88, 77 and 82 of 96 (tv_rate
-    covers 80 % there: below its claim). The median width must stay within 60 % of the value
-    (issue 13's bar), so width cannot buy coverage; the RMSE intervals are 15 % wide, tv_rate
-    24 %. MAXE, the largest error of one sample,
+    tv_rate 43, MAXE 43 of 48; on the next 24 seeds (12–35) 80, 77 and 86 of 96 (RMSE and
+    tv_rate cover 83 % and 80 % there: below their claim). The median width must stay within
+    60 % of the value (issue 13's bar), so width cannot buy coverage; the RMSE intervals are
+    13 % wide, tv_rate 24 %. MAXE, the largest error of one sample,
     is held to 75 % (36)."""
     ref = wave_reference(DURATION)
     hits: dict[str, list[bool]] = {"rmse": [], "tv_rate": [], "maxe": []}

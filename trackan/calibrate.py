@@ -249,11 +249,14 @@ def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
     dead time, and a chattering log's alternation sees it one way at odd lags and another at
     even ones — gives S > 1, and the interval is widened by S. Groups the log does not determine
     (fewer than half the stretches with a minimum) are left out, and with three or more groups
-    S is the smallest over the sets with one group left out (one group alone does not make a
-    disagreement). Returns (S, the estimates as text); S = 1 with fewer than two groups."""
+    S is the smallest over the sets with one group left out that still hold both parities (one
+    group alone does not make a disagreement; an odd–even split does). An estimate at no dead
+    time is not refined by the parabola, so its error is at least half a grid step. Returns
+    (S, the estimates as text); S = 1 with fewer than two groups."""
     ns = len(IV_LAGS)
     segments = g.shape[1]
-    est, var, text = [], [], []
+    step = float(grid[1] - grid[0]) if grid.size > 1 else 0.0
+    est, var, par, text = [], [], [], []
     for j, side in enumerate(("L", "R")):
         for parity, name in ((1, "odd"), (0, "even")):
             cols = [j * ns + q for q, lag in enumerate(IV_LAGS) if lag % 2 == parity]
@@ -264,13 +267,16 @@ def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
             found = [v for v in per if v is not None]
             if x is None or len(found) < max(3, segments // 2):
                 continue
-            # a stretch's estimate is on the grid's parabola: no finer than a tenth of a step
-            floor = 0.1 * float(grid[1] - grid[0]) if grid.size > 1 else 0.0
+            # a stretch's estimate is on the grid's parabola: no finer than a tenth of a step;
+            # one at no dead time is not refined (the minimum may lie beyond the grid), so its
+            # stretches agree on grid[0] to the bit: no finer than half a step
+            floor = (0.5 if x == grid[0] else 0.1) * step
             se = max(float(np.std(found, ddof=1)) / math.sqrt(len(found)), floor)
             if not se > 0:
                 continue
             est.append(x)
             var.append(se * se)
+            par.append(parity)
             text.append(f"{side} {name} {x * 1e3:.2f}±{se * 1e3:.2f} ms")
     if len(est) < 2:
         return 1.0, ", ".join(text)
@@ -282,12 +288,13 @@ def _consistency(grid: np.ndarray, g: np.ndarray) -> tuple[float, str]:
         return math.sqrt(float(np.sum(w * (xs - mean) ** 2)) / (len(keep) - 1))
 
     every = list(range(len(est)))
-    if len(est) < 3:
-        return scale(every), ", ".join(text)
     # one group alone does not make the disagreement: a weak group's flat moments can put its
     # minimum anywhere, with stretches that agree on it (an AITSM log's even lags at 9.0 ms
-    # against 0.0–0.5 ms from the three others); the factor is the smallest with one left out
-    return min(scale([i for i in every if i != j]) for j in every), ", ".join(text)
+    # against 0.0–0.5 ms from the three others); the factor is the smallest with one left
+    # out, of the sets that still hold both parities (an odd–even split stays visible)
+    subsets = [[i for i in every if i != j] for j in every] if len(est) >= 3 else []
+    subsets = [k for k in subsets if len({par[i] for i in k}) == 2]
+    return min(scale(k) for k in (subsets or [every])), ", ".join(text)
 
 
 def calibrate_lag(run: FieldRun, plant: CoupledPlant, *, controller: str | None = None,
@@ -508,7 +515,8 @@ def _precise_lag(run: FieldRun, plant: CoupledPlant, denoised: np.ndarray) -> La
     """`calibrate_lag` on the logged states and on the body-denoised ones (`lag_states`):
     both are consistent (the instruments reach neither the body's sensor noise nor the
     denoiser's smoothing), so the one the log determines more precisely — the narrower 90 %
-    interval of the two that are determined — is kept, and said so. The denoiser wins where the
+    interval of the two that are determined, before the instruments' scale factor
+    (`LagFit.precision`) — is kept, and said so. The denoiser wins where the
     body's noise swamps a smooth log's moments (a noisy PID log on the simulator: 2.4 ms
     [1.5, 3.3] against 6.0 ms [1.8, 9.5]); where the body's signals are clean enough, smoothing
     them only takes real motion out of the residual, and the logged states win (5.7 ms

@@ -450,7 +450,7 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
 
 
 #: realisations of the sensor noise the coupled model-error term averages over
-MODEL_TERM_DRAWS = 3
+MODEL_TERM_DRAWS = 4
 
 
 def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str],
@@ -471,9 +471,11 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     does not follow), or a load faster than the window — and the log cannot say which reading
     is right: the disagreement is the term, per controller (a PID's tv_rate answers to that fast
     part, an SMC's hardly). For the logged controller it is its own replay against its log.
-    Mean over `MODEL_TERM_DRAWS` noise realisations. A smooth log says little of a chattering
-    controller's fast dynamics: that part is the dead time's interval (`calibrate_lag`,
-    widened where the instruments disagree)."""
+    Mean over `MODEL_TERM_DRAWS` noise realisations, whose spread — how much the metric of
+    the next log moves with its own noise, which one replay cannot show — adds in quadrature
+    (the split replays score ω as measured: plus the noise they add). A smooth log says
+    little of a chattering controller's fast dynamics: that part is the dead time's interval
+    (`calibrate_lag`, widened where the instruments disagree)."""
     import numpy as np
     from scipy.signal import savgol_filter
 
@@ -483,17 +485,22 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     from trackan.identify.sensor import estimate_sensors
     from trackan.model.drive import SG_ORDER, SG_WINDOW_S, sg_window_samples
     from trackan.model.plant import invert
-    from trackan.predict import INTERVAL_METRICS
+    from trackan.predict import INTERVAL_METRICS, _measured
 
     if kw.get("noise") is not None or kw.get("rate_hz") is not None:
+        out.notes.append("no model-error term: the replays add a noise or a clock of their own "
+                         "(--noise, --rate)")
         return None
     controllers = tuple(controllers)
     opts = {k: v for k, v in kw.items() if k not in ("noise", "seed", "disturbance")}
+    window = opts.get("window")
     try:
         est = estimate_sensors(run)
         X, U = logged_states(run)
         n = sg_window_samples(run.dt, SG_WINDOW_S, SG_ORDER)
         if X.shape[0] < n:
+            out.notes.append(f"no model-error term: the log has {X.shape[0]} samples, fewer "
+                             f"than the load's {n}-sample window")
             return None
         D, _ = invert(X, U, point, run.dt)
         slow = savgol_filter(D, n, SG_ORDER, axis=0, mode="interp")
@@ -501,34 +508,57 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
         sig = {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total) else 0.0
                for s in SIDES}
         exact = replay(run, controllers=controllers, gains=dict(used), plant=point,
-                       logged=False, **opts).metrics
+                       logged=False, **opts)
+        ex = exact.metrics
         got: dict[tuple[str, str, str], list[float]] = {}
+        split_verdicts: dict[tuple[str, str], set[str]] = {}
         for r in range(MODEL_TERM_DRAWS):
             noise = {s: sig[s] * np.random.default_rng([4099, r, i]).standard_normal(len(X))
                      for i, s in enumerate(SIDES)}
-            m = replay(run, controllers=controllers, gains=dict(used), plant=point,
-                       disturbance=dist, noise=noise, logged=False, **opts).metrics
+            res = replay(run, controllers=controllers, gains=dict(used), plant=point,
+                         disturbance=dist, noise=noise, logged=False, **opts)
             for c in controllers:
                 for s in SIDES:
+                    split_verdicts.setdefault((c, s), set()).add(
+                        str(res.metrics.loc[(c, s), "verdict"]))
+                    # the exact replay's plant ω carries the log's noise (inverted into the
+                    # residual); here the noise is the controller's only: score ω as measured
+                    tr = res.trace(c, s)
+                    w = tr["omega"].to_numpy(np.float64) + noise[s][:len(tr)]
+                    mm = _measured(tr.index.to_numpy(np.float64),
+                                   tr["omega_ref"].to_numpy(np.float64), w,
+                                   tr["u"].to_numpy(np.float64), res.dt, window)
                     for k in INTERVAL_METRICS:
-                        got.setdefault((c, s, k), []).append(
-                            float(cast(float, m.loc[(c, s), k])))
-    except (ReplayError, IdentificationError, ValueError) as err:
+                        got.setdefault((c, s, k), []).append(float(mm[k]))
+    except (ReplayError, IdentificationError, ValueError, KeyError) as err:
         out.notes.append(f"no model-error term: {err}")
         return None
     term: dict[tuple[str, str], dict[str, float]] = {}
+    unmeasured: list[str] = []
     for c in controllers:
         for s in SIDES:
             row = term.setdefault((c, s), {})
+            verdict = str(ex.loc[(c, s), "verdict"])
+            if split_verdicts[(c, s)] != {verdict}:
+                unmeasured.append(f"{c} {s} ({verdict} on the exact residual, "
+                                  f"{'/'.join(sorted(split_verdicts[(c, s)]))} on the split)")
             for k in INTERVAL_METRICS:
-                split = float(np.mean(got[(c, s, k)]))
-                full = float(cast(float, exact.loc[(c, s), k]))
-                ok = split > 0 and full > 0 and math.isfinite(split) and math.isfinite(full)
-                row[k] = abs(math.log(full / split)) if ok else 0.0
+                xs = np.asarray(got[(c, s, k)])
+                split = float(np.mean(xs))
+                full = float(cast(float, ex.loc[(c, s), k]))
+                ok = (split > 0 and full > 0 and math.isfinite(split) and math.isfinite(full)
+                      and bool(np.all(xs > 0)))
+                # and the next log's own noise: the metric's spread over the realisations
+                # (in log units), which the exact replay, one realisation, does not show
+                spread = float(np.std(np.log(xs), ddof=1)) if ok and xs.size > 1 else 0.0
+                row[k] = math.hypot(math.log(full / split), spread) if ok else 0.0
     worst = max((v, c, s, k) for (c, s), d in term.items() for k, v in d.items())
     out.notes.append("model-error term: each controller on the residual's slow part with a "
                      "fresh sensor noise, against the exact residual; largest |log ratio| "
                      f"{worst[0]:.3f} ({worst[1]} {worst[2]} {worst[3]})")
+    if unmeasured:
+        out.notes.append("model-error term: the two readings of the residual end differently "
+                         f"for {'; '.join(unmeasured)}: the term there compares two regimes")
     return term
 
 

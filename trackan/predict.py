@@ -25,7 +25,8 @@ The rule, per controller, side and metric, in log space around the point value `
    controller noise: a paired difference) shifts the metric by about as much as the first
    realisation did (effects that add in variance); the mean log shift δ_s is that bias, and
    the interval is widened by |δ_s| on the side of the metric without it.
-3. **Model error** (when the logged controller is given, ``logged=(name, gains)``) — the
+3. **Model error** (when the logged controller is given, ``logged=(name, gains)``, or the
+   caller measured it, ``model_term``) — the
    self-replay: that controller, with its gains, replayed on the point plant with the same
    options, against the log's own metrics (both of the measured ω: the replay's plant ω plus its
    noise realisation, against the logged ω). Whatever the plant draws and the noise miss —

@@ -453,6 +453,19 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
 MODEL_TERM_DRAWS = 4
 
 
+def _sensors(out: Analysis, run: FieldRun) -> tuple[Any, dict[str, float]]:
+    """The log's sensor estimates (`trackan.identify.sensor.estimate_sensors`, once per
+    analysis: kept in ``out.sensor``) and each track's ω noise σ_tot (0 where not finite).
+    Raises `IdentificationError` as the estimate does."""
+    from trackan.identify.sensor import estimate_sensors
+
+    if out.sensor is None:
+        out.sensor = estimate_sensors(run)
+    est = out.sensor
+    return est, {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total)
+                 else 0.0 for s in SIDES}
+
+
 def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str],
                         used: Mapping[str, Any], point: Any, kw: Mapping[str, Any]
                         ) -> dict[tuple[str, str], dict[str, float]] | None:
@@ -482,7 +495,6 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     from trackan.calibrate import logged_states
     from trackan.engine import replay
     from trackan.errors import ReplayError
-    from trackan.identify.sensor import estimate_sensors
     from trackan.model.drive import SG_ORDER, SG_WINDOW_S, sg_window_samples
     from trackan.model.plant import invert
     from trackan.predict import INTERVAL_METRICS, _measured
@@ -495,7 +507,7 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     opts = {k: v for k, v in kw.items() if k not in ("noise", "seed", "disturbance")}
     window = opts.get("window")
     try:
-        est = estimate_sensors(run)
+        _, sig = _sensors(out, run)
         X, U = logged_states(run)
         n = sg_window_samples(run.dt, SG_WINDOW_S, SG_ORDER)
         if X.shape[0] < n:
@@ -505,8 +517,6 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
         D, _ = invert(X, U, point, run.dt)
         slow = savgol_filter(D, n, SG_ORDER, axis=0, mode="interp")
         dist = {"left": slow[:, 0], "right": slow[:, 1], "R": slow[:, 2], "Mz": slow[:, 3]}
-        sig = {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total) else 0.0
-               for s in SIDES}
         exact = replay(run, controllers=controllers, gains=dict(used), plant=point,
                        logged=False, **opts)
         ex = exact.metrics
@@ -590,7 +600,6 @@ def _noise_free(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
 
     from trackan.engine import replay
     from trackan.errors import ReplayError
-    from trackan.identify.sensor import estimate_sensors
 
     if kw.get("noise") is not None:
         out.notes.append("no noise-free metrics: the replays already add a measurement noise "
@@ -598,13 +607,10 @@ def _noise_free(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
         return
     kw = {k: v for k, v in kw.items() if k not in ("noise", "seed")}
     try:
-        est = estimate_sensors(run)
+        est, sig = _sensors(out, run)
     except IdentificationError as err:
         out.notes.append(f"no noise-free metrics: {err}")
         return
-    out.sensor = est
-    sig = {s: est[s].sigma_total if s in est and math.isfinite(est[s].sigma_total) else 0.0
-           for s in SIDES}
     m = out.result.metrics.copy()
     n = len(run.data)
     sq: dict[str, Any] = {k: 0.0 for k in NOISE_FREE_METRICS}

@@ -6,8 +6,10 @@ of `trackan.engine.kernels` (one per controller, found through the registry
 `trackan.control.CONTROLLERS`); `trackan.engine.reference` holds the plain-Python oracle they are
 tested against.
 
-The plant of each side is the drive model with (m, n) from ``plant`` (default nominal) and the
-load from ``disturbance``: ``"reconstructed"`` (the default: the Savitzky–Golay estimate
+The plant of each side is the drive model with (m, n) — and the dead time of
+`trackan.model.drive.DriveParams.zoh_lag`, the first part of each period still under the
+previous command — from ``plant`` (default nominal) and the load from ``disturbance``:
+``"reconstructed"`` (the default: the Savitzky–Golay estimate
 `trackan.model.drive.reconstruct_load`), ``"exact"`` (the residual of the log under the same
 discrete model the replay integrates, `trackan.model.drive.invert_load`: the log's own
 controller with its own gains replays as the log, to rounding), ``"none"``, or a mapping side →
@@ -543,8 +545,10 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
     ns, n = pr.ref.shape
     prow = np.zeros(len(kern.PLANT_FIELDS))
     for i, s in enumerate(pr.sides):
-        a, b = pr.plants[s].zoh(pr.dt)
-        prow[3 * i:3 * i + 3] = (a, b, 0.0)
+        try:
+            prow[3 * i:3 * i + 3] = pr.plants[s].zoh_lag(pr.dt)
+        except TrackanError as err:
+            raise ReplayError(f"cannot replay on this plant: {err}") from err
     P = np.ascontiguousarray(np.broadcast_to(prow, (G.shape[0], prow.size)))
     if pr.coupled is not None and pr.body is not None and pr.x0 is not None:
         C = np.ascontiguousarray(np.broadcast_to(pr.coupled.row(pr.dt), (G.shape[0], N_PLANT)))

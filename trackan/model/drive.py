@@ -52,16 +52,23 @@ class DriveParams:
     Attributes:
         m: inertia term [V·s²/rad] (paper's m, eq 13), > 0.
         n: damping / back-EMF term [V·s/rad] (paper's n, eq 13), finite.
+        lag: the loop's dead time [s], 0 <= lag < the period: the first ``lag`` seconds of
+            a period the drive still acts on the previous command (a motor's electrical lag,
+            the computation, a speed differenced per period; `zoh_lag`). 0, the default, is
+            the paper's drive.
     """
 
     m: float
     n: float
+    lag: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.m) and self.m > 0.0):
             raise ModelError(f"DriveParams.m must be finite and > 0, got {self.m!r}")
         if not math.isfinite(self.n):
             raise ModelError(f"DriveParams.n must be finite, got {self.n!r}")
+        if not (math.isfinite(self.lag) and self.lag >= 0.0):
+            raise ModelError(f"DriveParams.lag must be finite and >= 0, got {self.lag!r}")
 
     @classmethod
     def nominal(cls) -> DriveParams:
@@ -114,6 +121,22 @@ class DriveParams:
         """Exact zero-order-hold coefficients (a, b) for period ``dt`` [s] (`zoh`)."""
         return zoh(self.m, self.n, dt)
 
+    def zoh_lag(self, dt: float) -> tuple[float, float, float]:
+        """The exact step with the dead time: ``ω[k+1] = a·ω[k] + b·(u[k] − d[k]) −
+        bd·(u[k] − u[k−1])``, where ``bd`` is what the previous command contributes over the
+        first ``lag`` seconds of the period, ``(exp(−n·(dt − lag)/m) − a)/n`` (``lag/m`` when
+        n = 0); (a, b, 0) without a dead time. Raises `ModelError` when lag >= dt."""
+        a, b = self.zoh(dt)
+        if self.lag == 0.0:
+            return a, b, 0.0
+        if not self.lag < dt:
+            raise ModelError(f"the dead time {self.lag:g} s must be shorter than the period "
+                             f"{dt:g} s")
+        # the period's own command acts over the last dt − lag seconds, the previous one over
+        # the first lag seconds: b − b_rest of the period's input response
+        b_rest = zoh(self.m, self.n, dt - self.lag)[1]
+        return a, b, b - b_rest
+
     def step(self, omega: float, u: float, d: float, dt: float) -> float:
         """One exact ZOH step of the drive from speed ``omega`` under held ``u`` and ``d``."""
         a, b = self.zoh(dt)
@@ -146,8 +169,11 @@ def from_zoh(a: float, b: float, dt: float) -> tuple[float, float] | None:
 def invert_load(omega: np.ndarray, u: np.ndarray, dt: float, plant: DriveParams) -> np.ndarray:
     """The residual load [V] per sample that makes the discrete drive (`zoh` over ``dt``)
     reproduce the logged ω [rad/s] under the logged u [V] exactly:
-    ``d[k] = u[k] − (ω[k+1] − a·ω[k])/b``; the last sample, which has no successor, repeats
-    the one before (it drives no logged sample). NaN where ω[k], ω[k+1] or u[k] is."""
+    ``d[k] = u[k] − (ω[k+1] − a·ω[k])/b``, with the plant's dead time
+    ``d[k] = u[k] − (bd/b)·(u[k] − u[k−1]) − (ω[k+1] − a·ω[k])/b`` (`DriveParams.zoh_lag`; the
+    first sample's previous command is its own, as in the replay); the last sample, which has
+    no successor, repeats the one before (it drives no logged sample). NaN where ω[k], ω[k+1]
+    or u[k] is."""
     omega = np.asarray(omega, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
     if omega.shape != u.shape or omega.ndim != 1:
@@ -155,9 +181,12 @@ def invert_load(omega: np.ndarray, u: np.ndarray, dt: float, plant: DriveParams)
             f"omega and u must be 1-D of equal length, got {omega.shape}, {u.shape}")
     if omega.size < 2:
         raise FieldRunError(f"the run has {omega.size} sample(s); the load needs at least 2")
-    a, b = plant.zoh(dt)
+    a, b, bd = plant.zoh_lag(dt)
     d = np.empty_like(omega)
     d[:-1] = u[:-1] - (omega[1:] - a * omega[:-1]) / b
+    if bd:
+        du = np.diff(u, prepend=u[0])
+        d[:-1] -= (bd / b) * du[:-1]
     d[-1] = d[-2]
     return d
 

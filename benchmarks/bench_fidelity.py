@@ -16,7 +16,10 @@ The one-track rows use the nominal drive, which is the simulator's drive: what t
 the load model alone, not identification. The coupled row is ``--plant-model auto`` end to end
 (`trackan.pipeline.analyse`: the coupled plant identified from the log, the logged
 controller found, the loop's dead time estimated from the log, intervals), so it also carries the
-identification's errors; its interval coverage is printed. This is trackan's own simulator, not an
+identification's errors; its interval coverage is printed. The fallback row is the same on
+the log without the body's signals (v, yaw rate, pose): the one-track plant with its fast
+dynamics calibrated from the log (`trackan.calibrate.calibrate_one_track`) on the exact
+residual, with intervals. This is trackan's own simulator, not an
 independent robot: agreement here is necessary, not sufficient.
 
     python benchmarks/bench_fidelity.py [--duration 40] [--quick]
@@ -38,7 +41,9 @@ GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": None,  # Table 1
          "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
 CTRLS = tuple(GAINS)
+BODY = ("v", "yaw_rate", "x", "y", "yaw")
 LOADS = {"one-track, smoothed load": "reconstructed", "one-track, exact residual": "exact",
+         "one-track fallback (no v)": "no-body",
          "coupled (--plant-model auto)": "pipeline"}
 
 
@@ -76,8 +81,8 @@ def main() -> None:
     selfe: dict[str, list[float]] = {k: [] for k in LOADS}
     rank_ok: dict[str, list[bool]] = {k: [] for k in LOADS}
     worst: dict[str, tuple[float, str]] = {k: (0.0, "") for k in LOADS}
-    cover: dict[str, list[bool]] = {"rmse": [], "tv_rate": []}
-    widths: list[float] = []
+    cover: dict[str, dict[str, list[bool]]] = {k: {"rmse": [], "tv_rate": []} for k in LOADS}
+    widths: dict[str, list[float]] = {k: [] for k in LOADS}
     for path, soil, noisy in itertools.product(paths, soils, (False, True)):
         ref = _references(path, a.duration)
         runs = {c: _drive(ref, soil, c, noisy, seed=3) for c in CTRLS}
@@ -86,6 +91,13 @@ def main() -> None:
         for logc, (label, dist) in itertools.product(CTRLS, LOADS.items()):
             if dist == "pipeline":  # `trackan replay LOG --gains G.toml --plant-model auto`
                 res = analyse(runs[logc], controllers=CTRLS, plant_model="auto",
+                              gains={c: g or {} for c, g in GAINS.items()}).result
+            elif dist == "no-body":  # the same on the log without the body's v, yaw rate
+                bare = runs[logc].data.drop(columns=[c for c in BODY
+                                                     if c in runs[logc].data.columns])
+                res = analyse(ta.FieldRun.from_frame(bare, dt=runs[logc].dt, source="no-body",
+                                                     meta=runs[logc].meta),
+                              controllers=CTRLS, plant_model="auto",
                               gains={c: g or {} for c, g in GAINS.items()}).result
             else:
                 res = ta.replay(runs[logc], list(CTRLS),
@@ -103,12 +115,12 @@ def main() -> None:
                     for k, v in e.items():
                         err[label][k].append(v)
                     row = res.metrics.loc[(c, side)]
-                    for k, hits in cover.items():
+                    for k, hits in cover[label].items():
                         if f"{k}_lo" in row.index and np.isfinite(float(row[f"{k}_lo"])):
                             tv = float(truth[c].loc[side, k])
                             hits.append(float(row[f"{k}_lo"]) <= tv <= float(row[f"{k}_hi"]))
-                            widths.append((float(row[f"{k}_hi"]) - float(row[f"{k}_lo"]))
-                                          / max(float(row[k]), 1e-12))
+                            widths[label].append((float(row[f"{k}_hi"]) - float(row[f"{k}_lo"]))
+                                                 / max(float(row[k]), 1e-12))
                     if e["rmse"] > worst[label][0]:
                         worst[label] = (e["rmse"], f"{path}/{soil}/{'noisy' if noisy else 'clean'}"
                                         f" log {logc} → {c} {side}")
@@ -126,10 +138,12 @@ def main() -> None:
               f"{sum(r):>6d} of {len(r):<5d} {100 * max(selfe[label]):16.2e} %")
     for label in LOADS:
         print(f"worst RMSE prediction, {label}: {100 * worst[label][0]:.1f} % ({worst[label][1]})")
-    for k, v in cover.items():
-        print(f"90 % intervals (coupled): {k} covers the driven value in {sum(v)} of {len(v)}")
-    if widths:
-        print(f"interval median width: {100 * np.median(widths):.0f} % of the value")
+    for label in LOADS:
+        if widths[label]:
+            print(f"90 % intervals, {label}: " + ", ".join(
+                f"{k} covers the driven value in {sum(v)} of {len(v)}"
+                for k, v in cover[label].items()) + f"; median width "
+                f"{100 * np.median(widths[label]):.0f} % of the value")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""The one-track drive with a dead time and its exact inversion, checked against a
-plain-Python integration of the continuous drive."""
+"""The one-track fallback: the drive with a dead time, its exact inversion, and the fast
+dynamics calibrated from a log without the body's signals (`trackan.calibrate.
+calibrate_one_track`), checked against a plain-Python integration of the continuous drive."""
 
 from __future__ import annotations
 
@@ -9,10 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from trackan.calibrate import calibrate_one_track
 from trackan.control import coerce_gains, make_step
 from trackan.engine import replay
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, invert_load
+from trackan.pipeline import analyse
 from trackan.run import FieldRun
 
 DT = 0.01
@@ -91,3 +94,109 @@ def test_the_logged_controller_replays_its_log_with_a_dead_time() -> None:
     up = np.concatenate([[u[0]], u[:-1]])
     nxt = a * w[:-1] + b * (u[:-1] - d[:-1]) - bd * (u[:-1] - up[:-1])
     assert np.max(np.abs(nxt - w[1:])) < 1e-9
+
+
+def test_the_fast_dynamics_of_chattering_logs_are_found_and_their_intervals_cover() -> None:
+    """Over seeds, each side's 90 % interval of m and of the dead time covers the truth of the
+    plain-Python drive at least 2 in 3 times (a claim of 90 % on 8 stretches), and the
+    estimates sit within 10 % (m) and 1 ms (dead time)."""
+    m_true, lag_true = 0.05, 0.006
+    hit_m = hit_l = total = 0
+    for seed in range(6):
+        run = _log("smc", {}, seed, m=m_true, lag=lag_true, seconds=24.0)
+        fit = calibrate_one_track(run, {s: DriveParams(0.07, 1.05) for s in ("left", "right")})
+        for s in ("left", "right"):
+            assert fit.status[s] == "ok", fit.notes
+            p = fit.plant[s]
+            assert abs(p.m / m_true - 1) < 0.1, (seed, s, p)
+            assert abs(p.lag - lag_true) < 1e-3, (seed, s, p)
+            assert p.n == 1.05
+            lo, hi = fit.m_interval[s]
+            hit_m += lo <= m_true <= hi
+            lo, hi = fit.lag_interval[s]
+            hit_l += lo <= lag_true <= hi
+            total += 1
+    assert hit_m >= 2 * total // 3, (hit_m, total)
+    assert hit_l >= 2 * total // 3, (hit_l, total)
+
+
+def test_a_log_that_does_not_determine_the_fast_inertia_draws_it_over_the_prior() -> None:
+    """A noise-free PID log barely changes its command at the controller's frequencies: the
+    instruments are weak, and m is drawn over the prior range, not claimed."""
+    run = _log("pid", {"kp": 0.5, "ki": 2.0, "kd": 0.0}, 1, noise=0.0, seconds=12.0)
+    fit = calibrate_one_track(run, {s: DriveParams(0.07, 1.05) for s in ("left", "right")})
+    for s in ("left", "right"):
+        if fit.status[s] == "ok":
+            continue
+        assert fit.m_interval[s] == pytest.approx((0.035, 0.07))
+        assert fit.m_interval[s][0] <= fit.plant[s].m <= fit.m_interval[s][1]
+        assert fit.lag_interval[s] == (0.0, pytest.approx(0.95 * DT))
+    draws = fit.draws(16)
+    for s in ("left", "right"):
+        ms = [d[s].m for d in draws]
+        assert fit.m_interval[s][0] <= min(ms) <= max(ms) <= fit.m_interval[s][1]
+
+
+def test_the_fallback_predicts_another_controller_on_a_load_that_rises_with_speed() -> None:
+    """The auto fallback on a log without body signals: the logged SMC replays as its log, the
+    load's slope ∂d/∂ω = 0.3 shows in the identified damping (n + 0.3), and the prediction of
+    PID from the SMC log is within 2 % of PID driven on the same drive and terrain."""
+    gains = {"smc": {}, "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
+    smc = _log("smc", {}, 5, slope=0.3)
+    pid = _log("pid", gains["pid"], 6, slope=0.3)
+    an = analyse(smc, controllers=("smc", "pid"), gains=gains)
+    assert an.plant_model == "one-track" and an.fast_fit is not None
+    assert any("fast dynamics" in n for n in an.notes), an.notes
+    m = an.result.metrics
+    from trackan.metrics import rmse
+
+    for s in ("left", "right"):
+        assert an.plant[s].n == pytest.approx(1.05 + 0.3, rel=0.05)
+        assert an.plant[s].lag == pytest.approx(0.006, abs=1e-3)
+        assert m.loc[("smc", s), "rmse"] == pytest.approx(m.loc[("logged", s), "rmse"],
+                                                          rel=1e-6)
+        driven = rmse(pid.side(s, "omega") - pid.side(s, "omega_ref"))
+        pred = float(m.loc[("pid", s), "rmse"])
+        assert abs(pred / driven - 1) < 0.02, (s, pred, driven)
+        assert float(m.loc[("pid", s), "rmse_lo"]) <= pred <= float(m.loc[("pid", s), "rmse_hi"])
+    # an explicit one-track plant model keeps the plain one-track replay
+    old = analyse(smc, controllers=("smc", "pid"), gains=gains, plant_model="one-track")
+    assert old.fast_fit is None and all(p.lag == 0.0 for p in old.plant.values())
+
+
+def test_a_sweep_of_a_log_without_body_signals_runs_on_the_fallback_plant() -> None:
+    """`trackan sweep`'s plant (`trackan.pipeline.coupled_plant`) on a log without body signals
+    is the fallback's: its defaults row (Table 1 SMC, the logged controller) scores what the
+    replay scores, the logged RMSE, so sweep and replay predict on one plant and one load."""
+    from trackan.pipeline import coupled_plant
+    from trackan.tune import Axis, Space, sweep
+
+    run = _log("smc", {}, 7, seconds=24.0)
+    an = coupled_plant(run)
+    assert an.coupled_plant is None and an.fast_fit is not None
+    assert all(p.lag > 0 for p in an.plant.values())
+    res = sweep(run, "smc", Space("smc", (Axis("k", 2.0, 4.0),)), method="grid", n=2,
+                plant=an.plant, disturbance="exact", progress=False)
+    logged = replay(run, controllers=("smc",), gains={"smc": {}}, plant=an.plant,
+                    disturbance="exact").metrics
+    row0 = res.metrics_of(0)
+    for s in ("left", "right"):
+        assert float(row0[s]["rmse"]) == pytest.approx(float(logged.loc[("logged", s), "rmse"]),
+                                                       rel=1e-6)
+
+
+def test_a_dead_time_near_the_period_and_a_gap_in_the_log_are_handled() -> None:
+    """A dead time close to the period stays under the replay's ceiling with its interval
+    around it (a draw must be possible); a gap in u keeps the plain one-track replay, said."""
+    run = _log("smc", {}, 2, lag=0.0097, seconds=24.0)
+    an = analyse(run, controllers=("smc", "pid"), gains={"smc": {}, "pid": {"kp": 2.0}})
+    assert an.fast_fit is not None and an.result is not None
+    for s in ("left", "right"):
+        lo, hi = an.fast_fit.lag_interval[s]
+        assert 0.0 <= lo <= an.plant[s].lag <= hi <= 0.95 * DT
+    df = run.data.copy()
+    df.iloc[100, df.columns.get_loc("left.u")] = np.nan
+    gap = FieldRun.from_frame(df, dt=DT, source="gap")
+    an2 = analyse(gap, controllers=("pid",), gains={"pid": {"kp": 2.0}})
+    assert an2.fast_fit is None and an2.result is not None
+    assert any("no one-track fallback" in n and "gaps" in n for n in an2.notes), an2.notes

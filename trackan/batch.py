@@ -492,6 +492,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
     rep = run.meta.import_report
     base: dict[str, Any] = {"file": str(p), "format": run.meta.format,
                             "duration_s": run.duration, "plant_source": an.plant_source,
+                            "plant_model": an.plant_model,
                             "import_warnings": len(rep.warnings) if rep is not None else 0}
     fits: dict[str, Any] = {}
     if an.fit is not None:

@@ -641,8 +641,12 @@ def compare_runs(
             cp = an.coupled_plant if an.plant_model == "coupled" else None
             plants.setdefault(names[i], (an.plant_source, dict(an.plant) if cp is None else
                                          {s: cp.drive(s) for s in SIDES}))
-            models.setdefault(names[i], "one-track" if cp is None else
-                              f"coupled, dead time {cp.lag * 1e3:.2f} ms")
+            fast = getattr(an, "fast_fit", None)
+            models.setdefault(names[i], (
+                f"coupled, dead time {cp.lag * 1e3:.2f} ms" if cp is not None else
+                "one-track, dead time " + ", ".join(
+                    f"{s} {an.plant[s].lag * 1e3:.2f} ms ({fast.status[s]})" for s in SIDES)
+                if fast is not None else "one-track"))
             if i not in measured:
                 measured[i] = _logged_frame(res.metrics)
             for note in (*an.notes, *res.notes):

@@ -17,9 +17,14 @@ the log is found among the replayed ones (`trackan.calibrate.detect_logged`), th
 time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a
 90 % interval over the plant's uncertainty and the model's error (`trackan.predict`, with the
 term of `_coupled_model_term`); the metrics are the measured ones, with
-``<metric>_noise_free`` beside them (`_noise_free`). Otherwise — or with
-``"one-track"`` — the one-track plant of `choose_plant` (each drive alone under the logged load
-as a time series). `Analysis.plant_model` says which, and its notes why. A sweep runs on the
+``<metric>_noise_free`` beside them (`_noise_free`). Otherwise ``"auto"`` falls back to one
+track (`_fast_plant`, `_one_track`): each drive with ``n`` of `choose_plant` and the inertia and
+dead time its controller meets, estimated from the log (`trackan.calibrate.calibrate_one_track`,
+``Analysis.fast_fit``), on the exact residual of that model, with the same intervals,
+model-error term and measured metrics — when the log has both sides' ω and u without gaps and
+the options keep the log's clock and both sides. Else, or with ``"one-track"``, the one-track
+plant of `choose_plant` (each drive alone under the logged load as a time series).
+`Analysis.plant_model` says which, and its notes why. A sweep runs on the
 same plant as the replays (`coupled_plant` gives it without replaying, for `trackan sweep`).
 
 The gains rule, in one place (`choose_gains`): ``"auto"`` (the default) designs gains for each
@@ -92,6 +97,8 @@ class Analysis:
         prediction: the intervals (`trackan.predict.Prediction`), when they were computed.
         sensor: channel → `trackan.identify.sensor.SensorEstimate` (the log's measurement
             noise and quantisation), when the coupled replay estimated them.
+        fast_fit: the one-track fallback's fast dynamics (`trackan.calibrate.FastFit`), when
+            the replays ran on it.
     """
 
     run: FieldRun
@@ -111,6 +118,7 @@ class Analysis:
     lag_fit: Any = None
     slope_fit: Any = None
     prediction: Any = None
+    fast_fit: Any = None
 
 
 def choose_plant(given: DriveParams | Mapping[str, DriveParams] | None, fit: Any
@@ -201,7 +209,8 @@ def analyse(
         plant_model: ``"auto"`` (default), ``"coupled"`` or ``"one-track"`` (module
             docstring; ``"auto"`` notes why it fell back to one track, ``"coupled"`` says it
             could not).
-        interval_draws: plant draws for the coupled replay's intervals (0: none).
+        interval_draws: plant draws for the intervals of the coupled replay and of the
+            one-track fallback (0: none).
         logged: (controller, gains) that made the log, when the caller knows it (checked
             against the log, not trusted): the coupled replay calibrates the loop's dead time
             on it even when it is not among ``controllers``.
@@ -255,7 +264,13 @@ def analyse(
                 coupled = None
                 out.plant_model, out.coupled_plant, out.lag_fit = "one-track", None, None
                 out.logged_controller, out.prediction = None, None
-        if coupled is None:
+        fast = None
+        if coupled is None and plant is None and identify and plant_model == "auto":
+            fast = _fast_plant(out, run, opts)
+            if fast is not None:  # the gains designed for the plant the replays run on
+                used, out.gains_source = choose_gains(controllers, gains, out.plant, dt)
+                _one_track(out, run, tuple(controllers), used, opts, interval_draws)
+        if coupled is None and fast is None:
             out.result = replay(run, controllers=tuple(controllers), gains=used,
                                 plant=out.plant, **opts)
     elif controllers:
@@ -271,14 +286,83 @@ def analyse(
             splant = _sweep_plant(out, run, plant_model)
         out.sweep = run_sweep(run, sweep.controller, space, method=sweep.method, n=sweep.n,
                               seed=sweep.seed, plant=splant if splant is not None else out.plant,
-                              progress=False)
+                              progress=False, disturbance="exact" if splant is None
+                              and out.fast_fit is not None else None)
     return out
 
 
+def _one_track(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
+               used: Mapping[str, Any], opts: Mapping[str, Any], draws: int) -> None:
+    """The one-track fallback's replays (module docstring), on ``out.plant`` as `_fast_plant`
+    left it: each drive with the inertia and dead time its controller meets, on the exact
+    residual of that model, with intervals (plant draws over `trackan.calibrate.FastFit`'s
+    ranges and the model-error term of `_coupled_model_term`) and the measured metrics, as on
+    the coupled plant."""
+    from trackan.engine import replay
+    from trackan.errors import ReplayError
+
+    fast = out.fast_fit
+    point = dict(out.plant)
+    kw = {k: v for k, v in opts.items() if k not in ("disturbance", "rate_hz", "sides")}
+    if draws >= 2:
+        from trackan.predict import predict
+
+        term = _coupled_model_term(out, run, controllers, used, point, kw)
+        try:
+            out.prediction = predict(run, controllers, dict(used), fast.draws(draws),
+                                     point_plant=point, disturbance="exact", model_term=term,
+                                     **kw)
+            from dataclasses import replace
+
+            out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
+            _noise_free(out, run, controllers, used, point, {**kw, "disturbance": "exact"})
+            return
+        except ReplayError as err:
+            out.notes.append(f"no intervals: {err}")
+    out.result = replay(run, controllers=controllers, gains=dict(used), plant=point,
+                        disturbance="exact", **kw)
+    _noise_free(out, run, controllers, used, point, {**kw, "disturbance": "exact"})
+
+
+def _fast_plant(out: Analysis, run: FieldRun, opts: Mapping[str, Any] | None = None) -> Any:
+    """The one-track fallback's plant (`trackan.calibrate.calibrate_one_track` on
+    ``out.plant``, kept in ``out.fast_fit`` and ``out.plant``, its notes added), or None — with
+    a note saying why — when the options ask for another load, clock or one side, or the log
+    lacks a side's ω or u or has gaps or non-finite values in them (then the replays run on the
+    plain one-track plant under the smoothed load)."""
+    import numpy as np
+
+    from trackan.calibrate import calibrate_one_track
+
+    opts = opts or {}
+    why = None
+    need = [f"{s}.{g}" for s in SIDES for g in ("omega", "u")]
+    if opts.get("disturbance", "exact") not in ("exact", "reconstructed"):
+        return None  # a load the caller chose: not the log's; nothing to fall back from
+    if opts.get("rate_hz") or opts.get("sides", "both") != "both":
+        why = "the options ask for another clock or one side"
+    elif any(c not in run.data.columns for c in need):
+        why = "the log lacks a side's ω or u"
+    elif not np.isfinite(run.data[need].to_numpy(dtype=np.float64)).all():
+        why = "the log has gaps or non-finite values in ω or u"
+    if why is not None:
+        out.notes.append(f"no one-track fallback with the log's fast dynamics ({why}): the "
+                         "one-track plant under the logged load as a time series")
+        return None
+    fast = calibrate_one_track(run, out.plant, sources={s: out.plant_source for s in SIDES})
+    out.fast_fit = fast
+    out.plant = dict(fast.plant)
+    out.notes.extend(fast.notes)
+    return fast
+
+
 def _sweep_plant(out: Analysis, run: FieldRun, plant_model: str) -> Any:
-    """The coupled plant with the log's dead time for a sweep without replays, or None."""
+    """The coupled plant with the log's dead time for a sweep without replays, or None (then,
+    with ``plant_model="auto"``, ``out.plant`` is the one-track fallback's: `_fast_plant`)."""
     cp = _coupled(out, run, plant_model, {})
     if cp is None or out.lag_fit is None:
+        if plant_model == "auto":
+            _fast_plant(out, run, {})
         return None
     lo, hi = out.lag_fit.interval
     out.notes.append(f"loop dead time {out.lag_fit.lag * 1e3:.2f} ms [{lo * 1e3:.2f}, "
@@ -295,8 +379,9 @@ def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,
     """The plant a sweep of ``source`` runs on, without replaying anything: the coupled plant
     identified from the log with its dead time (``Analysis.coupled_plant``,
     ``plant_model == "coupled"``) when ``plant_model`` allows it and the log has what it needs,
-    else the one-track plant of `choose_plant` (``Analysis.plant``), with the notes saying
-    why."""
+    else the one-track plant (``Analysis.plant``: with ``"auto"``, the fallback's, its fast
+    dynamics calibrated from the log, ``Analysis.fast_fit``, when the log allows it; else that
+    of `choose_plant`), with the notes saying why."""
     from trackan.errors import ConfigError
 
     if plant_model not in PLANT_MODELS:
@@ -495,7 +580,7 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     from trackan.calibrate import logged_states
     from trackan.engine import replay
     from trackan.errors import ReplayError
-    from trackan.model.drive import SG_ORDER, SG_WINDOW_S, sg_window_samples
+    from trackan.model.drive import SG_ORDER, SG_WINDOW_S, invert_load, sg_window_samples
     from trackan.model.plant import invert
     from trackan.predict import INTERVAL_METRICS, _measured
 
@@ -508,22 +593,29 @@ def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str]
     window = opts.get("window")
     try:
         _, sig = _sensors(out, run)
-        X, U = logged_states(run)
+        size = len(run.data)
         n = sg_window_samples(run.dt, SG_WINDOW_S, SG_ORDER)
-        if X.shape[0] < n:
-            out.notes.append(f"no model-error term: the log has {X.shape[0]} samples, fewer "
+        if size < n:
+            out.notes.append(f"no model-error term: the log has {size} samples, fewer "
                              f"than the load's {n}-sample window")
             return None
-        D, _ = invert(X, U, point, run.dt)
+        if isinstance(point, Mapping):  # one track: each drive's residual alone
+            D = np.stack([invert_load(run.side(s, "omega"), run.side(s, "u"), run.dt,
+                                      point[s]) for s in SIDES], axis=1)
+        else:
+            X, U = logged_states(run)
+            D, _ = invert(X, U, point, run.dt)
         slow = savgol_filter(D, n, SG_ORDER, axis=0, mode="interp")
-        dist = {"left": slow[:, 0], "right": slow[:, 1], "R": slow[:, 2], "Mz": slow[:, 3]}
+        dist = {"left": slow[:, 0], "right": slow[:, 1]}
+        if D.shape[1] == 4:
+            dist |= {"R": slow[:, 2], "Mz": slow[:, 3]}
         exact = replay(run, controllers=controllers, gains=dict(used), plant=point,
-                       logged=False, **opts)
+                       logged=False, disturbance="exact", **opts)
         ex = exact.metrics
         got: dict[tuple[str, str, str], list[float]] = {}
         split_verdicts: dict[tuple[str, str], set[str]] = {}
         for r in range(MODEL_TERM_DRAWS):
-            noise = {s: sig[s] * np.random.default_rng([4099, r, i]).standard_normal(len(X))
+            noise = {s: sig[s] * np.random.default_rng([4099, r, i]).standard_normal(size)
                      for i, s in enumerate(SIDES)}
             res = replay(run, controllers=controllers, gains=dict(used), plant=point,
                          disturbance=dist, noise=noise, logged=False, **opts)

@@ -385,9 +385,23 @@ def _overview(rep: _Report, an: Any) -> None:
         ("duration [s], samples, control rate [Hz]",
          f"{run.duration:.3f}, {len(run.data):,}, {1.0 / run.dt:g}")]
     src = _PLANT_SOURCES.get(an.plant_source, an.plant_source)
+    model = getattr(an, "plant_model", "one-track")
+    fast = getattr(an, "fast_fit", None)
+    cp = getattr(an, "coupled_plant", None)
+    if model == "coupled" and cp is not None:
+        rows.append(("plant model", f"coupled: both drives, thrust on slip, the body; dead "
+                                    f"time {cp.lag * 1e3:.2f} ms"))
+    elif fast is not None:
+        rows.append(("plant model", "one-track (no coupled plant: the notes say why): each "
+                                    "drive with the inertia and dead time its controller "
+                                    "meets, from the log's command changes (" + ", ".join(
+                                        f"{s} {st}" for s, st in fast.status.items()) + ")"))
+    else:
+        rows.append(("plant model", "one-track: each drive alone under the logged load"))
     for s, p in an.plant.items():
-        rows.append((f"plant, {s} side", f"m = {p.m:.5g} V·s²/rad, n = {p.n:.5g} V·s/rad "
-                                         f"({src})"))
+        lag = f", dead time {p.lag * 1e3:.2f} ms" if p.lag else ""
+        rows.append((f"plant, {s} side", f"m = {p.m:.5g} V·s²/rad, n = {p.n:.5g} V·s/rad"
+                                         f"{lag} ({src})"))
     if res is not None:
         for c, g in res.gains.items():
             rows.append((f"gains, {c}: {_gains_label(an, c, g)}", _gains_text(g)))

@@ -425,12 +425,15 @@ def sweep(
     optuna_batch: int = 256,
     client: Any = None,
     base: Any = None,
+    disturbance: str | None = None,
 ) -> SweepResult:
     """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring).
 
     ``base``: a gain set of ``controller`` (e.g. from a gains file) that the gains neither
     swept nor fixed by the space take their values from, instead of the defaults; it is also
     replayed as it is, as a reference row of origin ``"gains"`` (after the defaults row).
+    ``disturbance``: the load of `trackan.engine.replay_batch` (None: its default; the
+    one-track fallback of `trackan.pipeline` sweeps on ``"exact"``, as it replays).
 
     ``chunk`` gain sets go to the kernel at a time; with a `distributed.Client` as ``client``
     the chunks run as Dask tasks on its cluster (for sweeps larger than one machine)."""
@@ -458,7 +461,8 @@ def sweep(
     n_steps = len(run.data) if window is None else int(
         ((run.t >= window[0]) & (run.t <= window[1])).sum())
 
-    kw: dict[str, Any] = {"side": side, "plant": plant, "u_max": u_max, "window": window}
+    kw: dict[str, Any] = {"side": side, "plant": plant, "u_max": u_max, "window": window,
+                          "disturbance": disturbance}
 
     def evaluate(table: pd.DataFrame, bar: Any = None) -> pd.DataFrame:
         starts = list(range(0, len(table), chunk))

@@ -37,7 +37,14 @@ def test_replay_json_has_the_metric_keys(sample_path: Path) -> None:
         (c, s) for c in ("logged", "aitsm", "smc", "pid") for s in ("left", "right")}
     keys = {"controller", "side", "rmse", "maxe", "iae", "energy", "tv_rate", "hf_share",
             "reversal_rate", "verdict", "diverged_at", "saturated_share"}
-    assert all(set(r) == keys for r in recs)
+    # the bench log has no body signals: the one-track fallback gives every prediction its
+    # 90 % interval and its noise-free metrics (issue 13, items 1, 3 and 4)
+    extra = {f"{k}_{e}" for k in ("rmse", "maxe", "tv_rate")
+             for e in ("lo", "hi", "noise_free")} | {"interval_note"}
+    assert all(set(r) == keys | extra for r in recs)
+    assert doc["plant_model"] == "one-track" and doc["one_track_fast"]["left"]["status"]
+    assert all(r[f"{k}_lo"] <= r[k] <= r[f"{k}_hi"] for r in recs if r["controller"] != "logged"
+               for k in ("rmse", "maxe", "tv_rate") if r[f"{k}_lo"] is not None)
     by = {(r["controller"], r["side"]): r for r in recs}
     assert by[("aitsm", "left")]["verdict"] == "chattering"  # Table 1 at 100 Hz
     assert {r["predicted"] for r in doc["stability"] if r["controller"] == "pid"} == {"unstable"}

@@ -235,7 +235,17 @@ def plant_line(an: Any) -> str:
                 f"n = {p.right.n:.4g}; slip stiffness {p.slip_stiffness:.4g} V, body "
                 f"M = {p.body_mass:.4g} V·s²/m, dead time {p.lag * 1e3:.2f} ms")
     src = an.plant_source
-    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" for s, p in an.plant.items())
+    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" + (
+        f", dead time {p.lag * 1e3:.2f} ms" if p.lag else "") for s, p in an.plant.items())
+    fast = getattr(an, "fast_fit", None)
+    if fast is not None:
+        how = ", ".join(f"{s} {st}" for s, st in fast.status.items())
+        n_from = ("n identified from this log" if src == "identified" else
+                  "n of the nominal TR400 drive (the log does not determine it)" if
+                  src == "nominal" else f"n {src}")
+        return (f"plant: one-track (no coupled plant: the notes say why), each drive with the "
+                f"inertia and dead time its controller meets, from this log's command changes "
+                f"({how}), {n_from} — {text}")
     if src == "identified":
         why = "identified from this log"
     elif src == "given":

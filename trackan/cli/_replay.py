@@ -61,7 +61,9 @@ def replay_cmd(
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
     load: str = typer.Option("reconstructed", "--load",
                              help="Load from the log: reconstructed (smoothed), exact (the "
-                                  "residual that replays the log as itself) or none."),
+                                  "residual that replays the log as itself) or none. With "
+                                  "--plant-model auto the coupled plant and the one-track "
+                                  "fallback always take the exact residual."),
     plant_model: str = typer.Option(
         "auto", "--plant-model",
         help="auto (default: coupled when the log allows, else one-track, and the notes say "
@@ -125,7 +127,10 @@ def replay_cmd(
                     "run": str(run_path), "rate_hz": res.rate_hz, "load": res.disturbance,
                     "plant_source": an.plant_source, "gains_source": an.gains_source,
                     "gains": {c: gg.to_dict() for c, gg in res.gains.items()},
-                    "plant": {s: {"m": p.m, "n": p.n} for s, p in res.plant.items()},
+                    "plant": {s: {"m": p.m, "n": p.n, "lag_s": p.lag}
+                              for s, p in res.plant.items()},
+                    "one_track_fast": an.fast_fit.to_dict() if an.fast_fit is not None
+                    else None,
                     "plant_model": an.plant_model,
                     "coupled_plant": coupled_dict(an.coupled_plant),
                     "logged_controller": an.logged_controller,

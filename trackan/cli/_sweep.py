@@ -95,9 +95,10 @@ def sweep_cmd(
                           f"{plant_model!r}")
     run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     # one plant rule with replay and report: given, else the coupled plant identified from the
-    # log when it has the body signals, else the identified one-track plant when the log
-    # determines it, else nominal; the unswept gains, when no file gives them, designed for
-    # the drive (m, n)
+    # log when it has the body signals, else (auto) the one-track fallback's plant with the
+    # inertia and dead time the log gives (swept on the exact residual, as replay runs it),
+    # else the identified one-track plant when the log determines it, else nominal; the
+    # unswept gains, when no file gives them, designed for the drive (m, n)
     an = (analyse(run, identify=False, controllers=(), plant=pl) if pl is not None
           else coupled_plant(run, plant_model))
     if wrc_base is not None:
@@ -110,7 +111,9 @@ def sweep_cmd(
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed,
                 plant=an.coupled_plant if an.coupled_plant is not None else an.plant,
-                u_max=u_max, window=parse_window(window), base=base)
+                u_max=u_max, window=parse_window(window), base=base,
+                disturbance="exact" if an.coupled_plant is None
+                and getattr(an, "fast_fit", None) is not None else None)
     context = [plant_line(an), *an.notes, f"unswept gains: {base_src}"]
     if out is not None:
         res.to_parquet(out)

@@ -804,6 +804,11 @@ def replay(
             if agrees is False:
                 notes.append(f"{c} {side}: predicted {pred} but the replay says "
                              f"{rec['verdict']}")
+    lagged = [s for s in pr.sides if pr.coupled is None and pr.plants[s].lag > 0]
+    if lagged:
+        notes.append(f"the predicted stability is for the drive without its dead time "
+                     f"({', '.join(f'{s} {pr.plants[s].lag * 1e3:.2f} ms' for s in lagged)}); "
+                     "the replay integrates it")
     metrics = pd.DataFrame(rows).set_index(["controller", "side"])[list(METRIC_COLUMNS)]
     stability = pd.DataFrame(stab_rows).set_index(["controller", "side"])
     return ReplayResult(

@@ -236,20 +236,20 @@ def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -
     assert s4 < 2.0, (s4, text4)
 
 
-def test_the_coupled_model_term_measures_a_wrong_dead_time(runs, plants) -> None:
-    """The coupled intervals' model-error term (`pipeline._coupled_model_term`: each controller
+def test_the_model_error_term_measures_a_wrong_dead_time(runs, plants) -> None:
+    """The coupled intervals' model-error term (`pipeline._model_error_term`: each controller
     on the residual's slow part with a fresh sensor noise, against the exact residual) is small
     on the plant with the dead time the log gives, and grows when the plant's dead time is
     wrong: the check can fail. For the logged controller the exact residual is its log."""
     from trackan.calibrate import calibrate_lag
-    from trackan.pipeline import Analysis, _coupled_model_term
+    from trackan.pipeline import Analysis, _model_error_term
 
     run, p = runs["smc"], plants["smc"]
     good = p.with_(lag=calibrate_lag(run, p).lag)  # type: ignore[attr-defined]
     terms = {}
     for name, plant in (("good", good), ("wrong", good.with_(lag=0.0))):
         out = Analysis(run)
-        terms[name] = _coupled_model_term(out, run, tuple(GAINS), GAINS, plant, {})
+        terms[name] = _model_error_term(out, run, tuple(GAINS), GAINS, plant, {})
         assert terms[name] is not None, out.notes
         assert any("model-error term" in n for n in out.notes), out.notes
         assert set(terms[name]) == {(c, s) for c in GAINS for s in ("left", "right")}
@@ -264,7 +264,7 @@ def test_the_coupled_model_term_measures_a_wrong_dead_time(runs, plants) -> None
     pn = replay_plant(identify_coupled(noisy))[0].with_(substeps=4)
     pn = pn.with_(lag=calibrate_lag(noisy, pn).lag)
     out = Analysis(noisy)
-    term = _coupled_model_term(out, noisy, ("smc",), {"smc": {}}, pn, {})
+    term = _model_error_term(out, noisy, ("smc",), {"smc": {}}, pn, {})
     assert term is not None, out.notes
     for s in ("left", "right"):
         assert term[("smc", s)]["rmse"] < 0.1 and term[("smc", s)]["maxe"] < 0.3, term

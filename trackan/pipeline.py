@@ -16,7 +16,7 @@ identification (`trackan.identify.identify_coupled`) succeeds; then the controll
 the log is found among the replayed ones (`trackan.calibrate.detect_logged`), the loop's dead
 time is estimated from the log (`trackan.calibrate.calibrate_lag`), and each prediction has a
 90 % interval over the plant's uncertainty and the model's error (`trackan.predict`, with the
-term of `_coupled_model_term`); the metrics are the measured ones, with
+term of `_model_error_term`); the metrics are the measured ones, with
 ``<metric>_noise_free`` beside them (`_noise_free`). Otherwise ``"auto"`` falls back to one
 track (`_fast_plant`, `_one_track`): each drive with ``n`` of `choose_plant` and the inertia and
 dead time its controller meets, estimated from the log (`trackan.calibrate.calibrate_one_track`,
@@ -296,32 +296,11 @@ def _one_track(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
     """The one-track fallback's replays (module docstring), on ``out.plant`` as `_fast_plant`
     left it: each drive with the inertia and dead time its controller meets, on the exact
     residual of that model, with intervals (plant draws over `trackan.calibrate.FastFit`'s
-    ranges and the model-error term of `_coupled_model_term`) and the measured metrics, as on
-    the coupled plant."""
-    from trackan.engine import replay
-    from trackan.errors import ReplayError
-
-    fast = out.fast_fit
-    point = dict(out.plant)
+    ranges and the model-error term) and the measured metrics, as on the coupled plant
+    (`_predict_or_replay`)."""
     kw = {k: v for k, v in opts.items() if k not in ("disturbance", "rate_hz", "sides")}
-    if draws >= 2:
-        from trackan.predict import predict
-
-        term = _coupled_model_term(out, run, controllers, used, point, kw)
-        try:
-            out.prediction = predict(run, controllers, dict(used), fast.draws(draws),
-                                     point_plant=point, disturbance="exact", model_term=term,
-                                     **kw)
-            from dataclasses import replace
-
-            out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
-            _noise_free(out, run, controllers, used, point, {**kw, "disturbance": "exact"})
-            return
-        except ReplayError as err:
-            out.notes.append(f"no intervals: {err}")
-    out.result = replay(run, controllers=controllers, gains=dict(used), plant=point,
-                        disturbance="exact", **kw)
-    _noise_free(out, run, controllers, used, point, {**kw, "disturbance": "exact"})
+    plants = out.fast_fit.draws(draws) if draws >= 2 else None
+    _predict_or_replay(out, run, controllers, used, dict(out.plant), kw, plants)
 
 
 def _fast_plant(out: Analysis, run: FieldRun, opts: Mapping[str, Any] | None = None) -> Any:
@@ -496,8 +475,6 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
     out.plant_model = "coupled"
     out.plant_source = "identified"
     if draws >= 2:
-        from trackan.predict import predict
-
         # rejection: a draw whose model cannot reproduce the logged states (a thrust limit
         # below the load the log carried, say) is one the log rules out; draw twice as many and
         # keep the first ``draws`` the log allows
@@ -519,19 +496,38 @@ def _coupled_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
             out.notes.append(f"intervals: {dropped} of {len(cand)} plant draws are ruled out "
                              f"by the log (their model cannot reproduce the logged states); "
                              f"{len(plants)} kept")
-        term = _coupled_model_term(out, run, controllers, used, point, kw)
+        _predict_or_replay(out, run, controllers, used, point, kw, plants)
+        return
+    _predict_or_replay(out, run, controllers, used, point, kw, None)
+
+
+def _predict_or_replay(out: Analysis, run: FieldRun, controllers: tuple[str, ...],
+                       used: Mapping[str, Any], point: Any, kw: Mapping[str, Any],
+                       plants: list[Any] | None) -> None:
+    """The replays on the exact residual of ``point`` (coupled or side → drive) with the
+    measured and noise-free metrics (`_noise_free`): with intervals over ``plants`` and the
+    model-error term (`_model_error_term`, `trackan.predict.predict`) when draws are given,
+    else — or when the intervals cannot be formed, said so — the point replay alone."""
+    from trackan.engine import replay
+    from trackan.errors import ReplayError
+
+    exact = {**kw, "disturbance": "exact"}
+    if plants is not None:
+        from dataclasses import replace
+
+        from trackan.predict import predict
+
+        term = _model_error_term(out, run, controllers, used, point, kw)
         try:
             out.prediction = predict(run, controllers, dict(used), plants, point_plant=point,
-                                     disturbance="exact", model_term=term, **kw)
-            from dataclasses import replace
-
+                                     model_term=term, **exact)
             out.result = replace(out.prediction.result, metrics=out.prediction.metrics)
-            _noise_free(out, run, controllers, used, point, kw)
+            _noise_free(out, run, controllers, used, point, exact)
             return
         except ReplayError as err:
             out.notes.append(f"no intervals: {err}")
-    out.result = replay(run, controllers=controllers, gains=dict(used), plant=point, **kw)
-    _noise_free(out, run, controllers, used, point, kw)
+    out.result = replay(run, controllers=controllers, gains=dict(used), plant=point, **exact)
+    _noise_free(out, run, controllers, used, point, exact)
 
 
 #: realisations of the sensor noise the coupled model-error term averages over
@@ -551,10 +547,11 @@ def _sensors(out: Analysis, run: FieldRun) -> tuple[Any, dict[str, float]]:
                  else 0.0 for s in SIDES}
 
 
-def _coupled_model_term(out: Analysis, run: FieldRun, controllers: Sequence[str],
-                        used: Mapping[str, Any], point: Any, kw: Mapping[str, Any]
-                        ) -> dict[tuple[str, str], dict[str, float]] | None:
-    """The model-error term of the coupled plant's intervals (term 3 of `trackan.predict`),
+def _model_error_term(out: Analysis, run: FieldRun, controllers: Sequence[str],
+                      used: Mapping[str, Any], point: Any, kw: Mapping[str, Any]
+                      ) -> dict[tuple[str, str], dict[str, float]] | None:
+    """The model-error term of the intervals on the coupled plant and on the one-track
+    fallback's (``point`` a side → drive mapping) (term 3 of `trackan.predict`),
     (controller, side) → metric → δ_m = |log(exact / split)|.
 
     The replay re-applies the residual the model leaves, and part of it is fast. The model's

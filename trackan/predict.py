@@ -39,7 +39,7 @@ The rule, per controller, side and metric, in log space around the point value `
    a check that cannot fail measures nothing. Without ``logged`` there is no such term and a
    note says so. On the coupled plant the caller measures it (``model_term``): per controller,
    the replay on the residual's slow part plus a fresh sensor noise against the replay on the
-   exact residual (`trackan.pipeline._coupled_model_term`).
+   exact residual (`trackan.pipeline._model_error_term`).
 
 The terms are independent and add in quadrature: ``half_lo = sqrt(d_lo² + (z·δ_m)² [+ δ_s²])``
 and ``half_hi`` alike (d: term 1); ``lo = p·exp(−half_lo)``, ``hi = p·exp(half_hi)``. No

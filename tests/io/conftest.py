@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import trackan as ta
-from trackan.simulate import simulate_field_run
+from trackan.analysis.simulate import simulate_field_run
 
 DRIVE = [f"{s}.{g}" for s in ("left", "right") for g in ("omega", "omega_ref", "u", "current")]
 ODOM = ["x", "y", "v", "yaw_rate", "sinkage"]

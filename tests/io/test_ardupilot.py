@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import trackan as ta
+from trackan.analysis.simulate import simulate_field_run
 from trackan.io import log_info, open_run
 from trackan.io.mapping import parse_source
 from trackan.io.write import RoverOutputs, write_run
-from trackan.simulate import simulate_field_run
 
 LOGS = Path(__file__).resolve().parents[3] / "shared" / "logs" / "ardupilot"
 SIDES = ("left", "right")

@@ -15,6 +15,7 @@ never written) is walked from the start instead, with a warning.
 
 from __future__ import annotations
 
+import bz2
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -23,7 +24,7 @@ import numpy as np
 from trackan._numba import njit
 from trackan.errors import LogReadError
 from trackan.io._limits import Budget, clean_text, inflate
-from trackan.io._rosbulk import Channel
+from trackan.io._rostypes import Channel
 
 __all__ = ["MAGIC", "bag_index", "read_bag", "walk_chunk"]
 
@@ -317,12 +318,11 @@ class _Reader:
 
 def _partial(data: bytes, compression: str, declared: int) -> bytes:
     """What a cut chunk still inflates to (never more than it declares)."""
-    import bz2
-
     try:
         if compression == "bz2":
             return bz2.BZ2Decompressor().decompress(data, max_length=declared)
         if compression == "lz4":
+            # lazy: start-up (lz4, for lz4-compressed data only)
             import lz4.frame  # type: ignore[import-untyped]
 
             return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=declared))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from typing import Any
 
 from trackan.io.mapping import SourcePath
@@ -55,8 +56,6 @@ def make_getter(sp: SourcePath) -> Any:
     """A fast accessor for ``sp`` on attribute-style messages (rosbags dataclasses): the field
     path through `operator.attrgetter`, a JointState-style name lookup cached while the names
     stay the same. Dict messages (JSON channels) go through `extract`."""
-    import operator
-
     path = operator.attrgetter(".".join(sp.fields))
     index, name = sp.index, sp.name
     cache: list[Any] = [None, -1]

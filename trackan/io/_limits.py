@@ -15,13 +15,14 @@ only, and log text made safe to print.
 from __future__ import annotations
 
 import bz2
+import io
 import os
 import re
 import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from trackan.errors import LogReadError
+from trackan.errors import ConfigError, LogReadError
 
 __all__ = ["MAX_MEMORY", "MAX_RATIO", "SMALL", "Budget", "check_regular_file", "clean_text",
            "inflate"]
@@ -93,8 +94,6 @@ class Budget:
     def __post_init__(self) -> None:
         if not isinstance(self.max_memory, int) or isinstance(self.max_memory, bool) or \
                 self.max_memory < 1 << 20:
-            from trackan.errors import ConfigError
-
             raise ConfigError(f"max_memory must be a whole number of bytes ≥ 1 MiB, got "
                               f"{self.max_memory!r}")
 
@@ -126,6 +125,7 @@ def inflate(path: Path, what: str, data: bytes | memoryview, compression: str, d
             if compression == "zstd":
                 out = _zstd_capped(data, declared)
             elif compression == "lz4":
+                # lazy: start-up (lz4, for lz4-compressed data only)
                 import lz4.frame  # type: ignore[import-untyped]
 
                 out = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data),
@@ -152,9 +152,7 @@ def inflate(path: Path, what: str, data: bytes | memoryview, compression: str, d
 
 
 def _zstd_capped(data: bytes | memoryview, declared: int) -> bytes:
-    import io
-
-    import zstandard
+    import zstandard  # lazy: start-up (zstandard)
 
     with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(bytes(data))) as r:
         return r.read(declared + 1)
@@ -163,7 +161,7 @@ def _zstd_capped(data: bytes | memoryview, declared: int) -> bytes:
 def inflate_file(path: Path, src: Path, dst: Path, budget: Budget, limit: int) -> int:
     """Stream-decompress the zstd file ``src`` into ``dst`` (a ROS 2 bag's ``.db3.zstd``),
     refusing more than ``limit`` bytes or a bomb ratio. Returns the bytes written."""
-    import zstandard
+    import zstandard  # lazy: start-up (zstandard)
 
     csize = src.stat().st_size
     total = 0

@@ -26,7 +26,7 @@ import numpy as np
 from trackan._numba import njit
 from trackan.errors import LogReadError
 from trackan.io._limits import Budget, clean_text, inflate
-from trackan.io._rosbulk import Channel
+from trackan.io._rostypes import Channel
 
 __all__ = ["MAGIC", "McapSummary", "read_mcap", "records", "summary"]
 

@@ -27,6 +27,7 @@ import shutil
 import signal
 import sqlite3
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,16 @@ from urllib.parse import quote
 import numpy as np
 
 from trackan.errors import LogReadError
-from trackan.io._limits import MAX_RATIO, SMALL, Budget, check_regular_file, clean_text, inflate
+from trackan.io._limits import (
+    MAX_RATIO,
+    SMALL,
+    Budget,
+    check_regular_file,
+    clean_text,
+    inflate,
+    inflate_file,
+)
+from trackan.io._rostypes import Channel
 
 __all__ = ["BagMeta", "read_metadata", "read_ros2"]
 
@@ -63,6 +73,7 @@ class BagMeta:
 def _safe_yaml(text: str, path: Path) -> Any:
     """YAML without anchors or aliases: the event stream is checked first (libyaml's parser
     where it is installed), then the document loaded with the safe loader."""
+    # lazy: start-up (PyYAML)
     import yaml  # type: ignore[import-untyped]
 
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
@@ -178,7 +189,7 @@ class _Storage:
 
 def read_ros2(folder: Path, sink: Any, budget: Budget) -> BagMeta:
     """Hand the wanted topics' messages of a ROS 2 bag folder to ``sink``."""
-    from trackan.io._mcap import read_mcap
+    from trackan.io._mcap import read_mcap  # lazy: start-up (numba kernels)
 
     meta = read_metadata(folder)
     for w in meta.warnings:
@@ -217,8 +228,6 @@ def read_ros2(folder: Path, sink: Any, budget: Budget) -> BagMeta:
 def _on_term() -> Any:
     """While a temporary file exists, SIGTERM exits through the ``finally`` that removes it
     (the main thread only; elsewhere the handler cannot be set and nothing changes)."""
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         return None
 
@@ -239,8 +248,6 @@ def _qos_check(sink: Any, topic: str, qos: dict[str, Any], stored: str) -> None:
 
 
 def _inflate_file(folder: Path, f: Path, tmp: Path, budget: Budget) -> Path:
-    from trackan.io._limits import inflate_file
-
     free = shutil.disk_usage(tmp).free
     limit = min(MAX_TEMP, max(free - (256 << 20), 0))
     dst = tmp / f.name.removesuffix(".zstd")
@@ -250,8 +257,6 @@ def _inflate_file(folder: Path, f: Path, tmp: Path, budget: Budget) -> Path:
 
 def _read_sqlite(folder: Path, db: Path, fi: int, sink: Any, budget: Budget,
                  qos: dict[str, Any], per_message: bool, unlink: bool) -> None:
-    from trackan.io._rosbulk import Channel
-
     uri = f"file:{quote(str(db.resolve()))}?mode=ro&immutable=1"
     try:
         con = sqlite3.connect(uri, uri=True)
@@ -294,7 +299,7 @@ def _read_messages(con: sqlite3.Connection, db: Path, mapped: np.ndarray | None,
                    ids: list[int], sink: Any, budget: Budget, per_message: bool) -> None:
     """The wanted topics' rows: by the compiled B-tree walk where it reads the file exactly
     (`trackan.io._sqlite`), else by windowed aggregate queries."""
-    from trackan.io._sqlite import NotExact, table_rows
+    from trackan.io._sqlite import NotExact, table_rows  # lazy: start-up (numba kernels)
 
     row = con.execute("SELECT rootpage, sql FROM sqlite_master WHERE type='table' AND "
                       "name='messages'").fetchone()
@@ -385,7 +390,7 @@ def _query_messages(con: sqlite3.Connection, db: Path, fi: int, ids: list[int], 
 def _inflate_messages(db: Path, data: bytes | np.ndarray, starts: np.ndarray, lens: np.ndarray,
                       budget: Budget) -> tuple[bytes, np.ndarray, np.ndarray]:
     """Message-mode compression: each message a zstd frame, inflated within the budget."""
-    import zstandard
+    import zstandard  # lazy: start-up (zstandard)
 
     out: list[bytes] = []
     total = 0

@@ -1,13 +1,14 @@
-"""The decoding side of the bulk ROS readers: channels, batches of raw messages, values.
+"""The decoding side of the bulk ROS readers: batches of raw messages into values.
 
-The readers (`trackan.io._mcap`, `_bag`, `_ros2`) walk their containers and hand over, per
-channel, batches of raw messages (one buffer, start offsets, lengths, log times). `RosSink`
-decodes every batch at once: through a program compiled from the channel's message definition
-(`trackan.io._cdr`) where the mapped fields allow it, otherwise message by message through
-rosbags (CDR, ROS 1) or `json.loads` (JSON channels) as before, per channel, so one unusual
-type never slows the others down. Channels that cannot be decoded at all (an unknown encoding,
-a definition rosbags' parser refuses, such as service events) are skipped with one warning
-each; their messages are counted as seen and failed.
+The readers (`trackan.io._mcap`, `_bag`, `_ros2`, picked by `trackan.io._rosread.read_ros`)
+walk their containers and hand over, per channel (`trackan.io._rostypes.Channel`), batches of
+raw messages (one buffer, start offsets, lengths, log times). `RosSink` decodes every batch at
+once: through a program compiled from the channel's message definition (`trackan.io._cdr`)
+where the mapped fields allow it, otherwise message by message through rosbags (CDR, ROS 1)
+or `json.loads` (JSON channels) as before, per channel, so one unusual type never slows the
+others down. Channels that cannot be decoded at all (an unknown encoding, a definition
+rosbags' parser refuses, such as service events) are skipped with one warning each; their
+messages are counted as seen and failed.
 """
 
 from __future__ import annotations
@@ -19,37 +20,13 @@ from typing import Any
 
 import numpy as np
 
+from trackan.io._extract import FieldMissingError, make_getter
 from trackan.io._limits import clean_text, cut_error
+from trackan.io._rostypes import Channel
 from trackan.io.mapping import SourcePath
+from trackan.io.ros import _register  # the one way a log's definition is parsed
 
-__all__ = ["Channel", "RosSink", "TopicData", "read_ros"]
-
-
-def read_ros(fmt: str, path: Any, sink: Any, budget: Any) -> None:
-    """Feed the mapped channels of a ROS log (``fmt`` ``mcap``, ``bag`` or ``ros2``) to
-    ``sink`` through its format's bulk reader, within ``budget``."""
-    if fmt == "mcap":
-        from trackan.io._mcap import read_mcap
-
-        read_mcap(path, sink, budget)
-    elif fmt == "bag":
-        from trackan.io._bag import read_bag
-
-        read_bag(path, sink, budget)
-    else:
-        from trackan.io._ros2 import read_ros2
-
-        read_ros2(path, sink, budget)
-
-@dataclass
-class Channel:
-    """One channel (MCAP), connection (ROS 1 bag) or topic (ROS 2 storage)."""
-
-    topic: str
-    msgtype: str
-    encoding: str  # "cdr", "ros1", "json", or whatever the file says
-    definition: str | None = None  # the message definition carried in the log, if any
-    qos: str = ""  # offered QoS profiles (ROS 2), as the storage says
+__all__ = ["RosSink", "TopicData"]
 
 
 @dataclass
@@ -72,8 +49,6 @@ class _Fallback:
     """rosbags (or json) message by message, with the accessors of `trackan.io._extract`."""
 
     def __init__(self, decode: Any, leaves: Mapping[str, SourcePath], header: bool) -> None:
-        from trackan.io._extract import make_getter
-
         self.decode = decode
         self.getters = {k: make_getter(sp) for k, sp in leaves.items()}
         self.header = header
@@ -81,8 +56,6 @@ class _Fallback:
 
     def run(self, buf: np.ndarray, starts: np.ndarray, lens: np.ndarray
             ) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
-        from trackan.io._extract import FieldMissingError
-
         m = starts.size
         ok = np.zeros(m, dtype=np.bool_)
         hdr = np.full(m, -1, dtype=np.int64)
@@ -158,7 +131,7 @@ class RosSink:
 
     def _store(self, kind: str) -> Any:
         if kind not in self.stores:
-            from rosbags.typesys import Stores, get_typestore
+            from rosbags.typesys import Stores, get_typestore  # lazy: start-up (rosbags)
 
             self.stores[kind] = get_typestore(Stores.ROS1_NOETIC if kind == "ros1"
                                               else Stores.ROS2_HUMBLE)
@@ -194,8 +167,6 @@ class RosSink:
         if sig in self.bad_defs:
             return self.bad_defs[sig]
         if ch.definition and name not in ts.types:
-            from trackan.io.ros import _register  # the one way a log's definition is parsed
-
             try:
                 _register(ts, name, ch.definition)
             except Exception as err:
@@ -211,7 +182,7 @@ class RosSink:
 
     def _compile(self, ts: Any, ch: Channel, kind: str, leaves: Mapping[str, SourcePath]
                  ) -> Any:
-        from trackan.io._cdr import Unsupported, compile_program
+        from trackan.io._cdr import Unsupported, compile_program  # lazy: start-up (numba)
 
         defs = ts.fielddefs  # the parsed field lists (get_msgdef would generate code)
 
@@ -251,7 +222,7 @@ class RosSink:
             for k, why in dec.missing.items():
                 self.missing.setdefault(k, why)
         else:
-            from trackan.io._cdr import walk
+            from trackan.io._cdr import walk  # lazy: start-up (numba)
 
             ok, v, st = walk(buf, np.ascontiguousarray(starts, dtype=np.int64),
                              np.ascontiguousarray(lens, dtype=np.int64), dec.prog,

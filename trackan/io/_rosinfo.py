@@ -7,8 +7,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from trackan.errors import LogReadError
 from trackan.io._limits import Budget, clean_text
-from trackan.io._rosbulk import Channel, RosSink
+from trackan.io._rosbulk import RosSink
+from trackan.io._rostypes import Channel
 
 __all__ = ["ros_info"]
 
@@ -38,7 +40,7 @@ def ros_info(path: Path, fmt: str, budget: Budget
     rows: list[tuple[str, str, int | None, Channel | None]] = []
     lo = hi = None
     if fmt == "mcap":
-        from trackan.io._mcap import channel_counts, summary
+        from trackan.io._mcap import channel_counts, summary  # lazy: start-up (numba kernels)
 
         chans, lo, hi, warnings = channel_counts(path, budget)
         with path.open("rb") as fh:
@@ -52,13 +54,11 @@ def ros_info(path: Path, fmt: str, budget: Budget
                 else None
             rows.append((topic, typ, count, Channel(topic, name, enc, definition)))
     elif fmt == "bag":
-        from trackan.io._bag import MAGIC, bag_index
+        from trackan.io._bag import MAGIC, bag_index  # lazy: start-up (numba kernels)
 
         size = path.stat().st_size
         with path.open("rb") as fh:
             if fh.read(len(MAGIC)) != MAGIC:
-                from trackan.errors import LogReadError
-
                 raise LogReadError(path, "not a ROS1 bag (no '#ROSBAG V2.0' line)")
             try:
                 conns, chunks = bag_index(fh, size)
@@ -75,7 +75,7 @@ def ros_info(path: Path, fmt: str, budget: Budget
         for cid, ch in sorted(conns.items()):
             rows.append((ch.topic, ch.msgtype, counts.get(cid, 0), ch))
     else:
-        from trackan.io._ros2 import ros2_topics
+        from trackan.io._ros2 import ros2_topics  # lazy: start-up (the ROS 2 reader, sqlite3)
 
         topics, dur, warnings = ros2_topics(path)
         for t in topics:
@@ -131,8 +131,8 @@ def _merge(rows: list[tuple[str, str, int | None, Channel | None]], judge: RosSi
 
 def _bag_scan(path: Path, budget: Budget) -> tuple[dict[int, Channel], dict[int, int],
                                                   int | None, int | None]:
-    from trackan.io._bag import read_bag
-    from trackan.io._mcap import _Counter
+    from trackan.io._bag import read_bag  # lazy: start-up (numba kernels)
+    from trackan.io._mcap import _Counter  # lazy: start-up (numba kernels)
 
     class _BagCounter(_Counter):
         def batch(self, key: Any, buf: Any, starts: Any, lens: Any, log_ns: Any) -> None:

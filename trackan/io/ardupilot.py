@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from trackan.io.mavlink import DFStats, TlogStats, read_dataflash, read_tlog
+
 __all__ = ["BATTERY_PARAMS", "THROTTLE_LEFT", "THROTTLE_RIGHT", "nominal_battery",
            "read_params", "rover_doc"]
 
@@ -58,13 +60,9 @@ def read_params(path: Path, family: str) -> dict[str, float]:
     names: Any
     values: Any
     if family == "dataflash":
-        from trackan.io.mavlink import DFStats, read_dataflash
-
         tab = read_dataflash(path, {"PARM"}, DFStats()).get("PARM", {})
         names, values = tab.get("Name", ()), tab.get("Value", ())
     else:
-        from trackan.io.mavlink import TlogStats, read_tlog
-
         _, rec = read_tlog(path, {"PARAM_VALUE"}, TlogStats())["PARAM_VALUE"]
         names = rec["param_id"] if rec.size else ()
         values = rec["param_value"] if rec.size else ()

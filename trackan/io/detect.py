@@ -1,14 +1,14 @@
 """Which preset reads a log: an inventory of its sources, presets matched by message type and
 role, the automatic choice, and the starter signal map of ``trackan map``.
 
-ROS sources are found by what they are, not by their names: any ``nav_msgs/Odometry`` is a
-body-twist and pose source, any ``geometry_msgs/Twist`` or ``TwistStamped`` a command, any
-``sensor_msgs/JointState`` whose joint names say a side (``left``/``right``) a wheel source
-(``wheel``, ``track`` or ``sprocket`` in the name ranks first), a ``Float64MultiArray`` or
-``Float32MultiArray`` with ``volt`` in its topic a voltage pair. Names only rank the candidates
-of one role (a ``<name>_velocity_controller/odom`` before ``/odom`` before a filtered or GPS
-odometry; a ``cmd_vel`` before other commands); the next ones become alternatives used when
-the first has no data.
+ROS sources are found by what they are, not by their names (`trackan.io._rosroles`): any
+``nav_msgs/Odometry`` is a body-twist and pose source, any ``geometry_msgs/Twist`` or
+``TwistStamped`` a command, any ``sensor_msgs/JointState`` whose joint names say a side
+(``left``/``right``) a wheel source (``wheel``, ``track`` or ``sprocket`` in the name ranks
+first), a ``Float64MultiArray`` or ``Float32MultiArray`` with ``volt`` in its topic a voltage
+pair. Names only rank the candidates of one role (a ``<name>_velocity_controller/odom`` before
+``/odom`` before a filtered or GPS odometry; a ``cmd_vel`` before other commands); the next
+ones become alternatives used when the first has no data.
 
 `choose` builds every preset that covers the log's family and keeps the one that finds the most
 drive signals (ω, ω_ref, u per side; then the most signals in all; then the order of
@@ -17,6 +17,7 @@ drive signals (ω, ω_ref, u per side; then the most signals in all; then the or
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -24,6 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from trackan._text import clean, cut
+from trackan.errors import ConfigError, LogReadError
+from trackan.io._liberrors import library_errors
+from trackan.io._limits import Budget
+from trackan.io._rosbulk import RosSink
+from trackan.io._rosread import read_ros
+from trackan.io._rosroles import JOINTS, ODOM, TWIST, TWIST_ST, norm_type
+from trackan.io.ardupilot import read_params
 from trackan.io.mapping import (
     PARAM_PRESETS,
     PRESET_NAMES,
@@ -33,28 +41,21 @@ from trackan.io.mapping import (
     SourcePath,
     preset_map,
 )
+from trackan.io.mavlink import DFStats, _mav2, _scan_df
 from trackan.run import DRIVE_SIGNALS, SIDES, SIGNAL_UNITS, VehicleGeometry
 
 __all__ = ["DRIVE", "Choice", "Inventory", "choose", "found_signals", "hint", "no_drive_message",
-           "ros_doc", "starter_map"]
+           "starter_map"]
 
 #: The drive signals a preset is judged by.
 DRIVE = tuple(f"{s}.{g}" for s in SIDES for g in DRIVE_SIGNALS)
 
-_ODOM = "nav_msgs/Odometry"
-_TWIST = "geometry_msgs/Twist"
-_TWIST_ST = "geometry_msgs/TwistStamped"
-_JOINTS = "sensor_msgs/JointState"
-_MULTI = ("std_msgs/Float64MultiArray", "std_msgs/Float32MultiArray")
-_WHEELISH = ("sprocket", "wheel", "track")
-_MAX_ALTS = 4  # alternatives per signal (the map grammar nests five levels at most)
-
 #: Fields worth mapping, by ROS message type (starter map and error text).
 _ROS_FIELDS: Mapping[str, tuple[str, ...]] = {
-    _ODOM: ("twist.twist.linear.x", "twist.twist.angular.z", "pose.pose.position.x",
-            "pose.pose.position.y"),
-    _TWIST: ("linear.x", "angular.z"),
-    _TWIST_ST: ("twist.linear.x", "twist.angular.z"),
+    ODOM: ("twist.twist.linear.x", "twist.twist.angular.z", "pose.pose.position.x",
+           "pose.pose.position.y"),
+    TWIST: ("linear.x", "angular.z"),
+    TWIST_ST: ("twist.linear.x", "twist.angular.z"),
     "std_msgs/Float64MultiArray": ("data[0]", "data[1]"),
     "std_msgs/Float32MultiArray": ("data[0]", "data[1]"),
     "std_msgs/Float64": ("data",),
@@ -72,10 +73,6 @@ _MAV_DRIVE = ("WENC", "WHEEL_DISTANCE", "RCOU", "SERVO_OUTPUT_RAW", "BAT", "SYS_
               "ESC_TELEMETRY_1_TO_4", "RCIN", "RC_CHANNELS", "RC_CHANNELS_OVERRIDE",
               "NAV_CONTROLLER_OUTPUT", "VFR_HUD", "ATTITUDE", "GPS", "GPS_RAW_INT",
               "DEBUG_FLOAT_ARRAY", "TRK", "CTUN")
-
-
-def _norm(msgtype: str) -> str:
-    return msgtype.replace("/msg/", "/")
 
 
 @dataclass(frozen=True)
@@ -121,12 +118,10 @@ def inventory(path: Path, fmt: str, sources: Sequence[Mapping[str, Any]],
     joints: dict[str, tuple[str, ...]] = {}
     params = None
     if family == "ros":
-        js = [n for n in types if _norm(types[n]) == _JOINTS and counts.get(n) != 0]
+        js = [n for n in types if norm_type(types[n]) == JOINTS and counts.get(n) != 0]
         if js and not (fmt == "ros2" and _ros2_file_compressed(path)):
             joints = _joint_names(path, fmt, js, max_memory)
     else:
-        from trackan.io.ardupilot import read_params
-
         params = read_params(path, family)
         fields = _mav_fields(path, family)
     return Inventory(fmt, types, counts, fields, joints, params)
@@ -141,11 +136,6 @@ def _joint_names(path: Path, fmt: str, topics: list[str], max_memory: int
     """Joint names of the first message of each JointState topic, through the bulk readers
     (within the reading budget; reading stops once every topic gave one message). Names that
     cannot be read stay unknown: the import then says what it finds."""
-    from trackan.errors import LogReadError
-    from trackan.io import library_errors
-    from trackan.io._limits import Budget
-    from trackan.io._rosbulk import RosSink
-
     class First(RosSink):
         def __init__(self) -> None:
             super().__init__({f"{t}@name": SourcePath(t, ("name",)) for t in topics}, False)
@@ -174,8 +164,6 @@ def _joint_names(path: Path, fmt: str, topics: list[str], max_memory: int
     sink = First()
     budget = Budget(max_memory)
     damage: tuple[type[BaseException], ...] = (LogReadError, *library_errors())
-    from trackan.io._rosbulk import read_ros
-
     try:
         read_ros(fmt, path, sink, budget)
     except _DoneError:
@@ -187,8 +175,7 @@ def _joint_names(path: Path, fmt: str, topics: list[str], max_memory: int
 
 def _ros2_file_compressed(path: Path) -> bool:
     """A ROS 2 bag whose storage files are compressed whole (info does not inflate them)."""
-    from trackan.errors import LogReadError
-    from trackan.io._ros2 import read_metadata
+    from trackan.io._ros2 import read_metadata  # lazy: start-up (sqlite3, ROS 2 reader)
 
     try:
         meta = read_metadata(path)
@@ -199,106 +186,8 @@ def _ros2_file_compressed(path: Path) -> bool:
 
 def _mav_fields(path: Path, family: str) -> dict[str, tuple[str, ...]]:
     if family == "dataflash":
-        from trackan.io.mavlink import DFStats, _scan_df
-
         return {t.name: tuple(t.labels) for t in _scan_df(path, DFStats()).values() if t.count}
-    from trackan.io.mavlink import _mav2
-
     return {cls.msgname: tuple(cls.fieldnames) for cls in _mav2().mavlink_map.values()}
-
-
-# -- ros-diff-drive by type and role ------------------------------------------------------------
-
-
-def _odom_rank(name: str) -> tuple[int, int, str]:
-    n = name.lower()
-    score = 0
-    if any(k in n for k in ("velocity_controller", "diff_drive", "wheel", "drive_controller")):
-        score -= 3
-    if n.endswith("/odom"):
-        score -= 1
-    if any(k in n for k in ("filtered", "gps", "global", "ekf", "fused")):
-        score += 2
-    return score, n.count("/"), n
-
-
-def _cmd_rank(name: str) -> tuple[int, int, str]:
-    n = name.lower()
-    score = -2 if n.endswith("cmd_vel") else -1 if "cmd" in n else 0
-    return score, n.count("/"), n
-
-
-def _side_joint(names: Sequence[str], side: str) -> str | None:
-    """The joint of one side: its name says the side; sprocket, then wheel or track, first."""
-    best: tuple[int, int, str] | None = None
-    for i, j in enumerate(names):
-        lo = j.lower()
-        if side not in lo:
-            continue
-        rank = 0 if "sprocket" in lo else 1 if any(w in lo for w in _WHEELISH) else 2
-        if best is None or (rank, i) < best[:2]:
-            best = (rank, i, j)
-    return best[2] if best is not None else None
-
-
-def _chain(specs: list[dict[str, Any]]) -> dict[str, Any] | None:
-    specs = specs[:_MAX_ALTS + 1]
-    for a, b in zip(reversed(specs[:-1]), reversed(specs[1:]), strict=True):
-        a["or"] = b
-    return specs[0] if specs else None
-
-
-def ros_doc(topics: Mapping[str, tuple[str, tuple[str, ...]]]
-            ) -> tuple[dict[str, Any], list[str], list[str]]:
-    """The ``ros-diff-drive`` map document for a log's topics (topic → (type, joint names)),
-    with notes (which topic serves which role) and warnings (module docstring)."""
-    by_type: dict[str, list[str]] = {}
-    for t, (ty, _) in topics.items():
-        by_type.setdefault(_norm(ty), []).append(t)
-    odoms = sorted(by_type.get(_ODOM, []), key=_odom_rank)
-    cmds = sorted(by_type.get(_TWIST, []) + by_type.get(_TWIST_ST, []), key=_cmd_rank)
-    volts = sorted((t for ty in _MULTI for t in by_type.get(ty, []) if "volt" in t.lower()),
-                   key=lambda t: (0 if "motor" in t.lower() else 1, t))
-    notes: list[str] = []
-    warns: list[str] = []
-    joints: list[tuple[str, str, str]] = []  # (topic, left joint, right joint)
-    for t in by_type.get(_JOINTS, []):
-        names = topics[t][1]
-        left, right = _side_joint(names, "left"), _side_joint(names, "right")
-        if left and right:
-            joints.append((t, left, right))
-            if not any(w in f"{left}{right}".lower() for w in _WHEELISH):
-                warns.append(f"{t}: joints {left!r}/{right!r} say a side but not wheel, "
-                             "track or sprocket; taken as the drive wheels")
-    sig: dict[str, Any] = {}
-    for i, side in enumerate(SIDES):
-        om: list[dict[str, Any]] = [{"source": f"{t}:velocity[{(lj, rj)[i]}]"}
-                                    for t, lj, rj in joints]
-        om += [{"source": f"{o}:twist.twist.linear.x", "derive": f"skid_{side}",
-                "with": f"{o}:twist.twist.angular.z"} for o in odoms]
-        ref = []
-        for c in cmds:
-            pre = "twist." if _norm(topics[c][0]) == _TWIST_ST else ""
-            ref.append({"source": f"{c}:{pre}linear.x", "derive": f"skid_{side}",
-                        "with": f"{c}:{pre}angular.z", "kind": "command"})
-        for name, specs in ((f"{side}.omega", om), (f"{side}.omega_ref", ref),
-                            (f"{side}.u", [{"source": f"{v}:data[{i}]"} for v in volts]),
-                            (f"{side}.current", [{"source": f"{t}:effort[{(lj, rj)[i]}]"}
-                                                 for t, lj, rj in joints])):
-            top = _chain(specs)
-            if top is not None:
-                sig[name] = top
-    for name, fld in (("v", "twist.twist.linear.x"), ("yaw_rate", "twist.twist.angular.z"),
-                      ("x", "pose.pose.position.x"), ("y", "pose.pose.position.y")):
-        top = _chain([{"source": f"{o}:{fld}"} for o in odoms])
-        if top is not None:
-            sig[name] = top
-    for role, found in (("wheel joints", [f"{t} ({lj}, {rj})" for t, lj, rj in joints]),
-                        ("odometry", odoms), ("command", cmds), ("voltage", volts)):
-        if found:
-            more = f" (then {', '.join(found[1:_MAX_ALTS + 1])})" if len(found) > 1 else ""
-            notes.append(f"ros-diff-drive: {role} {found[0]}{more}")
-    return {"signals": sig}, notes, warns
 
 
 # -- what a map finds and the choice ---------------------------------------------------------
@@ -344,8 +233,6 @@ class Choice:
 
 def build(inv: Inventory, family: str, vehicle: VehicleGeometry | None) -> list[Choice]:
     """Every preset that covers ``family``, built for this log, ranked best first."""
-    from trackan.errors import ConfigError
-
     out = []
     for pr in PRESET_NAMES:
         fams = PARAM_PRESETS.get(pr) or tuple(PRESETS[pr])
@@ -370,7 +257,6 @@ def choose(inv: Inventory, family: str, vehicle: VehicleGeometry | None
     note = f"preset auto: {best.line()}"
     if len(ranked) > 1:
         note += f"; runner-up {ranked[1].line()}"
-    import dataclasses
 
     smap = dataclasses.replace(best.smap, notes=(note, *best.smap.notes))
     return smap, ranked
@@ -382,9 +268,9 @@ def candidates(inv: Inventory, limit: int = 8) -> list[str]:
     live = inv.live()
     if inv.fmt in ("mcap", "bag", "ros2"):
         for n in live:
-            ty = _norm(inv.types[n])
+            ty = norm_type(inv.types[n])
             flds: list[str] = list(_ROS_FIELDS.get(ty, ()))
-            if ty == _JOINTS:
+            if ty == JOINTS:
                 names = inv.joints.get(n, ())
                 flds = [f"velocity[{j}]" for j in names[:4]] + (["…"] if len(names) > 4 else [])
             if flds:
@@ -485,10 +371,10 @@ def starter_map(path: Path, inv: Inventory, ranked: Sequence[Choice]) -> tuple[s
     ros = inv.fmt in ("mcap", "bag", "ros2")
     for n in inv.types:
         cnt = inv.counts.get(n)
-        ty = _norm(inv.types[n])
+        ty = norm_type(inv.types[n])
         if ros:
             flds: Sequence[str] = _ROS_FIELDS.get(ty, ())
-            if ty == _JOINTS:
+            if ty == JOINTS:
                 flds = [f"{k}[{j}]" for j in inv.joints.get(n, ())[:16]
                         for k in ("velocity", "effort")]
         else:
@@ -502,6 +388,4 @@ def starter_map(path: Path, inv: Inventory, ranked: Sequence[Choice]) -> tuple[s
 
 def _no_alt(sp: SignalSpec) -> SignalSpec:
     """``sp`` without its alternatives (the starter map writes the one that applies)."""
-    import dataclasses
-
     return dataclasses.replace(sp, alt=None)

@@ -38,6 +38,8 @@ from typing import Any
 
 from trackan._toml import read_toml
 from trackan.errors import ConfigError
+from trackan.io._rosroles import ros_doc
+from trackan.io.ardupilot import rover_doc
 from trackan.run import SIGNAL_UNITS, VehicleGeometry
 
 __all__ = [
@@ -429,7 +431,7 @@ def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None,
     """The signal map of a built-in preset for a format family; ``params``: the log's
     parameters, for the presets that read them (`PARAM_PRESETS`); ``topics``: the log's
     topics with data → (message type, joint names of a JointState), for ``ros-diff-drive``,
-    which then finds its sources by message type and role (`trackan.io.detect.ros_doc`)."""
+    which then finds its sources by message type and role (`trackan.io._rosroles.ros_doc`)."""
     if preset not in PRESET_NAMES:
         raise ConfigError(f"unknown preset {preset!r}; built in: {', '.join(PRESET_NAMES)}")
     fams = PARAM_PRESETS.get(preset) or tuple(PRESETS[preset])
@@ -437,14 +439,10 @@ def preset_map(preset: str, family: str, vehicle: VehicleGeometry | None = None,
         raise ConfigError(f"preset {preset!r} has no map for {family} logs "
                           f"(it covers {', '.join(fams)})")
     if preset in PARAM_PRESETS:
-        from trackan.io.ardupilot import rover_doc
-
         doc, notes, warns = rover_doc(params or {}, family)
         smap = _from_doc(doc, f"preset {preset}", preset, vehicle)
         return dataclasses.replace(smap, notes=tuple(notes), warnings=tuple(warns))
     if preset == "ros-diff-drive" and topics is not None:
-        from trackan.io.detect import ros_doc
-
         doc, notes, warns = ros_doc(topics)
         if doc["signals"]:
             smap = _from_doc(doc, f"preset {preset}", preset, vehicle)

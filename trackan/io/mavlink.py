@@ -19,6 +19,7 @@ decoded with pymavlink's parsers only.
 
 from __future__ import annotations
 
+import re
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ _LATEST_US = 10_413_792_000 * 10**6  # 2300-01-01 [µs since the epoch]
 
 
 def _mav2() -> Any:
-    from pymavlink.dialects.v20 import ardupilotmega
+    from pymavlink.dialects.v20 import ardupilotmega  # lazy: start-up (pymavlink)
 
     return ardupilotmega
 
@@ -69,8 +70,6 @@ _STRUCT_NP = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i
 def mavlink_dtype(cls: Any) -> np.dtype[Any]:
     """A numpy dtype for a pymavlink message class, from its own wire format (field order,
     types and array lengths)."""
-    import re
-
     fmt = cls.unpacker.format
     fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
     tokens = re.findall(r"(\d*)([a-zA-Z])", fmt.lstrip("<"))
@@ -94,7 +93,7 @@ def tlog_types(path: Path, warnings: list[str] | None = None) -> tuple[dict[str,
     """(message type → count, duration [s]) of a tlog (frames walked, nothing decoded).
     Timestamps that are not times (negative as int64, i.e. ≥ 2^63 µs, or beyond the year
     2300) give a duration of 0 and a line in ``warnings``."""
-    from trackan.io._bulk import tlog_scan
+    from trackan.io._bulk import tlog_scan  # lazy: start-up (numba kernels)
 
     mav = _mav2()
     counts, _, first, last = tlog_scan(_map(path))
@@ -117,6 +116,7 @@ def read_tlog(path: Path, wanted: set[str], stats: TlogStats
               ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Wanted type → (timestamps [µs], structured records), decoded in bulk; frames whose CRC
     fails are counted and dropped."""
+    # lazy: start-up (numba kernels)
     from trackan.io._bulk import N_IDS, gather_rows, tlog_collect, tlog_scan
 
     mav = _mav2()
@@ -238,7 +238,7 @@ def _df_walk(path: Path, step: Any) -> None:
 
 
 def _scan_df(path: Path, stats: DFStats) -> dict[int, DFType]:
-    from trackan.io._bulk import df_scan
+    from trackan.io._bulk import df_scan  # lazy: start-up (numba kernels)
 
     lengths = np.zeros(256, dtype=np.int64)
     lengths[128] = 89
@@ -279,7 +279,7 @@ def dataflash_types(path: Path) -> tuple[dict[str, int], float]:
 
 def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DFStats
                ) -> dict[str, dict[str, np.ndarray]]:
-    from trackan.io._bulk import df_gather
+    from trackan.io._bulk import df_gather  # lazy: start-up (numba kernels)
 
     by_name = {t.name: t for t in types.values()}
     widths = np.zeros(256, dtype=np.int64)
@@ -321,7 +321,7 @@ def _decode_df(path: Path, types: dict[int, DFType], wanted: set[str], stats: DF
         f32 = [lab for ch, lab in zip(t.fmt, t.labels, strict=False)
                if ch == "f" and lab in fields and fields[lab][1] % 4 == 0]
         if f32 and w % 4 == 0 and b % 4 == 0 and m:
-            from trackan.io._bulk import widen_f32
+            from trackan.io._bulk import widen_f32  # lazy: start-up (numba kernels)
 
             offs = np.array([fields[lab][1] // 4 for lab in f32], dtype=np.int64)
             wide = widen_f32(raw.view(np.float32), w // 4, offs, np.empty((len(f32), m)))

@@ -60,14 +60,14 @@ class RosStats:
 
 
 def _typestore(kind: str) -> Any:
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up (rosbags)
 
     return get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
 
 
 def _register(ts: Any, name: str, text: str) -> None:
     """Register a message definition carried in the log (rosbags' parser; never evaluated)."""
-    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys import get_types_from_msg  # lazy: start-up (rosbags)
 
     types: dict[str, Any] = {}
     parts = text.split("\n" + "=" * 80 + "\n")
@@ -83,7 +83,7 @@ def _register(ts: Any, name: str, text: str) -> None:
 
 
 def _open_mcap(path: Path) -> Any:
-    from mcap.reader import make_reader
+    from mcap.reader import make_reader  # lazy: start-up (mcap)
 
     fh = path.open("rb")
     return fh, make_reader(fh)
@@ -214,7 +214,7 @@ def bag_topics(path: Path) -> list[TopicInfo]:
 
 
 def _any_reader(path: Path) -> Any:
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader  # lazy: start-up (rosbags)
 
     try:
         reader = AnyReader([path], default_typestore=_typestore("ros2"))
@@ -256,7 +256,7 @@ def iter_bag(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessa
 def iter_sqlite_direct(path: Path, topics: set[str], stats: RosStats) -> Iterator[RosMessage]:
     """Messages of a ROS2 sqlite3 bag read straight from its ``messages`` table (read-only),
     for bags whose reader yields fewer messages than the metadata lists."""
-    import sqlite3
+    import sqlite3  # lazy: start-up (sqlite3)
 
     ts = _typestore("ros2")
     for db in sorted(path.glob("*.db3")):

@@ -60,7 +60,7 @@ def _col(run: FieldRun, name: str) -> np.ndarray:
 
 def _ros_messages(run: FieldRun, ros1: bool, odom_every: int):  # type: ignore[no-untyped-def]
     """Yield (topic, msgtype, timestamp_ns, message) in time order; and the typestore."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up (rosbags)
 
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     T = ts.types
@@ -125,10 +125,12 @@ def _ros_messages(run: FieldRun, ros1: bool, odom_every: int):  # type: ignore[n
 
 
 def _write_ros(run: FieldRun, path: Path, kind: str, odom_every: int, compress: bool) -> Path:
-    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag1 import Writer as Writer1  # lazy: start-up (rosbags)
+
+    # lazy: start-up (rosbags)
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
-    from rosbags.rosbag2 import Writer as Writer2
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.rosbag2 import Writer as Writer2  # lazy: start-up (rosbags)
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up (rosbags)
 
     ros1 = kind == "bag"
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -159,8 +161,8 @@ def _write_ros(run: FieldRun, path: Path, kind: str, odom_every: int, compress: 
 
 def _write_mcap(run: FieldRun, path: Path, odom_every: int) -> Path:
     """MCAP, ros2 profile: ros2msg schemas from rosbags' typestore, CDR data, zstd chunks."""
-    from mcap.writer import CompressionType, Writer
-    from rosbags.typesys import Stores, get_typestore
+    from mcap.writer import CompressionType, Writer  # lazy: start-up (mcap)
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up (rosbags)
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     with path.open("wb") as fh:
@@ -182,7 +184,7 @@ def _write_mcap(run: FieldRun, path: Path, odom_every: int) -> Path:
 
 
 def _write_tlog(run: FieldRun, path: Path) -> Path:
-    from pymavlink.dialects.v20 import ardupilotmega as mav2
+    from pymavlink.dialects.v20 import ardupilotmega as mav2  # lazy: start-up (pymavlink)
 
     mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     t0_us = _start_ns(run) // 1000
@@ -292,7 +294,7 @@ def _write_tlog_rover(run: FieldRun, path: Path, out: RoverOutputs, slow_every: 
     """MAVLink 2: PARAM_VALUE (servo functions and ranges) first; then per sample
     WHEEL_DISTANCE, SERVO_OUTPUT_RAW, SYS_STATUS, PID_TUNING (axes 7, 8); every
     ``slow_every``-th sample GPS_RAW_INT, VFR_HUD, ATTITUDE."""
-    from pymavlink.dialects.v20 import ardupilotmega as m
+    from pymavlink.dialects.v20 import ardupilotmega as m  # lazy: start-up (pymavlink)
 
     mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
     t0 = _start_ns(run) // 1000

@@ -1,26 +1,25 @@
-"""The drive controllers and their registry.
-
-`CONTROLLERS` maps a name to a `ControllerSpec` (gains, plain-Python step, stability rule, trace
-columns, block grouping, kernel module); it is the only place in trackan that does. Adding a
-controller = one module here (ending in its ``SPEC``), one kernel module in
-`trackan.engine.kernels`, and one entry below.
-"""
+"""The drive controllers and their registry: one module per controller (its gains, plain-Python
+step, stability rule, trace columns, block grouping, design rule and ``SPEC``) and
+`trackan.control.registry`, whose `CONTROLLERS` is the only place in trackan that maps a name to
+a controller. Adding a controller = one module here, one law in `trackan.engine.kernels`, and
+one entry in the registry. This front door only re-exports."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from types import MappingProxyType
-from typing import Any
-
-from trackan.control import aitsm, ardupilot_wrc, pid, smc
-from trackan.control._gains import gains_from_mapping
 from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport, Step
 from trackan.control.aitsm import TABLE1_ASSUMPTIONS, AITSMGains
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains
 from trackan.control.pid import PIDGains
+from trackan.control.registry import (
+    CONTROLLERS,
+    coerce_gains,
+    design_gains,
+    make_step,
+    spec,
+    spec_of,
+)
 from trackan.control.smc import SMCGains
 from trackan.control.stability import predict_stability, predict_stability_table
-from trackan.errors import ConfigError
 
 __all__ = [
     "BASE_TRACE",
@@ -41,55 +40,3 @@ __all__ = [
     "spec",
     "spec_of",
 ]
-
-#: name → spec, the registry.
-CONTROLLERS: Mapping[str, ControllerSpec] = MappingProxyType({
-    s.name: s for s in (aitsm.SPEC, smc.SPEC, pid.SPEC, ardupilot_wrc.SPEC)
-})
-
-
-def spec(name: str) -> ControllerSpec:
-    """The spec of a registered controller; a `ConfigError` listing the known ones if none."""
-    try:
-        return CONTROLLERS[name]
-    except KeyError:
-        raise ConfigError(f"unknown controller {name!r}; choose from {list(CONTROLLERS)}"
-                          ) from None
-
-
-def spec_of(gains: Any) -> ControllerSpec:
-    """The spec whose gains class ``gains`` is an instance of."""
-    for s in CONTROLLERS.values():
-        if type(gains) is s.gains:
-            return s
-    raise ConfigError(f"{type(gains).__name__} is not the gains class of a registered "
-                      f"controller ({', '.join(CONTROLLERS)})")
-
-
-def coerce_gains(name: str, g: Any, where: str | None = None) -> Any:
-    """``g`` as the gains of controller ``name``: None → its defaults, a mapping → checked
-    fields, an instance → itself."""
-    sp = spec(name)
-    if g is None:
-        return sp.gains()
-    if isinstance(g, sp.gains):
-        return g
-    if isinstance(g, Mapping):
-        return gains_from_mapping(sp.gains, g, where=where or f"gains[{name!r}]")
-    raise ConfigError(f"gains[{name!r}] must be a {sp.gains.__name__} or a mapping, got "
-                      f"{type(g).__name__}")
-
-
-def design_gains(name: str, m: float, n: float, dt: float) -> tuple[Any, str]:
-    """Gains of controller ``name`` that suit the drive (m, n) at period ``dt`` and the rule
-    that made them (`ControllerSpec.design`); the defaults, said so, for a controller
-    without one."""
-    sp = spec(name)
-    if sp.design is None:
-        return sp.gains(), "the defaults (no design rule)"
-    return sp.design(m, n, dt)
-
-
-def make_step(gains: Any, dt: float, u_max: float = 24.0) -> Step:
-    """The plain-Python step object of a gain set."""
-    return spec_of(gains).step(gains, dt, u_max)

@@ -2,7 +2,7 @@
 
 Exponents are gains and can be swept, so a general path is kept (``exp(μ·log x)``), but exponents
 that have a cheap exact form use it (Table 1's μ1 = 2.5 and μ3 = 0.25 do; see
-../shared/design/PERFORMANCE.md). The mode is chosen per gain set from μ's value.
+docs/architecture.md, "The kernels"). The mode is chosen per gain set from μ's value.
 
 The functions are numba-compiled (inlined into the replay kernels); the plain-Python step
 objects of the controllers call the very same functions through their ``py_func``, so the

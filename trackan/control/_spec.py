@@ -10,7 +10,7 @@ controller's type or name.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from trackan.errors import ConfigError
 
-__all__ = ["BASE_TRACE", "ControllerSpec", "StabilityReport", "Step"]
+__all__ = ["BASE_TRACE", "ControllerSpec", "StabilityReport", "Step", "module_spec"]
 
 #: Trace columns every controller records (per sample k): the plant's ω, the applied u and
 #: the error e = ω − ω_ref. A spec's ``trace`` starts with these.
@@ -27,7 +27,7 @@ BASE_TRACE: tuple[str, ...] = ("omega", "u", "e")
 
 @dataclass(frozen=True, slots=True)
 class StabilityReport:
-    """A controller's predicted stability for one gain set (CONTROLLERS.md §7).
+    """A controller's predicted stability for one gain set (docs/controllers.md §7).
 
     Attributes:
         controller: the registry name.
@@ -89,6 +89,14 @@ class ControllerSpec:
         design: ``(m, n, dt) → (gains, rule)``: gains that suit a drive plant (m, n) at period
             ``dt`` by a stated design rule, checked stable by ``stability`` (the CLI's
             ``--gains auto``); None: the defaults are used.
+        proposed: the controller the paper proposes (AITSM): Table 2's improvements are over
+            it.
+        bench_gains: the gains the simulator drives with when none are given, where the
+            defaults do not suit its 100 Hz bench (AITSM's Table 1 diverges there); None: the
+            defaults.
+        firmware: the robot firmware whose own controller this is (``"ardupilot"``), whose
+            logs carry its parameters and whose parameter files trackan writes; empty for
+            the paper's controllers.
     """
 
     name: str
@@ -103,7 +111,24 @@ class ControllerSpec:
     notes: Callable[[Any], tuple[str, ...]] = lambda g: ()
     projection: str = ""
     design: Callable[[float, float, float], tuple[Any, str]] | None = None
+    proposed: bool = False
+    bench_gains: Any = None
+    firmware: str = ""
 
     def __post_init__(self) -> None:
         if self.trace[: len(BASE_TRACE)] != BASE_TRACE:
             raise ConfigError(f"{self.name}: trace must start with {BASE_TRACE}")
+
+
+def module_spec(namespace: Mapping[str, Any], **fields: Any) -> ControllerSpec:
+    """The spec of the controller module whose ``globals()`` is ``namespace``, from the names
+    every controller module defines — ``stability``, ``sample`` and ``_block_key``, and where
+    it has them ``design`` and ``_notes`` — and its law, the kernel module of the same name in
+    `trackan.engine.kernels`; ``fields``: the rest (name, title, gains, step, trace, …)."""
+    module = str(namespace["__name__"]).rsplit(".", 1)[-1]
+    found: dict[str, Any] = {"stability": namespace["stability"], "sample": namespace["sample"],
+                             "block_key": namespace["_block_key"],
+                             "kernel": f"trackan.engine.kernels.{module}"}
+    found |= {k: namespace[n] for k, n in (("design", "design"), ("notes", "_notes"))
+              if n in namespace}
+    return ControllerSpec(**(found | fields))

@@ -1,4 +1,4 @@
-"""Adaptive integral terminal sliding mode controller (paper eqs 21–31, CONTROLLERS.md §3).
+"""Adaptive integral terminal sliding mode controller (paper eqs 21–31, docs/controllers.md §3).
 
 Everything about AITSM in one place: its gains (Table 1 defaults), its plain-Python step (the
 oracle of `trackan.engine.kernels.aitsm`), its stability prediction (§7), its trace columns and
@@ -15,9 +15,9 @@ import numpy as np
 
 from trackan.control._gains import GainsBase, check_finite
 from trackan.control._pow import mode_of, pow_of
-from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
+from trackan.control._spec import BASE_TRACE, StabilityReport, module_spec
 from trackan.errors import ConfigError
-from trackan.model.drive import M0, N0
+from trackan.model.drive import M0, N0, zoh
 
 __all__ = ["SPEC", "TABLE1_ASSUMPTIONS", "AITSMGains", "AITSMStep"]
 
@@ -154,7 +154,7 @@ class AITSMStep:
         return math.isfinite(self.ei)
 
 
-# -- stability (CONTROLLERS.md §7) ----------------------------------------------------------------
+# -- stability (docs/controllers.md §7) ------------------------------------------------------
 
 _GRID = np.logspace(-9, 4, 1400)
 
@@ -165,7 +165,7 @@ def terminal_interval(g: AITSMGains, dt: float, lam: float) -> tuple[float, floa
     On s = 0, ``e[k+1] = e[k] − dt·λ̂·(k1|e|^μ1 + k2|e|^μ2)·sgn e`` contracts |e| only where
     ``dt·λ̂·(k1 x^μ1 + k2 x^μ2) < 2x``: for μ2 < 1 < μ1 an interval ``(band, escape)``.
     """
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # lazy: scipy loads only for this computation (start-up)
 
     def f(x: float) -> float:  # < 0 where a step contracts
         return float(dt * lam * (g.k1 * x ** (g.mu1 - 1) + g.k2 * x ** (g.mu2 - 1)) - 2.0)
@@ -215,7 +215,6 @@ def design(m: float, n: float, dt: float) -> tuple[AITSMGains, str]:
     ``dt·λ̂(0)·k2 = 0.1`` (the terminal dynamics contract at this rate), ξ1 capped so the
     reaching pole ``1 − b·m0·ξ1`` stays at or above 0.5; λ̂(0) halved until `stability` says
     stable."""
-    from trackan.model.drive import zoh
 
     a, b = zoh(m, n, dt)
     k2 = 2.0
@@ -262,17 +261,12 @@ def _notes(g: AITSMGains) -> tuple[str, ...]:
     return ()
 
 
-SPEC = ControllerSpec(
-    design=design,
-    name="aitsm",
-    title="adaptive integral terminal sliding mode (Li et al., eqs 21–31)",
-    gains=AITSMGains,
-    step=AITSMStep,
-    trace=(*BASE_TRACE, "s", "lambda_hat", "d0_hat", "d1_hat"),
-    stability=stability,
-    block_key=_block_key,
-    kernel="trackan.engine.kernels.aitsm",
-    sample=sample,
-    notes=_notes,
-    projection="λ̂/D̂",
-)
+#: Corrected-law gains that suit the 100 Hz drive bench (Table 1's diverge there: the README's
+#: "What it says about the paper's own gains"): what the simulator drives AITSM with when no
+#: gains are given.
+BENCH_GAINS = AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)
+
+SPEC = module_spec(globals(), name="aitsm", proposed=True, bench_gains=BENCH_GAINS,
+                   title="adaptive integral terminal sliding mode (Li et al., eqs 21–31)",
+                   gains=AITSMGains, step=AITSMStep, projection="λ̂/D̂",
+                   trace=(*BASE_TRACE, "s", "lambda_hat", "d0_hat", "d1_hat"))

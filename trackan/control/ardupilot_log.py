@@ -1,15 +1,8 @@
-"""The rover's log side of `ardupilot-wrc`: its gains and battery voltage from the log's own
-parameters, and a self-check of the controller against the wheel-rate PID terms the log holds.
-
-Where ArduPilot logs the wheel-rate controller (read from ``ArduPilot/ardupilot``):
-
-* tlog: ``PID_TUNING`` on axis 7 (instance 0, the left wheel; ``GCS_PID_MASK`` bit 8) and 8
-  (instance 1, right; bit 16), sent by ``Rover/GCS_Mavlink.cpp`` from ``get_pid_info()``:
-  ``desired`` = the filtered target T, ``achieved`` = the measured rate, ``FF, P, I, D``;
-* DataFlash: ``PIDW`` (``Rover/Log.cpp``, Rover 4.2 and later, ``Write_PID``:
-  ``TimeUS,Tar,Act,Err,P,I,D,FF,…``), instance 0 (the left wheel) only; older Rovers log no
-  wheel-rate PID in DataFlash (``Rover/Log.cpp`` @ 0393650983095f12c7d0e91e522206f6b91b0fed
-  writes PIDS, PIDA, PIDP, PIDR).
+"""The rover's log side of `ardupilot-wrc`, as the controller sees it: its gains from the
+log's own parameters (`log_wrc`), and a self-check of the controller against the wheel-rate PID
+terms the log holds (`self_check`). The log is read by `trackan.io.ardupilot_log` (the
+parameters, the battery voltage, the logged terms as plain values); this module only does the
+controller's arithmetic on them.
 
 The self-check replays the gains on the logged target and measured rate, sample by sample
 (each logged sample one controller update, its period the logged spacing: the check needs the
@@ -17,9 +10,6 @@ terms streamed at the loop rate), starting from the state the first logged sampl
 (I from the logged I, the error from P/P-gain, the derivative from D/D-gain, the limit flag
 from FF + P + I + D), and compares FF, P, I and D. The logged target is already filtered, so
 the check runs with FLTT off.
-
-Battery voltage (the volts ↔ throttle conversion of the ``ardupilot-rover`` preset): the median
-of ``BAT.Volt`` (instance 0) in DataFlash, of ``SYS_STATUS.voltage_battery`` [mV] in a tlog.
 """
 
 from __future__ import annotations
@@ -27,15 +17,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains, ArduPilotWRCStep, gains_from_params
 from trackan.run import FieldRun
 
-__all__ = ["TERMS", "LogWRC", "SelfCheck", "logged_terms", "read_log_wrc", "self_check",
-           "wheel_pid_of"]
+__all__ = ["TERMS", "LogWRC", "SelfCheck", "log_wrc", "self_check", "wheel_pid_of"]
 
 #: the compared terms [% of full throttle]
 TERMS = ("ff", "p", "i", "d")
@@ -47,9 +35,8 @@ class LogWRC:
     """What a rover log says about its wheel-rate controller.
 
     Attributes:
-        family: ``"dataflash"`` or ``"mavlink"``.
-        params: every parameter in the log.
-        battery_v: median battery voltage [V], or None when the log has none.
+        family, params, battery_v: the log's format family, every parameter in it and its
+            median battery voltage [V] (None when it has none), as the reader gave them.
         gains: per side (left = instance 0, right = 1), with ``battery_v`` when known.
         found: the log holds WRC_* parameters.
         notes: what was assumed (defaults, legacy names, differing instances).
@@ -63,35 +50,11 @@ class LogWRC:
     notes: tuple[str, ...]
 
 
-def _battery(path: Path, family: str) -> float | None:
-    from trackan.io.mavlink import DFStats, TlogStats, read_dataflash, read_tlog
-
-    if family == "dataflash":
-        tab = read_dataflash(path, {"BAT"}, DFStats()).get("BAT", {})
-        v = np.asarray(tab.get("Volt", ()), dtype=np.float64)
-        inst = tab.get("Inst")
-        if inst is not None and len(inst) == len(v):
-            v = v[np.asarray(inst) == 0]
-    else:
-        _, rec = read_tlog(path, {"SYS_STATUS"}, TlogStats())["SYS_STATUS"]
-        raw = np.asarray(rec["voltage_battery"], dtype=np.float64) if rec.size else np.empty(0)
-        v = raw[raw < 65535] / 1000.0
-    v = v[np.isfinite(v) & (v > 0)]
-    return float(np.median(v)) if v.size else None
-
-
-def read_log_wrc(path: str | Path) -> LogWRC | None:
-    """The wheel-rate gains of a DataFlash or tlog rover log (None for other formats)."""
-    from trackan.io import FAMILY, sniff_format
-    from trackan.io.ardupilot import read_params
-
-    p = Path(path)
-    fmt = sniff_format(p)
-    family = FAMILY.get(fmt)
-    if family not in ("dataflash", "mavlink"):
-        return None
-    params = read_params(p, family)
-    vb = _battery(p, family)
+def log_wrc(family: str, params: Mapping[str, float], battery_v: float | None) -> LogWRC:
+    """The wheel-rate gains a rover log's parameters give (``params``, ``battery_v`` the
+    median battery voltage [V] or None; `trackan.io.ardupilot_log.read_rover_log`), with the
+    notes of what was assumed."""
+    vb = battery_v
     notes: list[str] = []
     gains = {}
     for inst, side in enumerate(_SIDES):
@@ -106,46 +69,6 @@ def read_log_wrc(path: str | Path) -> LogWRC | None:
         notes.append("the log has no battery voltage: 100 % throttle taken as "
                      f"{gains['left'].battery_v:g} V")
     return LogWRC(family, params, vb, gains, found, tuple(dict.fromkeys(notes)))
-
-
-def logged_terms(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
-    """Side → ``t`` [s], ``target``, ``actual`` [rad/s], ``ff, p, i, d`` [%] as logged (tlog
-    PID_TUNING axes 7/8, DataFlash PIDW for the left wheel); sides the log lacks are absent."""
-    from trackan.io import FAMILY, sniff_format
-    from trackan.io.mavlink import (
-        DFStats,
-        TlogStats,
-        dataflash_types,
-        read_dataflash,
-        read_tlog,
-        tlog_types,
-    )
-
-    p = Path(path)
-    family = FAMILY.get(sniff_format(p))
-    out: dict[str, dict[str, np.ndarray]] = {}
-    if family == "mavlink":
-        if "PID_TUNING" not in tlog_types(p)[0]:
-            return out
-        ts, rec = read_tlog(p, {"PID_TUNING"}, TlogStats())["PID_TUNING"]
-        for axis, side in ((7, "left"), (8, "right")):
-            sel = rec["axis"] == axis
-            if not sel.any():
-                continue
-            r = rec[sel]
-            out[side] = {"t": ts[sel].astype(np.float64) * 1e-6,
-                         "target": r["desired"].astype(np.float64),
-                         "actual": r["achieved"].astype(np.float64),
-                         **{k: r[k.upper()].astype(np.float64) for k in TERMS}}
-    elif family == "dataflash":
-        if "PIDW" not in dataflash_types(p)[0]:
-            return out
-        tab = read_dataflash(p, {"PIDW"}, DFStats())["PIDW"]
-        out["left"] = {"t": np.asarray(tab["TimeUS"], dtype=np.float64) * 1e-6,
-                       "target": np.asarray(tab["Tar"], dtype=np.float64),
-                       "actual": np.asarray(tab["Act"], dtype=np.float64),
-                       **{k: np.asarray(tab[k.upper()], dtype=np.float64) for k in TERMS}}
-    return {s: v for s, v in out.items() if len(v["t"]) >= 2}
 
 
 @dataclass(frozen=True)
@@ -174,7 +97,8 @@ class SelfCheck:
 
 def self_check(terms: Mapping[str, np.ndarray], gains: ArduPilotWRCGains, side: str = "left",
                dt: float | None = None) -> SelfCheck:
-    """Replay ``gains`` on one wheel's logged target and measured rate (`logged_terms`) and
+    """Replay ``gains`` on one wheel's logged target and measured rate
+    (`trackan.io.ardupilot_log.logged_terms`) and
     compare the FF, P, I, D terms (module docstring)."""
     t = np.asarray(terms["t"], dtype=np.float64)
     if dt is None:  # the logged spacing, on the logs' microsecond grid

@@ -69,8 +69,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from trackan.control._gains import GainsBase, check_finite
-from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
+from trackan.control._spec import BASE_TRACE, StabilityReport, module_spec
 from trackan.errors import ConfigError
+from trackan.model.drive import zoh
 
 __all__ = ["PARAM_SUFFIXES", "SPEC", "ArduPilotWRCGains", "ArduPilotWRCStep", "alpha",
            "gains_from_params", "to_params"]
@@ -232,7 +233,6 @@ def design(m: float, n: float, dt: float) -> tuple[ArduPilotWRCGains, str]:
     ``I = n/(τc·K)`` (the zero cancels the drive's pole, a first-order loop of time constant
     τc), τc = 4·dt doubled until `stability` says stable; IMAX 50 %, D 0, filters off,
     WRC_RATE_MAX and battery_v at their defaults."""
-    from trackan.model.drive import zoh
 
     a, b = zoh(m, n, dt)
     k = ArduPilotWRCGains().battery_v / 100.0
@@ -313,16 +313,7 @@ def to_params(g: ArduPilotWRCGains) -> dict[str, float]:
     return out
 
 
-SPEC = ControllerSpec(
-    name="ardupilot-wrc",
-    title="ArduPilot Rover wheel-rate controller (AP_WheelRateControl over AC_PID)",
-    gains=ArduPilotWRCGains,
-    step=ArduPilotWRCStep,
-    trace=(*BASE_TRACE, "ff_pct", "p_pct", "i_pct", "d_pct"),
-    stability=stability,
-    block_key=_block_key,
-    kernel="trackan.engine.kernels.ardupilot_wrc",
-    sample=sample,
-    notes=_notes,
-    design=design,
-)
+SPEC = module_spec(globals(), name="ardupilot-wrc", firmware="ardupilot",
+                   title="ArduPilot Rover wheel-rate controller (AP_WheelRateControl over AC_PID)",
+                   gains=ArduPilotWRCGains, step=ArduPilotWRCStep,
+                   trace=(*BASE_TRACE, "ff_pct", "p_pct", "i_pct", "d_pct"))

@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from trackan.control.ardupilot_wrc import ArduPilotWRCGains, to_params
 from trackan.errors import ConfigError
 
 __all__ = ["EMIT_FORMATS", "ardupilot_param_text", "emit_params", "read_param_file",
@@ -29,7 +30,6 @@ _NODE = re.compile(r"[A-Za-z_/][A-Za-z0-9_/]*")
 
 def ardupilot_param_text(gains: Any, header: str = "") -> str:
     """The ``.param`` text of ardupilot-wrc gains (module docstring)."""
-    from trackan.control.ardupilot_wrc import ArduPilotWRCGains, to_params
 
     if not isinstance(gains, ArduPilotWRCGains):
         raise ConfigError(f"--emit-params ardupilot writes ardupilot-wrc gains (WRC_RATE_*), "

@@ -1,4 +1,4 @@
-"""PID baseline (paper eq 37, CONTROLLERS.md §5): gains, step, stability, spec."""
+"""PID baseline (paper eq 37, docs/controllers.md §5): gains, step, stability, spec."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from trackan.control._gains import GainsBase, check_finite
-from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
+from trackan.control._spec import BASE_TRACE, StabilityReport, module_spec
 from trackan.errors import ConfigError
+from trackan.model.drive import zoh
 
 __all__ = ["SPEC", "PIDGains", "PIDStep"]
 
@@ -89,7 +90,7 @@ class PIDStep:
 def stability(g: PIDGains, a: float, b: float, dt: float) -> StabilityReport:
     """The roots of ``(z − a)(z − 1)(z − α) + b·[Kp(z − 1)(z − α) + Ki·dt·(z − α) +
     (Kd/dt)(1 − α)(z − 1)²]`` with α = τ/(τ+dt) the derivative filter (for α = 0 this is the
-    polynomial printed in CONTROLLERS.md §7)."""
+    polynomial printed in docs/controllers.md §7)."""
     al = g.d_filter_tau / (g.d_filter_tau + dt)
     P = np.polynomial.Polynomial
     z = P([0.0, 1.0])
@@ -110,7 +111,6 @@ def design(m: float, n: float, dt: float) -> tuple[PIDGains, str]:
     (the controller's zero cancels the drive's pole, leaving a first-order loop of time
     constant τc), τc = 4·dt, doubled until `stability` says stable; no derivative term
     (encoder noise), anti-windup on."""
-    from trackan.model.drive import zoh
 
     a, b = zoh(m, n, dt)
     tau = 4.0 * dt
@@ -134,15 +134,5 @@ def _block_key(g: PIDGains) -> tuple[Any, ...]:
     return ()
 
 
-SPEC = ControllerSpec(
-    design=design,
-    name="pid",
-    title="PID baseline (paper eq 37)",
-    gains=PIDGains,
-    step=PIDStep,
-    trace=BASE_TRACE,
-    stability=stability,
-    block_key=_block_key,
-    kernel="trackan.engine.kernels.pid",
-    sample=sample,
-)
+SPEC = module_spec(globals(), name="pid", title="PID baseline (paper eq 37)", gains=PIDGains,
+                   step=PIDStep, trace=BASE_TRACE)

@@ -1,4 +1,4 @@
-"""SMC baseline (paper eqs 38–39, CONTROLLERS.md §4): gains, step, stability, spec."""
+"""SMC baseline (paper eqs 38–39, docs/controllers.md §4): gains, step, stability, spec."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from trackan.control._gains import GainsBase, check_finite
-from trackan.control._spec import BASE_TRACE, ControllerSpec, StabilityReport
+from trackan.control._spec import BASE_TRACE, StabilityReport, module_spec
 from trackan.errors import ConfigError
-from trackan.model.drive import M0, N0
+from trackan.model.drive import M0, N0, zoh
 
 __all__ = ["SPEC", "SMCGains", "SMCStep"]
 
@@ -108,7 +108,6 @@ def design(m: float, n: float, dt: float) -> tuple[SMCGains, str]:
     """The model variant (feed-forward ``n0·ω_d + m0·dω_d/dt`` with the plant's m, n), the
     linear part's pole ``a − b·K`` placed at `DESIGN_POLE` (K = 0 when the drive's own pole is
     already faster), and Table 1's switching gain η."""
-    from trackan.model.drive import zoh
 
     a, b = zoh(m, n, dt)
     k = max(0.0, (a - DESIGN_POLE) / b)
@@ -129,15 +128,5 @@ def _block_key(g: SMCGains) -> tuple[Any, ...]:
     return (g.variant,)
 
 
-SPEC = ControllerSpec(
-    design=design,
-    name="smc",
-    title="sliding mode baseline (paper eqs 38–39)",
-    gains=SMCGains,
-    step=SMCStep,
-    trace=BASE_TRACE,
-    stability=stability,
-    block_key=_block_key,
-    kernel="trackan.engine.kernels.smc",
-    sample=sample,
-)
+SPEC = module_spec(globals(), name="smc", title="sliding mode baseline (paper eqs 38–39)",
+                   gains=SMCGains, step=SMCStep, trace=BASE_TRACE)

@@ -1,4 +1,4 @@
-"""Predicted stability of a gain set on a plant at a control period (CONTROLLERS.md §7).
+"""Predicted stability of a gain set on a plant at a control period (docs/controllers.md §7).
 
 Checked before any replay, from the exact ZOH coefficients ``a, b`` of the plant; each
 controller's own rule lives in its module (``SPEC.stability``): SMC's pole ``a − b·K``, PID's
@@ -13,6 +13,7 @@ from typing import Any
 import pandas as pd
 
 from trackan.control._spec import StabilityReport
+from trackan.control.registry import spec_of
 from trackan.model.drive import DriveParams
 
 __all__ = ["StabilityReport", "predict_stability", "predict_stability_table"]
@@ -21,8 +22,6 @@ __all__ = ["StabilityReport", "predict_stability", "predict_stability_table"]
 def predict_stability(gains: Any, plant: DriveParams | None = None, dt: float = 0.01
                       ) -> StabilityReport:
     """Predict the stability of one gain set (see the module docstring)."""
-    from trackan.control import spec_of
-
     plant = plant or DriveParams.nominal()
     a, b = plant.zoh(dt)
     return spec_of(gains).stability(gains, a, b, dt)

@@ -1,7 +1,8 @@
-"""The compiled replay kernels, behind one typed interface.
+"""The replay kernels' interface: the typed inputs, the accumulator layout, ``kernel_of``.
 
-Every controller's kernel module (``aitsm.py``, ``smc.py``, ``pid.py``, …) exports ``run`` with
-the same signature::
+This module imports nothing of its package: the driver loops (`_drive`), the shared pieces
+(`_common`) and the controllers' laws (``aitsm.py``, ``smc.py``, ``pid.py``, …) import it.
+Every law module exports a compiled ``run`` with the same signature::
 
     run(G, drive: DriveInputs, plant: PlantInputs, cfg: AccConfig, record, tr, out)
 
@@ -15,14 +16,13 @@ the same signature::
 * ``record``: write the traces of row 0 into ``tr`` (ns, len(spec.trace), N).
 * ``out`` (S, ns, N_ACC): the accumulators of `_common` per row and side.
 
-The shared pieces (lane layout, accumulators, sensor, plant step, divergence) live in
-`_common`; the power forms in `trackan.control._pow`. Semantics of step k, for each side:
-the controller sees ``ωm = Q(ω[k] + noise[k])``; computes ``u_raw[k]``, clipped to ``u[k]``; its
-states advance by forward Euler; the plant advances (`_common.drive_next`, or on the coupled
-plant both sides and the body together, `_common.coupled_step`); the lane has diverged at
-``t[k]`` when ``u_raw[k]`` is not finite, at ``t[k+1]`` when ``ω[k+1]`` or a controller state
-is not finite or ``|ω[k+1]| > omega_bound`` (coupled: the pair diverges together, see
-`_common`).
+The time loops, one per plant, are written once in `_drive`; a law module holds only its
+controller's law. Semantics of step k, for each side: the controller sees
+``ωm = Q(ω[k] + noise[k])``; computes ``u_raw[k]``, clipped to ``u[k]``; its states advance by
+forward Euler; the plant advances (`_common.drive_next`, or on the coupled plant both sides
+and the body together, `_common.coupled_step`); the lane has diverged at ``t[k]`` when
+``u_raw[k]`` is not finite, at ``t[k+1]`` when ``ω[k+1]`` or a controller state is not finite
+or ``|ω[k+1]| > omega_bound`` (coupled: the pair diverges together, see `_common`).
 """
 
 from __future__ import annotations
@@ -33,30 +33,24 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from trackan.engine.kernels._common import (
-    ACC_DIV,
-    ACC_HF,
-    ACC_MAXE,
-    ACC_N,
-    ACC_PROJ,
-    ACC_REV,
-    ACC_S1,
-    ACC_S2,
-    ACC_SAE,
-    ACC_SAT,
-    ACC_SE2,
-    ACC_SU2,
-    ACC_TV,
-    BLOCK,
-    N_ACC,
-    PLANT_FIELDS,
-)
-
 __all__ = [
     "ACC_DIV", "ACC_HF", "ACC_MAXE", "ACC_N", "ACC_PROJ", "ACC_REV", "ACC_S1", "ACC_S2",
     "ACC_SAE", "ACC_SAT", "ACC_SE2", "ACC_SU2", "ACC_TV", "BLOCK", "N_ACC", "PLANT_FIELDS",
     "AccConfig", "DriveInputs", "PlantInputs", "kernel_of",
 ]
+
+
+#: gain sets per block (one ``prange`` task); the caller pads S to a multiple of it
+BLOCK = 32
+
+(ACC_N, ACC_SE2, ACC_MAXE, ACC_SAE, ACC_SU2, ACC_TV, ACC_REV, ACC_HF, ACC_S1, ACC_S2, ACC_SAT,
+ ACC_PROJ, ACC_DIV) = range(13)
+#: accumulators per set and side (``out``'s last axis; meanings in `_common`)
+N_ACC = 13
+
+#: Per-row plant parameters (columns of ``PlantInputs.P``).
+PLANT_FIELDS: tuple[str, ...] = ("a_left", "b_left", "bd_left", "a_right", "b_right",
+                                 "bd_right")
 
 
 class DriveInputs(NamedTuple):

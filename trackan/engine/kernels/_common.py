@@ -1,4 +1,5 @@
-"""What every replay kernel shares: the lane layout, accumulators, the sensor, the plant step.
+"""What every replay kernel shares: the state matrix's row layout, the accumulators, the
+sensor, the one-track and the coupled plant step, the divergence mark (`_drive` runs them).
 
 A kernel runs the gain sets in the rows of ``G`` on one run, `BLOCK` sets per ``prange`` task,
 time in the outer loop. Both sides of a set run together: a block's state is one local matrix
@@ -17,7 +18,7 @@ The one-track plant of a lane (`drive_next`): the drive's exact ZOH step
 ``ω[k+1] = a·ω[k] + b·(u[k] − r[k]) − bd·(u[k] − u[k−1])`` (``bd`` the share of the period's
 input that still comes from the previous command, for a motor lag; 0 in the plain drive) with
 ``r`` the residual load of the lane's side at k; a block shares its residual row, so that is one
-load per side and step (a per-lane gather costs a quarter of the speed). The kernels step it in
+load per side and step (a per-lane gather costs a quarter of the speed). `_drive` steps it in
 the same loop as the law, accumulators and divergence check: separate passes over the lanes
 cost 8 % (measured), and the state of one block (`LANES` × ~70 rows) stays in L1.
 
@@ -26,8 +27,8 @@ share the body, so a step first runs the law over every lane of both sides (comm
 accumulators, the controllers' next states), then one plant pass (`coupled_step`) advances,
 for every set j at once, lane j (left), lane ``BLOCK + j`` (right) and the set's body (v, r)
 by `trackan.model.plant.substep` — substeps outer, sets inner, branch-free, so the set loop
-vectorises — and marks divergence for the pair, then the kernel resets the states of lanes
-that died. A set diverges as one plant: a side whose command is not finite at k diverges at
+vectorises — and marks divergence for the pair, then `_drive` resets the law's states of
+lanes that died. A set diverges as one plant: a side whose command is not finite at k diverges at
 k, its partner at k + 1 (its sample k is valid, its next state is not); a non-finite state or
 |ω| > bound on either side, or a non-finite body state, ends both at k + 1. The residuals
 d_L, d_R, R, Mz (and the inversion's rounding per state, `trackan.model.plant.invert_exact`)
@@ -40,16 +41,28 @@ from __future__ import annotations
 import math
 
 from trackan._numba import njit
+from trackan.engine.kernels import (
+    ACC_DIV,
+    ACC_HF,
+    ACC_MAXE,
+    ACC_N,
+    ACC_REV,
+    ACC_S1,
+    ACC_S2,
+    ACC_SAE,
+    ACC_SAT,
+    ACC_SE2,
+    ACC_SU2,
+    ACC_TV,
+    BLOCK,
+    N_ACC,
+)
 from trackan.model import plant as mp
 
-BLOCK = 32
 #: lanes of a block's state matrix: both sides' slots, always (a compile-time width keeps the
 #: row strides constant, so LLVM needs no runtime alias checks between rows)
 LANES = 2 * BLOCK
 
-(ACC_N, ACC_SE2, ACC_MAXE, ACC_SAE, ACC_SU2, ACC_TV, ACC_REV, ACC_HF, ACC_S1, ACC_S2, ACC_SAT,
- ACC_PROJ, ACC_DIV) = range(13)
-N_ACC = 13
 # helper rows: alive mask; HP filter z1, z2; previous u; sign of last nonzero Δu; shift c
 H_ALIVE, H_Z1, H_Z2, H_UPREV, H_LASTSG, H_C = range(13, 19)
 # plant rows: ω, applied u, previous applied u, a, b, bd
@@ -58,13 +71,10 @@ P_W, P_U, P_UP, P_A, P_B, P_BD = range(19, 25)
 # states are; per set (lane j of set j): the body's v, r and the plant row's scalars
 (X_OKU, X_OKC, X_V, X_R, X_TMAX, X_KAP, X_M, X_I, X_HALF, X_RS, X_VEPS, X_H,
  X_LAG) = range(25, 38)
+#: trace row: ω at step k (the plant's, before it advances)
+T_W = 38
 #: first controller-specific row
-R0 = 38
-
-#: Per-row plant parameters (columns of ``PlantInputs.P``).
-PLANT_FIELDS: tuple[str, ...] = ("a_left", "b_left", "bd_left", "a_right", "b_right",
-                                 "bd_right")
-
+R0 = 39
 
 @njit(cache=True, inline="always", error_model="numpy")
 def sign(x):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
@@ -213,7 +223,7 @@ def coupled_step(st, nsub, k, body, rrow, omega_bound):  # type: ignore[no-untyp
     loop vectorises) from the applied commands in row ``P_U`` (``P_UP`` the previous ones),
     under the block's residuals (``body[rrow, :, k]``: d_L, d_R, R, Mz, then the inversion's
     rounding per state, added after the period); then divergence per pair, and the plant
-    states of lanes that died reset. The controllers' own resets are the kernel's."""
+    states of lanes that died reset. The controllers' own resets are the law's."""
     dl, dr, rb, mz = body[rrow, 0, k], body[rrow, 1, k], body[rrow, 2, k], body[rrow, 3, k]
     el, er, ev, eyaw = body[rrow, 4, k], body[rrow, 5, k], body[rrow, 6, k], body[rrow, 7, k]
     w, u, up = st[P_W], st[P_U], st[P_UP]

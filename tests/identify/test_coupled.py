@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from trackan.analysis.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 from trackan.errors import IdentificationError
 from trackan.identify import CoupledFit, identify_coupled, identify_drive
 from trackan.model.drive import DriveParams
 from trackan.model.terrain import max_thrust, soil, tractive_effort
 from trackan.model.vehicle import VehicleParams
-from trackan.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 
 VP = VehicleParams()
 G = VP.load_gain
@@ -89,7 +89,7 @@ def test_identical_drives_give_the_same_values() -> None:
 
 @pytest.mark.parametrize("path", ["L", "U"])
 def test_paths_with_motor_lag_and_soil_patches(path: str) -> None:
-    from trackan.simulate import sample_follower
+    from trackan.analysis.simulate import sample_follower
 
     run = simulate_field_run(path, controller="aitsm", plant=PLANT, seed=4,
                              follower=sample_follower(path), motor_lag=0.002,

@@ -11,11 +11,11 @@ import pytest
 from typer.testing import CliRunner
 
 import trackan as ta
+from trackan.analysis.simulate import BENCH_PLANT, drive_bench_run
 from trackan.cli import app
 from trackan.identify import identify_drive
 from trackan.model.drive import DriveParams
 from trackan.model.vehicle import VehicleParams
-from trackan.simulate import BENCH_PLANT, drive_bench_run
 
 SAMPLES = Path(__file__).resolve().parents[2] / "data_samples"
 TRUE = DriveParams(0.06, 0.8)

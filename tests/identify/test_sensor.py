@@ -11,16 +11,16 @@ import pandas as pd
 import pytest
 from scipy.stats import binom
 
-from trackan.errors import IdentificationError
-from trackan.identify.sensor import estimate_sensor, estimate_sensors, state_filter
-from trackan.run import FieldRun
-from trackan.simulate import (
+from trackan.analysis.simulate import (
     SensorModel,
     bench_noise,
     drive_bench_run,
     simulate_field_run,
     wave_reference,
 )
+from trackan.errors import IdentificationError
+from trackan.identify.sensor import estimate_sensor, estimate_sensors, state_filter
+from trackan.run import FieldRun
 
 DT = 0.01
 LEVEL = 0.9

@@ -64,6 +64,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import butter, filtfilt, lfilter
 
 from trackan.errors import IdentificationError
 from trackan.identify._intervals import Z95, fixed_b_critical, hac_covariance, iv_hac_covariance
@@ -140,7 +142,7 @@ class CoupledFit:
         rng = np.random.default_rng(seed)
         th0 = np.array([self.estimate[k] for k in LINEAR_NAMES])
         cov = (self.cov + self.cov.T) / 2 * self.scale**2
-        th = rng.multivariate_normal(th0, cov, size=n, method="svd", check_valid="ignore")
+        th = _normal(rng, th0, _normal_factor(cov), n)
         rs = self.plant.sprocket_radius
         out = np.empty((n, 4))
         for i, s in enumerate(SIDES):
@@ -170,10 +172,12 @@ class CoupledFit:
         out: list[CoupledPlant] = []
         tries = 0
         p = self.plant
+        # one factorisation of each covariance for all the rejection loop's draws
+        fac, tfac = _normal_factor(cov), _normal_factor(tcov)
         while len(out) < n:
             tries += 1
-            th = rng.multivariate_normal(th0, cov, method="svd", check_valid="ignore")
-            lt = rng.multivariate_normal(lt0, tcov, method="svd", check_valid="ignore")
+            th = _normal(rng, th0, fac)
+            lt = _normal(rng, lt0, tfac)
             phys = th[0] > 0 and th[1] > 0 and th[2] > 0 and th[3] > 0 and th[4] > 0 \
                 and th[5] > 0
             if not phys and tries < 50 * n:
@@ -223,11 +227,27 @@ class CoupledFit:
         return lines
 
 
+def _normal_factor(cov: np.ndarray) -> np.ndarray:
+    """The factor F with Fᵀ·F = cov that ``Generator.multivariate_normal(method="svd")``
+    builds from the SVD on every call (u·√s, transposed), made once for many draws."""
+    u, s, _ = np.linalg.svd(np.asarray(cov, dtype=np.float64))
+    return np.asarray((u * np.sqrt(s)).T)
+
+
+def _normal(rng: np.random.Generator, mean: np.ndarray, factor: np.ndarray,
+            size: int | None = None) -> np.ndarray:
+    """``rng.multivariate_normal(mean, cov, size, method="svd", check_valid="ignore")`` with
+    the factor of `_normal_factor` (cov): the same standard normals, the same product: the
+    same draws to the bit."""
+    k = mean.shape[0]
+    x = rng.standard_normal(k if size is None else (size, k))
+    return np.asarray(x @ factor + mean)
+
+
 # -- signal preparation -------------------------------------------------------------------------
 
 
 def _lowpass(dt: float, fc: float) -> Any:
-    from scipy.signal import butter
 
     nyq = 0.5 / dt
     if not 0 < fc < 0.8 * nyq:
@@ -246,7 +266,6 @@ def _longest_finite(ok: np.ndarray) -> tuple[int, int]:
 
 
 def _lag(x: np.ndarray, dt: float, tau: float) -> np.ndarray:
-    from scipy.signal import lfilter
 
     a = math.exp(-dt / tau)
     return np.asarray(lfilter([1 - a], [1.0, -a], x, zi=[a * x[0]])[0])
@@ -285,7 +304,6 @@ def _held(u: np.ndarray) -> np.ndarray:
 def _linear(sig: dict[str, np.ndarray], a: int, b: int, dt: float, rs: float, gauge: float,
             filter_hz: float, tau: float, edge: int, src: str) -> _Linear:
     """Stage 1 (module docstring) on samples [a, b)."""
-    from scipy.signal import filtfilt
 
     fb, fa = _lowpass(dt, filter_hz)
     pad = min(3 * round(1 / (filter_hz * dt)), b - a - 1)
@@ -339,7 +357,6 @@ def _linear(sig: dict[str, np.ndarray], a: int, b: int, dt: float, rs: float, ga
 def _thrust_fit(slip: np.ndarray, load: np.ndarray, bounds: Sequence[tuple[int, int]]
                 ) -> tuple[np.ndarray, np.ndarray, int]:
     """log(T_max), log(κ), their HAC covariance and lag."""
-    from scipy.optimize import least_squares
 
     def resid(p: np.ndarray) -> np.ndarray:
         tm, kap = np.exp(p)
@@ -378,12 +395,13 @@ def identify_coupled(
         instrument_lag: time constant of the kinematic instruments of v̇ and ṙ [s].
         thrust_hz: the (lower) cut-off of the thrust stage's filter [Hz].
         u_max: the command limit, for the saturation check (default: the largest |u| logged).
-        dead_time: the loop's dead time [s] (`trackan.calibrate.calibrate_lag`; in
+        dead_time: the loop's dead time [s] (`trackan.identify.deadtime.calibrate_lag`; in
             [0, dt)): over each period the drives felt the previous command for this long, so
             the fit's equations take the period's mean command ``u − (dead_time/dt)·Δu``. A
             speed differenced from encoder counts lags the command by about half a period;
             fitted as if the command acted at once, that delay moves m_eff by 10 % and
-            differently per side (`trackan.calibrate.identify_with_dead_time` estimates both).
+            differently per side (`trackan.identify.replay_plant.identify_with_dead_time` estimates
+            both).
             The plant returned carries it as its ``lag``.
     """
     src = run.meta.source
@@ -482,7 +500,6 @@ def identify_coupled(
     # stage 2: the thrust on slip, pooled over both sides
     slips, loads = [], []
     keep = lin.keep
-    from scipy.signal import filtfilt
 
     tb, ta = _lowpass(dt, min(thrust_hz, filter_hz))
     tpad = min(3 * round(1 / (min(thrust_hz, filter_hz) * dt)), lin.fv.size - 1)

@@ -1,6 +1,6 @@
 """Identifying the drive plant ``m·dω/dt + n·ω + d = u`` of each track from a log.
 
-The model is the exact discretisation of CONTROLLERS.md §1 at the log's period dt,
+The model is the exact discretisation of docs/controllers.md §1 at the log's period dt,
 ``ω[k+1] = a·ω[k] + b·(u[k] − d[k])`` with ``a = exp(−n·dt/m)``, ``b = (1 − a)/n``, and the
 load a sum of basis terms of the logged speed (``load_model``):
 
@@ -82,6 +82,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import lfilter, savgol_filter
 
 from trackan.errors import IdentificationError
 from trackan.identify._intervals import (
@@ -90,7 +92,7 @@ from trackan.identify._intervals import (
     intervals,
     jacobian_covariance,
 )
-from trackan.model.drive import DriveParams, from_zoh, zoh
+from trackan.model.drive import DriveParams, from_zoh, sg_window_samples, zoh
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["LOAD_MODELS", "MIN_SAMPLES", "REL_CI_MAX", "DriveFit", "SideFit", "identify_drive"]
@@ -214,11 +216,6 @@ class DriveFit:
             out["pooled"] = self.pooled.to_dict()
         return out
 
-    def to_toml(self) -> str:
-        """A params file for ``trackan replay --params`` (`trackan.files.params_toml`)."""
-        from trackan.files import params_toml
-
-        return params_toml(self)
 
 
 # -- data preparation ---------------------------------------------------------------------------
@@ -270,9 +267,7 @@ def _basis(omega: np.ndarray, terms: Sequence[str],
 def _body_accel(run: FieldRun) -> dict[str, np.ndarray]:
     """dv/dt and dr/dt [m/s², rad/s²] of the logged body speed and yaw rate (Savitzky–Golay
     derivative, order 2, `BODY_WINDOW_S`)."""
-    from scipy.signal import savgol_filter
 
-    from trackan.model.drive import sg_window_samples
 
     out = {}
     n = sg_window_samples(run.dt, BODY_WINDOW_S)
@@ -331,7 +326,6 @@ def _ls(chans: Sequence[_Channel], dt: float) -> tuple[np.ndarray | None, float,
 
 def _simulate(theta: np.ndarray, chans: Sequence[_Channel], dt: float) -> list[np.ndarray]:
     """ω̂ per channel (NaN outside the segments), each segment from its first logged speed."""
-    from scipy.signal import lfilter
 
     a, b = zoh(float(theta[0]), float(theta[1]), dt)
     out = []
@@ -361,7 +355,6 @@ def _residuals(theta: np.ndarray, chans: Sequence[_Channel], dt: float,
 
 def _oe(theta0: np.ndarray, chans: Sequence[_Channel], dt: float, loss: str,
         targets: Sequence[np.ndarray] | None = None, tr_solver: str = "exact") -> Any:
-    from scipy.optimize import least_squares
 
     lo = np.full(theta0.size, -np.inf)
     lo[:2] = 1e-9

@@ -11,7 +11,8 @@ Channels: ``"left"`` and ``"right"`` (the logged ω [rad/s] of each track), ``"v
     y[k] = Q(x[k] + e[k]),    Q(z) = c + q·round((z − c)/q)
 
 with x the true signal, e white noise of sd σ, and Q a lattice of step q and offset c (q = 0:
-none). That is the simulator's model (`trackan.simulate.SensorModel`: noise, then rounding to
+none). That is the simulator's model (`trackan.analysis.simulate.SensorModel`: noise, then rounding
+to
 the lattice q = 2π/(4096·30·dt) of a 4096-count encoder behind a 30:1 gear read per period),
 and, as far as the lattice goes, the common one for an encoder read per period (whose count
 difference is also the mean over the period, which this model does not describe).
@@ -98,6 +99,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import BSpline
+from scipy.linalg import solve_triangular
+from scipy.ndimage import median_filter
+from scipy.signal import butter, filtfilt, lfilter, spectrogram
+from scipy.stats import t as student_t
 
 from trackan.errors import IdentificationError
 from trackan.run import SIDES, FieldRun
@@ -289,7 +295,6 @@ def _stale(y: np.ndarray) -> np.ndarray:
 
 def _spline_basis(t: np.ndarray, knot_s: float) -> np.ndarray:
     """Cubic B-splines over [t0, t1] with knots about every ``knot_s`` seconds."""
-    from scipy.interpolate import BSpline
 
     t0, t1 = float(t[0]), float(t[-1])
     n_int = max(1, math.ceil((t1 - t0) / knot_s - 1e-9))
@@ -301,7 +306,6 @@ def _spline_basis(t: np.ndarray, knot_s: float) -> np.ndarray:
 def _command_columns(u: np.ndarray, dt: float, lags: int) -> np.ndarray:
     """(K, lags + len(TAU_S)) regressors of y[k+1] from one piece's command: u[k−j] for
     j < lags, then first-order tails of u[k−lags], u[k−lags−1], … (unit DC gain)."""
-    from scipy.signal import lfilter
 
     K = u.size
     cols = np.zeros((K, lags + len(TAU_S)))
@@ -371,10 +375,7 @@ def _noise(y: np.ndarray, cmds: Sequence[np.ndarray], dt: float, *, drop_stale: 
             if yy.size < 3 * X.shape[1] or yy.size < 2 * blk:
                 stat.skipped += int(yy.size)
                 continue
-            scale = np.linalg.norm(X, axis=0)
-            scale[scale == 0] = 1.0
-            U, sv, _ = np.linalg.svd(X / scale, full_matrices=False)
-            Q = U[:, sv > sv[0] * RCOND]
+            Q = _basis(X)
             r = yy - Q @ (Q.T @ yy)
             dr = (r[1:] - r[:-1])[contig[1:]]
             dq = (Q[1:] - Q[:-1])[contig[1:]]
@@ -391,8 +392,43 @@ def _noise(y: np.ndarray, cmds: Sequence[np.ndarray], dt: float, *, drop_stale: 
     return stat
 
 
+#: the largest condition number of the scaled regressors for which `_basis` takes the
+#: Cholesky–QR route (CholeskyQR2 is orthonormal to rounding below ~1e8; the fits here
+#: stay under 1e6): above it, or at a rank the singular-value cut `RCOND` trims, the SVD
+CHOLQR_MAX_COND = 1e7
+
+
+def _basis(X: np.ndarray) -> np.ndarray:
+    """An orthonormal basis Q of the column space of the regressors ``X`` (columns scaled to
+    unit norm), singular values below `RCOND` of the largest cut off.
+
+    The noise estimate needs only the projection onto that space (the residual y − Q·Qᵀy and
+    the rows' ‖Q_{k+1} − Q_k‖², both the same for any orthonormal basis of it), so where the
+    cut trims nothing the basis comes from Cholesky–QR twice (CholeskyQR2: the normal
+    equations' Cholesky factor, then once more on the result, which restores orthogonality to
+    rounding) — a few matrix products instead of the SVD's many small ones; the singular
+    values are those of the small triangular factor. Otherwise, and when the regressors are
+    too ill-conditioned for it (`CHOLQR_MAX_COND`), the SVD's left singular vectors as
+    before."""
+    scale = np.linalg.norm(X, axis=0)
+    scale[scale == 0] = 1.0
+    Xs = X / scale
+    try:
+        R1 = np.linalg.cholesky(Xs.T @ Xs).T
+        Q1 = solve_triangular(R1, Xs.T, trans="T").T
+        R2 = np.linalg.cholesky(Q1.T @ Q1).T
+        Q = solve_triangular(R2, Q1.T, trans="T").T
+        sv = np.linalg.svd(R2 @ R1, compute_uv=False)
+    except np.linalg.LinAlgError:
+        sv = np.zeros(1)
+    if np.all(np.isfinite(sv)) and sv[-1] > 0 and sv[0] / sv[-1] <= CHOLQR_MAX_COND \
+            and sv[-1] > sv[0] * RCOND:
+        return np.asarray(Q)
+    U, sv, _ = np.linalg.svd(Xs, full_matrices=False)
+    return np.asarray(U[:, sv > sv[0] * RCOND])
+
+
 def _t90(dof: int) -> float:
-    from scipy.stats import t as student_t
 
     return float(student_t.ppf(0.5 + LEVEL / 2, dof))
 
@@ -403,8 +439,6 @@ def _t90(dof: int) -> float:
 def _cutoff(y: np.ndarray, dt: float, sigma_total: float) -> float | None:
     """The band edge above which the signal's spectrum stays below the noise floor, on
     average over the log and in every stretch of it (a transient is not averaged away)."""
-    from scipy.ndimage import median_filter
-    from scipy.signal import spectrogram
 
     if sigma_total <= 0:
         return None
@@ -544,7 +578,6 @@ def estimate_sensors(run: FieldRun, channels: Sequence[str] | None = None, *,
 
 
 def _lowpass(x: np.ndarray, dt: float, fc: float) -> np.ndarray:
-    from scipy.signal import butter, filtfilt
 
     out = x.copy()
     b, a = butter(2, fc, fs=1.0 / dt)

@@ -32,10 +32,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.linalg import block_diag
+from scipy.optimize import least_squares
 
 from trackan.errors import SoilFitError
 from trackan.identify._intervals import Z95, intervals, jacobian_covariance
-from trackan.model.drive import DriveParams
+from trackan.model.drive import DriveParams, reconstruct_load
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["SoilFit", "identify_soil", "identify_soil_from_run"]
@@ -76,17 +78,11 @@ class SoilFit:
         lines += [f"  note: {n}" for n in self.notes]
         return lines
 
-    def to_toml(self) -> str:
-        """The ``[soil]`` table of a params file (`trackan.files.soil_toml`)."""
-        from trackan.files import soil_toml
-
-        return soil_toml(self)
 
 
 def _nls(fun: Any, x0: np.ndarray, names: Sequence[str], lower: np.ndarray | None = None
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares with Jacobian intervals: (values, se, corr)."""
-    from scipy.optimize import least_squares
 
     lo = lower if lower is not None else np.full(x0.size, -np.inf)
     sol = least_squares(fun, x0, bounds=(lo, np.full(x0.size, np.inf)), x_scale="jac")
@@ -235,7 +231,6 @@ def identify_soil(plate: Sequence[tuple[float, Any, Any]] | None = None,
         det += d
         und += u
         notes += nt
-    from scipy.linalg import block_diag
 
     return SoilFit(values, ci, tuple(names), block_diag(*blocks), tuple(det),
                    tuple(dict.fromkeys(und)), tuple(notes),
@@ -254,7 +249,6 @@ def identify_soil_from_run(run: FieldRun, drive_fit: Any = None, *,
     `trackan.model.vehicle.VehicleParams.load_gain`). ``drive_fit`` is accepted for the CLI and
     used only for its n when ``drive`` is not given.
     """
-    from trackan.model.drive import reconstruct_load
 
     geo = run.meta.vehicle
     need = ["v", "yaw_rate"] + [f"{s}.{g}" for s in SIDES for g in ("omega", "u")]

@@ -1,4 +1,4 @@
-"""One track's drive: ``m·dω/dt + n·ω + d = u`` (paper eqs 8–15, CONTROLLERS.md §1).
+"""One track's drive: ``m·dω/dt + n·ω + d = u`` (paper eqs 8–15, docs/controllers.md §1).
 
 ω [rad/s] drive-wheel speed, u [V] armature voltage, d [V] lumped load. The replay engine and
 the identification use one discretisation, `zoh`: the exact zero-order-hold solution of this
@@ -212,7 +212,7 @@ def reconstruct_load(
     order: int = SG_ORDER,
 ) -> np.ndarray:
     """The lumped load d [V] per sample from logged ω [rad/s] and u [V] (module docstring)."""
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_filter  # lazy: scipy loads only for this computation (start-up)
 
     omega = np.asarray(omega, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)

@@ -1,6 +1,6 @@
 """The coupled plant a replay runs: two drives, their tracks' thrust on slip, and the body.
 
-Per side i (``L``, ``R``), in volts like the drive model of CONTROLLERS.md §1::
+Per side i (``L``, ``R``), in volts like the drive model of docs/controllers.md §1::
 
     m_i·dω_i/dt + n_i·ω_i + T_i + d_i(t) = u_i                 drive (d_i: residual load)
     T_i = T_max·sgn(s_i)·S(|s_i|·κ),   s_i = (r_s·ω_i − v_i) / max(|r_s·ω_i|, |v_i|, v_ε)

@@ -39,7 +39,7 @@ The rule, per controller, side and metric, in log space around the point value `
    a check that cannot fail measures nothing. Without ``logged`` there is no such term and a
    note says so. On the coupled plant the caller measures it (``model_term``): per controller,
    the replay on the residual's slow part plus a fresh sensor noise against the replay on the
-   exact residual (`trackan.pipeline._model_error_term`).
+   exact residual (`trackan.predict.model_error`).
 
 The terms are independent and add in quadrature: ``half_lo = sqrt(d_lo² + (z·δ_m)² [+ δ_s²])``
 and ``half_hi`` alike (d: term 1); ``lo = p·exp(−half_lo)``, ``hi = p·exp(half_hi)``. No
@@ -273,7 +273,7 @@ def predict(
             is ``"exact"``, then ``"reconstructed"``).
         model_term: δ_m measured by the caller, (controller, side) or side → metric → δ
             (term 3 for a plant whose check needs more than `replay` options:
-            `trackan.pipeline` measures it per controller on the coupled plant); instead of
+            `trackan.analysis.analyse` measures it per controller on the coupled plant); instead of
             ``logged``.
         seed: seed of the noise realisations.
         replay_kwargs: further options of `replay` (``disturbance``, ``u_max``, ``window``,
@@ -306,7 +306,7 @@ def predict(
     n_clock = _clock(run, replay_kwargs.get("rate_hz"))
     z = NormalDist().inv_cdf(0.5 + level / 2)
     q = ((1 - level) / 2, (1 + level) / 2)
-    kw = dict(replay_kwargs, sides=list(sides))
+    kw: dict[str, Any] = dict(replay_kwargs, sides=list(sides))
 
     def noise_k(k: int) -> dict[str, np.ndarray] | None:
         return _noise(sides, n_clock, sigma, seed, k) if sigma > 0 else None
@@ -405,9 +405,9 @@ def _model_term(run: FieldRun, point: ReplayResult, controllers: Sequence[str],
     g_used = coerce_gains(name, g)
     same = (name in controllers and dist == disturbance
             and coerce_gains(name, (gains or {}).get(name)) == g_used)
+    opts: dict[str, Any] = {**kw, "disturbance": dist}
     res = point if same else replay(run, (name,), {name: g_used}, plant=point_plant,
-                                    noise=nz0, logged=False,
-                                    **dict(kw, disturbance=dist))
+                                    noise=nz0, logged=False, **opts)
     out: dict[str, dict[str, float]] = {}
     for s in sides:
         tr = res.trace(name, s)

@@ -27,8 +27,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from trackan.control.aitsm import AITSMGains
+from trackan.control import CONTROLLERS, make_step
+from trackan.control._gains import gains_from_mapping
+from trackan.control.aitsm import BENCH_GAINS
+from trackan.engine import replay
 from trackan.errors import SimulationError
+from trackan.io.write import write_run
 from trackan.model.drive import DriveParams
 from trackan.model.terrain import SoilParams
 from trackan.model.terrain import soil as terrain_soil
@@ -42,7 +46,7 @@ from trackan.model.vehicle import (
     track_forces,
     vehicle_step,
 )
-from trackan.run import SIDES, FieldRun, ImportReport, RunMeta
+from trackan.run import SIDES, FieldRun, ImportReport, LoggedController, RunMeta
 
 __all__ = [
     "BENCH_GAINS",
@@ -56,9 +60,6 @@ __all__ = [
     "simulate_field_run",
     "wave_reference",
 ]
-
-#: Corrected-AITSM gains that track well at 100 Hz on the nominal plant (Table 1 otherwise).
-BENCH_GAINS = AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)
 
 #: The bench sample's plant: deliberately off nominal, so identification has something to find.
 BENCH_PLANT: Mapping[str, DriveParams] = {
@@ -147,7 +148,6 @@ def drive_bench_run(
         reference: side → wheel-speed reference [rad/s] per sample (default
             `reference_profile`).
     """
-    from trackan.engine import replay
 
     n = round(duration / dt)
     t = np.arange(n) * dt
@@ -158,8 +158,8 @@ def drive_bench_run(
     plant = plant if plant is not None else BENCH_PLANT
     loads = dict(load) if load is not None else {s: bench_load(t, s) for s in sides}
     nz = bench_noise(n, noise, seed, sides)
-    if gains is None and controller == "aitsm":
-        gains = BENCH_GAINS
+    if gains is None and controller in CONTROLLERS:
+        gains = CONTROLLERS[controller].bench_gains
     res = replay(base, controllers=(controller,), gains={controller: gains} if gains else None,
                  plant=plant, disturbance=loads, u_max=u_max, noise=nz, sides=list(sides))
     cols: dict[str, np.ndarray] = {}
@@ -178,12 +178,14 @@ def drive_bench_run(
         derived=(
             f"simulated drive bench: logged controller {controller} with gains {g.to_dict()}",
             *(f"{s}: true plant m = {plants[s].m:g}, n = {plants[s].n:g}" for s in sides),
-            f"load: {'given' if load is not None else 'bench_load (see trackan.simulate)'}",
+            "load: " + ("given" if load is not None
+                        else "bench_load (see trackan.analysis.simulate)"),
             f"speed noise σ = {noise:g} rad/s (seed {seed}); u limit {u_max:g} V",
         ),
     )
     meta = RunMeta(source="simulate:drive_bench", format="simulated", dt=dt,
-                   import_report=report)
+                   import_report=report,
+                   logged_controller=LoggedController.of(controller, g.to_dict(), "simulate"))
     return FieldRun.from_frame(df, dt=dt, source="simulate:drive_bench", meta=meta)
 
 
@@ -311,8 +313,6 @@ def simulate_field_run(
             motor's electrical time constant, L/R); 0 for none.
         patches: soil that changes along the way (`SoilPatches`), by distance travelled.
     """
-    from trackan.control import CONTROLLERS, make_step
-
     if controller not in CONTROLLERS:
         raise SimulationError(f"unknown controller {controller!r}; choose from {list(CONTROLLERS)}")
     if reference is None and path not in ("L", "U"):
@@ -331,9 +331,8 @@ def simulate_field_run(
     vp = vehicle or VehicleParams()
     sensors = noise if noise is not None else SensorModel()
     if gains is None:
-        g = BENCH_GAINS if controller == "aitsm" else CONTROLLERS[controller].gains()
+        g = CONTROLLERS[controller].bench_gains or CONTROLLERS[controller].gains()
     elif isinstance(gains, Mapping):
-        from trackan.control._gains import gains_from_mapping
 
         g = gains_from_mapping(CONTROLLERS[controller].gains, gains)
     else:
@@ -423,8 +422,8 @@ def simulate_field_run(
     ))
     geo = vp.geometry
     src = f"simulate:{path if fixed is None else 'fixed-reference'}:{sp.name}:{controller}"
-    meta = RunMeta(source=src, format="simulated", dt=dt,
-                   vehicle=geo, import_report=report)
+    meta = RunMeta(source=src, format="simulated", dt=dt, vehicle=geo, import_report=report,
+                   logged_controller=LoggedController.of(controller, g.to_dict(), "simulate"))
     return FieldRun.from_frame(df, dt=dt, source=meta.source, meta=meta)
 
 
@@ -444,7 +443,6 @@ def sample_follower(path: str) -> PurePursuit:
 
 def make_samples(out_dir: Path) -> list[Path]:
     """Write the bundled samples into ``out_dir`` (deterministic, byte for byte)."""
-    from trackan.io.write import write_run
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

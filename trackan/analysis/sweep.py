@@ -13,7 +13,7 @@ controller, from Python, from ``--grid`` specs or from a TOML file::
 ``optuna``, optional, with batched ask/tell), replays them all with `trackan.engine.replay_batch`
 (chunked, with a rich progress bar when it takes a while), and returns a `SweepResult`: one row
 per gain set with the metrics of each side (``left.rmse``, …), the predicted stability per side
-(CONTROLLERS.md §7), the objective and chattering index as the worst side, feasibility under
+(docs/controllers.md §7), the objective and chattering index as the worst side, feasibility under
 the constraints (``"tv_rate<=20"``: parsed, never evaluated; every side must pass, and a
 diverged set is never feasible), the best feasible set and the Pareto front of the objective vs
 the chattering index. The controller's default gains (for AITSM and SMC, the paper's Table 1)
@@ -21,7 +21,7 @@ are included as row 0 unless ``include_defaults=False``, so a sweep's table says
 With ``base`` (a gains file's set), the gains the space leaves alone come from it rather than
 from the defaults, and it is replayed as a reference row too. Ties for the best are flagged
 (`SweepResult.ties`, `tied_rows`). With a coupled plant (`trackan.model.plant.CoupledPlant`,
-what `trackan.pipeline` identifies from a log with the body's speed and yaw rate) both sides
+what `trackan.analysis.analyse` identifies from a log with the body's speed and yaw rate) both sides
 run together on it in every gain set, as the replay does; the stability is predicted on each
 side's drive alone.
 """
@@ -33,6 +33,7 @@ import math
 import numbers
 import re
 import sys
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,8 +41,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from scipy.stats import qmc
 
+from trackan._atomic import atomic_write
 from trackan._toml import read_toml
+from trackan.analysis.files import gains_toml
+from trackan.control import predict_stability, spec
+from trackan.control._gains import gains_from_mapping
+from trackan.engine import replay_batch
 from trackan.errors import ConfigError
 from trackan.model.drive import DriveParams
 from trackan.model.plant import CoupledPlant
@@ -70,7 +77,6 @@ MAX_TRIALS = 50_000
 
 
 def _controller_cls(controller: str) -> Any:
-    from trackan.control import spec
 
     return spec(controller).gains
 
@@ -256,7 +262,6 @@ class Space:
             if method == "random":
                 unit = np.random.default_rng(seed).random((n, d))
             else:
-                from scipy.stats import qmc
 
                 unit = qmc.LatinHypercube(d=d, seed=seed).random(n)
             cols = {a.name: a.from_unit(unit[:, i]) for i, a in enumerate(self.axes)}
@@ -296,7 +301,6 @@ class SweepResult:
         return len(self.table)
 
     def gains_of(self, row: int) -> Any:
-        from trackan.control._gains import gains_from_mapping
 
         rec = self.table.loc[row, list(self.gain_names)].to_dict()
         clean = {str(k): (v.item() if isinstance(v, np.generic) else v) for k, v in rec.items()}
@@ -321,7 +325,6 @@ class SweepResult:
         return self.table[self.table["pareto"]].sort_values("objective")
 
     def to_parquet(self, path: str | Path) -> Path:
-        from trackan._atomic import atomic_write
 
         return atomic_write(path, lambda tmp: self.table.to_parquet(tmp, index=True))
 
@@ -330,7 +333,6 @@ class SweepResult:
         r = self.best if row is None else row
         if r is None:
             raise ConfigError("no gain set satisfies the constraints; nothing to emit")
-        from trackan.files import gains_toml
 
         return gains_toml(self.controller, self.gains_of(r),
                           f"trackan sweep: row {r}, objective {self.objective}")
@@ -433,14 +435,11 @@ def sweep(
     swept nor fixed by the space take their values from, instead of the defaults; it is also
     replayed as it is, as a reference row of origin ``"gains"`` (after the defaults row).
     ``disturbance``: the load of `trackan.engine.replay_batch` (None: its default; the
-    one-track fallback of `trackan.pipeline` sweeps on ``"exact"``, as it replays).
+    one-track fallback of `trackan.analysis.analyse` sweeps on ``"exact"``, as it replays).
 
     ``chunk`` gain sets go to the kernel at a time; with a `distributed.Client` as ``client``
     the chunks run as Dask tasks on its cluster (for sweeps larger than one machine)."""
-    import time
 
-    from trackan.control import predict_stability
-    from trackan.engine import replay_batch
 
     if space.controller != controller:
         raise ConfigError(f"the space is for {space.controller}, the sweep for {controller}")
@@ -468,7 +467,7 @@ def sweep(
         starts = list(range(0, len(table), chunk))
         chunks = [table.iloc[a:a + chunk].reset_index(drop=True) for a in starts]
         if client is not None:  # chunks as Dask tasks; the run is shipped once
-            from distributed import as_completed
+            from distributed import as_completed  # lazy: Dask only for a batch
 
             run_f = client.scatter(run, broadcast=True)
             futs = {client.submit(replay_batch, run_f, controller, c, pure=False, **kw): a
@@ -559,7 +558,6 @@ def _reference_rows(cls: Any, include_defaults: bool, base_vals: Mapping[str, An
 
 def _gain_objects(cls: Any, table: pd.DataFrame) -> list[Any]:
     """One validated gain dataclass per table row."""
-    from trackan.control._gains import gains_from_mapping
 
     out = []
     for i, rec in enumerate(table.to_dict(orient="records")):
@@ -575,7 +573,7 @@ def _optuna_rounds(space: Space, n: int | None, seed: int, objective: str,
     """Optuna's TPE sampler in batches: ask ``batch`` trials, replay them in one kernel call,
     tell the worst-side objective (inf when diverged or infeasible)."""
     try:
-        import optuna
+        import optuna  # lazy: optuna is an optional dependency
     except ImportError:
         raise ConfigError("method 'optuna' needs the optional dependency optuna "
                           "(pip install 'trackan[optuna]')") from None
@@ -641,8 +639,8 @@ class _progress:  # noqa: N801 - used as a context manager like contextlib helpe
 
     def __enter__(self) -> _Bar:
         if self.enabled:
-            from rich.console import Console
-            from rich.progress import Progress
+            from rich.console import Console  # lazy: rich only when a terminal shows progress
+            from rich.progress import Progress  # lazy: rich only when a terminal shows progress
 
             self._prog = Progress(console=Console(stderr=True), transient=True)
             self._prog.start()

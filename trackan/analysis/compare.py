@@ -4,19 +4,19 @@
 controller, and returns a `Comparison`:
 
 * **the runs** (`Comparison.runs_table`): each run's logged controller and gains — from
-  ``gains_for`` (a gains file or mapping naming one controller), else from what the run's import
-  report says made it (`trackan.simulate` records ``controller <name> with gains {...}``), else
-  from an ArduPilot log's own ``WRC_*`` parameters; a run whose controller is not known is
-  still compared on its measured metrics and listed as ``controller unknown``; a log that cannot
-  be read is listed with its reason and left out of the rest;
+  ``gains_for`` (a gains file or mapping naming one controller), else from what the run's
+  metadata says made it (`trackan.run.LoggedController`), else from an ArduPilot log's own
+  ``WRC_*`` parameters; a run whose controller is not known is still compared on its measured
+  metrics and listed as ``controller unknown``; a log that cannot be read is listed with its reason
+  and left out of the rest;
 * **Table 2 across runs** (`Comparison.table2`): each run's measured metrics (the engine's
   ``logged`` rows: `trackan.engine.replay` with ``logged=True``) per side and criterion, with
   the improvement over a baseline run (`trackan.metrics.improvement`: ``(baseline − run) /
   baseline``, positive when the run does better; every criterion here is lower-is-better);
 * **the prediction audit** (`Comparison.audit`): from every log i, the replay of every run j's
-  controller with run j's gains — through `trackan.pipeline.analyse`, the code path of ``trackan
-  replay``, so the plant is the one `trackan.pipeline.choose_plant` picks (the identified plant
-  by default) — against run j's measured metrics: the relative error ``(predicted − measured) /
+  controller with run j's gains — through `trackan.analysis.analyse.analyse`, the code path of
+  ``trackan replay``, so the plant is the one `trackan.analysis.plant_choice.choose_plant`
+  picks — against run j's measured metrics: the relative error ``(predicted − measured) /
   measured`` of RMSE, MAXE and tv_rate per side, and, where the replay's metrics carry
   intervals (columns ``rmse_lo``/``rmse_hi``, …), whether the measured value lies inside. The
   pair i = j is the replay of the logged controller on its own log (status ``self``). A replay
@@ -29,7 +29,7 @@ controller, and returns a `Comparison`:
 
 ``Comparison.to_dict()`` is the ``trackan compare --json`` document, schema `SCHEMA`::
 
-    {"schema": "trackan.compare/1", "baseline": NAME, "ref_tol": float,
+    {"schema": "trackan.analysis.compare/1", "baseline": NAME, "ref_tol": float,
      "runs":    [{"name", "path", "controller", "controller_source", "gains", "status",
                   "error", "samples", "duration_s", "dt_s"}],
      "table2":  [{"side", "criterion", "unit", "run", "controller", "value",
@@ -51,24 +51,28 @@ audit row: ``prediction``, ``self``, ``other references: ...``, ``controller unk
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
 
+from trackan.analysis.analyse import analyse
+from trackan.analysis.files import read_gains
+from trackan.control import CONTROLLERS, coerce_gains, spec_of
+from trackan.engine.core import _logged_rows, fit_cutoff
 from trackan.errors import ConfigError, LogReadError, TrackanError
-from trackan.metrics import DEFAULT_THRESHOLDS, improvement
+from trackan.io import open_run
+from trackan.metrics import DEFAULT_THRESHOLDS, METRIC_COLUMNS, improvement
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["AUDITED", "CRITERIA", "DEFAULT_REF_TOL", "SCHEMA", "ComparedRun", "Comparison",
            "compare_runs", "logged_controller", "references_agree"]
 
 #: The ``--json`` schema name and version.
-SCHEMA = "trackan.compare/1"
+SCHEMA = "trackan.analysis.compare/1"
 #: The criteria of Table 2 across runs (the logged rows' numeric metrics), all lower-is-better.
 CRITERIA: tuple[str, ...] = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share",
                              "reversal_rate", "saturated_share")
@@ -80,36 +84,6 @@ DEFAULT_REF_TOL = 0.02
 UNITS: Mapping[str, str] = {"rmse": "rad/s", "maxe": "rad/s", "iae": "rad", "energy": "V²·s",
                             "tv_rate": "V/s", "hf_share": "–", "reversal_rate": "1/s",
                             "saturated_share": "–"}
-
-_MADE_BY = re.compile(r"(?:^|: )(?:logged )?controller (?P<c>[\w-]+) with gains "
-                      r"(?P<g>\{.*\})\s*$")
-#: one ``'name': value`` pair of the gains' dict as `trackan.simulate` writes it (numbers,
-#: quoted words, booleans); read by pattern, never evaluated
-_PAIR = re.compile(r"'(?P<k>\w{1,40})':\s*(?P<v>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|"
-                   r"'[\w-]{0,40}'|True|False|inf|nan)\s*(?:,|$)")
-
-
-def _gains_text(text: str) -> dict[str, Any] | None:
-    """The ``{'k1': 0.5, 'variant': 'corrected', …}`` of an import-report line as a mapping,
-    or None when the text is anything else (each pair must match, nothing is evaluated)."""
-    body = text.strip()
-    if not (body.startswith("{") and body.endswith("}")) or len(body) > 4000:
-        return None
-    body = body[1:-1].strip()
-    out: dict[str, Any] = {}
-    pos = 0
-    while pos < len(body):
-        m = _PAIR.match(body, pos)
-        if m is None:
-            return None
-        v = m["v"]
-        out[m["k"]] = (v[1:-1] if v.startswith("'") else v == "True" if v in ("True", "False")
-                       else float(v))
-        pos = m.end()
-        while pos < len(body) and body[pos] == " ":
-            pos += 1
-    return out
-
 
 @dataclass(frozen=True)
 class ComparedRun:
@@ -156,25 +130,20 @@ class ComparedRun:
 def logged_controller(run: FieldRun, path: str | Path | None = None
                       ) -> tuple[str, Any, str] | None:
     """(controller, gains, where it was found) of the controller that made ``run``, when the
-    run says: its import report (``controller <name> with gains {...}``, as
-    `trackan.simulate` records it), or an ArduPilot log's own ``WRC_*`` parameters (``path``,
-    the log). None when nothing says."""
-    from trackan.control import CONTROLLERS, coerce_gains
+    run says: its metadata (`trackan.run.LoggedController`, as the simulator and the importers
+    record it), or an ArduPilot log's own ``WRC_*`` parameters (``path``, the log). None when
+    nothing says."""
 
-    for line in run.meta.import_report.derived:
-        mt = _MADE_BY.search(line)
-        if mt is None or mt["c"] not in CONTROLLERS:
-            continue
-        values = _gains_text(mt["g"])
-        if values is None:
-            continue
+    lc = run.meta.logged_controller
+    if lc is not None and lc.name in CONTROLLERS:
         try:
-            gains = coerce_gains(mt["c"], values, where="the run's import report")
+            gains = coerce_gains(lc.name, lc.gains_dict(), where="the run's metadata")
         except (ValueError, TypeError, ConfigError):
-            continue
-        return mt["c"], gains, "the run's import report"
+            gains = None
+        if gains is not None:
+            return lc.name, gains, f"the run's metadata ({lc.source})"
     if path is not None:
-        from trackan.control.ardupilot_log import read_log_wrc
+        from trackan.analysis.firmware import read_log_wrc  # lazy: a rover log only
 
         try:
             info = read_log_wrc(path)
@@ -188,10 +157,8 @@ def logged_controller(run: FieldRun, path: str | Path | None = None
 def _gains_of(value: Any, where: str) -> tuple[str, Any]:
     """A ``gains_for`` value (a gains file, a mapping controller → gains of one controller,
     or a gains dataclass) → (controller, gains)."""
-    from trackan.control import coerce_gains, spec_of
 
     if isinstance(value, str | Path):
-        from trackan.files import read_gains
 
         doc: Mapping[str, Any] = read_gains(Path(value))
         where = str(value)
@@ -483,8 +450,6 @@ def _logged_frame(metrics: pd.DataFrame) -> pd.DataFrame | None:
 def _measured_only(run: FieldRun, opts: Mapping[str, Any]) -> pd.DataFrame | None:
     """A log's measured metrics when no replay ran on it: the engine's logged rows (the one
     definition of them), on the same window and limit."""
-    from trackan.engine.core import _logged_rows, fit_cutoff
-    from trackan.metrics import METRIC_COLUMNS
 
     rows = _logged_rows(run, SIDES, float(opts.get("u_max", 24.0)), opts.get("window"),
                         fit_cutoff(10.0, run.dt)[0], DEFAULT_THRESHOLDS)
@@ -542,9 +507,9 @@ def compare_runs(
             the run itself says.
         baseline: the run Table 2's improvements are relative to (default the first run
             with measured metrics).
-        plant: a plant for every replay instead of `trackan.pipeline.choose_plant`'s rule
+        plant: a plant for every replay instead of `trackan.analysis.analyse.choose_plant`'s rule
             (DriveParams or side → DriveParams).
-        plant_model: the replays' plant model (`trackan.pipeline.analyse`: ``"one-track"``,
+        plant_model: the replays' plant model (`trackan.analysis.analyse.analyse`: ``"one-track"``,
             ``"auto"`` or ``"coupled"``).
         identify: identify the plant on each log (the default plant rule needs it).
         ref_tol: references tolerance (`references_agree`).
@@ -556,7 +521,6 @@ def compare_runs(
             gains file, or a baseline that has no measured metrics. A log that cannot be
             read is not an error: it is listed with its reason.
     """
-    from trackan.pipeline import analyse
 
     if not runs:
         raise ConfigError("compare needs at least one run")
@@ -576,7 +540,6 @@ def compare_runs(
         if isinstance(r, FieldRun):
             loaded.append((r, None))
             continue
-        from trackan.io import open_run
 
         try:
             loaded.append((open_run(Path(r), preset=preset, signal_map=signal_map,
@@ -659,7 +622,7 @@ def compare_runs(
                     for s in SIDES:
                         if (c, s) not in res.metrics.index:
                             continue
-                        met = res.metrics.loc[(c, s)]
+                        met = cast(pd.Series, res.metrics.loc[(c, s)])
                         pred_rows.append({"from_run": names[i], "run": names[j], "side": s,
                                           "controller": c, "status": status,
                                           "plant_source": an.plant_source,

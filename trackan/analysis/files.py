@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from trackan._toml import read_toml
+from trackan.control import CONTROLLERS
+from trackan.control._gains import gains_from_mapping
 from trackan.errors import ConfigError
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES
@@ -42,8 +44,6 @@ __all__ = ["BatchLayout", "Slot", "gains_toml", "params_toml", "read_gains", "re
 
 def read_gains(path: Path) -> dict[str, Any]:
     """A gains TOML → controller name → gains dataclass (checked by name and type)."""
-    from trackan.control import CONTROLLERS
-    from trackan.control._gains import gains_from_mapping
 
     doc = read_toml(path, "gains")
     unknown = [k for k in doc if k not in CONTROLLERS]

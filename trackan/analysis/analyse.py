@@ -1,0 +1,288 @@
+"""One analysis of one log, for the CLI, the reports, the comparisons and the batches.
+
+`analyse` reads as the flow it runs:
+
+1. **open** the log (or take a FieldRun);
+2. **identify** each drive (`trackan.identify.identify_drive`; a run that cannot be identified
+   gets a note, not an error);
+3. **choose the plant** once (`trackan.analysis.plant_choice.choose_plant`: a plant given, the
+   coupled plant with the loop's dead time, the one-track fallback with the fast dynamics the
+   log shows, or the one-track drives; `PlantChoice` says which and why);
+4. **design the gains** once, for the plant chosen (`choose_gains`: ``"auto"`` designs each
+   controller by its stated rule, `trackan.control.design_gains`; ``"paper"`` takes Table 1;
+   a mapping gives some controllers' gains, the others get ``"auto"``);
+5. **replay** every controller on that plant, on the log's references; on the coupled plant
+   and the one-track fallback on the exact residual, after finding which controller made the
+   log (`trackan.predict.logged.find_logged`), and
+6. **predict**: intervals over the plant's draws and the model's error, the measured and
+   noise-free metrics (`trackan.predict.forecast`);
+7. **sweep** a gain space on the same plant, when asked (`trackan.analysis.sweep.sweep`).
+
+The `Analysis` it returns holds what each step produced; the report renders one, a batch writes
+one per file, the CLI prints one. Nothing here knows about screens, result folders or
+schedulers. The options are one `trackan.analysis.options.ReplayOptions`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from trackan.analysis.options import (
+    DEFAULT_CONTROLLERS,
+    GAINS_CHOICES,
+    PLANT_MODELS,
+    ReplayOptions,
+)
+from trackan.analysis.plant_choice import PlantChoice, choose_drives, choose_plant
+from trackan.analysis.sweep import Space, SweepResult
+from trackan.analysis.sweep import sweep as run_sweep
+from trackan.control import coerce_gains, design_gains, spec
+from trackan.engine import ReplayResult, replay
+from trackan.errors import ConfigError, IdentificationError, ReplayError
+from trackan.identify import identify_drive
+from trackan.io import open_run
+from trackan.model.drive import DriveParams
+from trackan.predict.draws import coupled_draws
+from trackan.predict.forecast import forecast
+from trackan.predict.logged import find_logged
+from trackan.predict.sensors import sensors_of
+from trackan.run import SIDES, FieldRun
+
+__all__ = ["GAINS_CHOICES", "PLANT_MODELS", "Analysis", "ReplayOptions", "SweepRequest",
+           "analyse", "choose_drives", "choose_gains", "coupled_plant"]
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """A sweep to run after the replays (`trackan.analysis.sweep.sweep` options)."""
+
+    controller: str
+    space: Mapping[str, Any]
+    method: str = "lhs"
+    n: int | None = 256
+    seed: int = 0
+
+
+@dataclass
+class Analysis:
+    """What `analyse` produced for one run.
+
+    Attributes:
+        run: the FieldRun.
+        fit: the drive identification (`trackan.identify.DriveFit`), when it ran.
+        choice: the plant chosen (`trackan.analysis.plant_choice.PlantChoice`), when a replay
+            or a sweep needed one.
+        plant: side → the drive plant the replays used (one track; on the coupled plant the
+            drive fit's).
+        plant_source: ``"given"``, ``"identified"`` or ``"nominal"``.
+        result: the replays (`trackan.engine.ReplayResult`), when they ran.
+        sweep: the sweep (`trackan.analysis.sweep.SweepResult`), when it ran.
+        gains_source: controller → where its replay gains came from (``"given"``,
+            ``"paper (Table 1)"``, ``"auto: <the design rule>"``).
+        identify_error: why the identification asked for could not be done, else None.
+        notes: what could not be done and why (one line each), in the order of the flow.
+        plant_model: ``"coupled"`` or ``"one-track"``: the plant the replays ran on.
+        coupled_fit, coupled_plant, lag_fit, fast_fit: of the plant chosen (`PlantChoice`).
+        logged_controller: the replayed controller found to have made the log, else None.
+        slope_fit: the residual load's slope the coupled intervals were drawn over.
+        prediction: the intervals (`trackan.predict.intervals.Prediction`), when formed.
+        sensor: channel → `trackan.identify.sensor.SensorEstimate` (the log's measurement
+            noise and quantisation), when the replays on the exact residual estimated it.
+    """
+
+    run: FieldRun
+    fit: Any = None
+    choice: PlantChoice | None = None
+    plant: dict[str, DriveParams] = field(default_factory=dict)
+    plant_source: str = "nominal"
+    result: ReplayResult | None = None
+    sweep: SweepResult | None = None
+    gains_source: dict[str, str] = field(default_factory=dict)
+    identify_error: str | None = None
+    notes: list[str] = field(default_factory=list)
+    plant_model: str = "one-track"
+    coupled_fit: Any = None
+    coupled_plant: Any = None
+    logged_controller: str | None = None
+    sensor: Any = None
+    lag_fit: Any = None
+    slope_fit: Any = None
+    prediction: Any = None
+    fast_fit: Any = None
+
+    @property
+    def proposed(self) -> str | None:
+        """The replayed controller the paper proposes (`trackan.control.ControllerSpec.proposed`):
+        the one Table 2's improvements are over."""
+        if self.result is None:
+            return None
+        return next((c for c in self.result.gains if spec(c).proposed), None)
+
+    def chose(self, choice: PlantChoice) -> None:
+        """Record the plant chosen (its notes after the ones before)."""
+        self.choice = choice
+        self.plant, self.plant_source = dict(choice.drives), choice.source
+        self.plant_model = choice.model
+        self.coupled_fit, self.lag_fit, self.fast_fit = (choice.coupled_fit, choice.lag_fit,
+                                                         choice.fast)
+        self.coupled_plant = choice.coupled
+        self.notes.extend(choice.notes)
+
+
+def choose_gains(controllers: Sequence[str], gains: str | Mapping[str, Any] | None,
+                 plant: Mapping[str, DriveParams], dt: float
+                 ) -> tuple[dict[str, Any], dict[str, str]]:
+    """The gains rule (step 4 of the module docstring): (controller → gains, controller →
+    source). ``auto`` designs for the mean of the sides' (m, n)."""
+    gains = "auto" if gains is None else gains
+    if isinstance(gains, str) and gains not in GAINS_CHOICES:
+        raise ConfigError(f"gains must be one of {', '.join(GAINS_CHOICES)} or a mapping of "
+                          f"controller → gains, got {gains!r}")
+    given = {} if isinstance(gains, str) else dict(gains)
+    ps = list(plant.values()) or [DriveParams.nominal()]
+    m = sum(p.m for p in ps) / len(ps)
+    n = sum(p.n for p in ps) / len(ps)
+    out: dict[str, Any] = {}
+    source: dict[str, str] = {}
+    for c in controllers:
+        if c in given:
+            out[c], source[c] = coerce_gains(c, given[c]), "given"
+        elif gains == "paper":
+            out[c], source[c] = coerce_gains(c, None), "paper (Table 1)"
+        else:
+            out[c], rule = design_gains(c, m, n, dt)
+            source[c] = f"auto: {rule}"
+    return out, source
+
+
+def analyse(
+    source: FieldRun | str | Path,
+    *,
+    preset: str | None = None,
+    signal_map: Any = None,
+    vehicle: Any = None,
+    identify: bool = True,
+    load_model: str = "auto",
+    controllers: Sequence[str] = DEFAULT_CONTROLLERS,
+    gains: str | Mapping[str, Any] | None = "auto",
+    plant: DriveParams | Mapping[str, DriveParams] | None = None,
+    sweep: SweepRequest | None = None,
+    replay_options: ReplayOptions | Mapping[str, Any] | None = None,
+    plant_model: str = "auto",
+    interval_draws: int = 24,
+    logged: tuple[str, Any] | None = None,
+) -> Analysis:
+    """Open ``source`` and run the steps asked for (module docstring).
+
+    Args:
+        source: a FieldRun or the path of any supported log.
+        preset, signal_map, vehicle: how to read a raw log (`trackan.io.open_run`).
+        identify: identify the drive (needs ω and u on both sides).
+        load_model: the identification's load model (`trackan.identify.identify_drive`).
+        controllers: the controllers to replay (none: no replay).
+        gains: ``"auto"``, ``"paper"`` or controller → gains (`choose_gains`; None is auto).
+        plant: a plant for the replays instead of the rule of `choose_plant`.
+        sweep: a sweep to run on the same plant.
+        replay_options: how the replays run (`ReplayOptions`, or a mapping of its fields).
+        plant_model: ``"auto"`` (default), ``"coupled"`` or ``"one-track"``.
+        interval_draws: plant draws for the intervals (0: none).
+        logged: (controller, gains) that made the log, when the caller knows it (checked
+            against the log, not trusted; default: what the log's metadata says).
+    """
+    if plant_model not in PLANT_MODELS:
+        raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
+                          f"{plant_model!r}")
+    opts = ReplayOptions.of(replay_options)
+    run = source if isinstance(source, FieldRun) else open_run(
+        Path(source), preset=preset, signal_map=signal_map, vehicle=vehicle)
+    out = Analysis(run)
+    if identify:
+        try:
+            out.fit = identify_drive(run, load_model=load_model)
+        except IdentificationError as err:
+            out.identify_error = str(err)
+            out.notes.append(f"identification not possible: {err}")
+    replays = bool(controllers) and all(f"{s}.omega_ref" in run.data.columns for s in SIDES)
+    if controllers and not replays:
+        out.notes.append("no replay: the run has no per-side reference ω_ref")
+    if replays and opts.load_from_log and not all(
+            f"{s}.{g}" in run.data.columns for s in SIDES for g in ("omega", "u")):
+        opts = opts.with_(load="none")
+        out.notes.append("no logged load: the log lacks ω or u of a side, so the replays "
+                         "run against the plant without a load")
+    out.plant, out.plant_source = choose_drives(plant, out.fit)
+    if not (replays or sweep is not None):
+        return out
+    choice = choose_plant(run, out.fit, opts, given=plant, plant_model=plant_model,
+                          identify=identify)
+    out.chose(choice)
+    if replays:
+        dt = 1.0 / opts.rate_hz if opts.rate_hz else run.dt
+        used, out.gains_source = choose_gains(controllers, gains, choice.design, dt)
+        try:
+            _replay(out, choice, tuple(controllers), used, opts, interval_draws, logged)
+        except ReplayError as err:  # the coupled plant could not be replayed on
+            out.logged_controller = out.prediction = out.slope_fit = None
+            choice = choose_plant(run, out.fit, opts, given=plant, plant_model=plant_model,
+                                  identify=identify, coupled_failed=str(err))
+            out.chose(choice)
+            used, out.gains_source = choose_gains(controllers, gains, choice.design, dt)
+            _replay(out, choice, tuple(controllers), used, opts, interval_draws, None)
+    if sweep is not None:
+        out.sweep = run_sweep(run, sweep.controller,
+                              Space.from_mapping(sweep.controller, sweep.space),
+                              method=sweep.method, n=sweep.n, seed=sweep.seed,
+                              plant=choice.replay_plant, progress=False,
+                              disturbance="exact" if choice.fast is not None else None)
+    return out
+
+
+def _replay(out: Analysis, choice: PlantChoice, controllers: tuple[str, ...],
+            used: Mapping[str, Any], opts: ReplayOptions, draws: int,
+            logged: tuple[str, Any] | None) -> None:
+    """Steps 5 and 6 on the plant chosen: the point replay on a one-track plant; on the coupled
+    plant or the one-track fallback, the logged controller found (coupled), the plant's draws
+    and the forecast on the exact residual."""
+    run = out.run
+    if not choice.exact:
+        out.result = replay(run, controllers=controllers, gains=dict(used), plant=choice.drives,
+                            **opts.replay_kwargs())
+        return
+    plants: list[Any] | None = None
+    if choice.coupled is not None and choice.lag_fit is not None:
+        if logged is None and run.meta.logged_controller is not None:
+            logged = (run.meta.logged_controller.name, dict(run.meta.logged_controller.gains))
+        out.logged_controller, notes = find_logged(run, controllers, used, choice.coupled,
+                                                   u_max=opts.u_max, logged=logged)
+        out.notes.extend(notes)
+        if draws >= 2:
+            plants, out.slope_fit, notes = coupled_draws(run, choice.coupled_fit,
+                                                         choice.coupled, choice.lag_fit, draws)
+            out.notes.extend(notes)
+    elif choice.fast is not None and draws >= 2:
+        plants = choice.fast.draws(draws)
+    sensors = sensors_of(run)
+    out.sensor = sensors.estimate
+    fc = forecast(run, controllers, used, choice.replay_plant,
+                  opts.replay_kwargs(plant_fixed=True), plants, sensors)
+    out.result, out.prediction = fc.result, fc.prediction
+    out.notes.extend(fc.notes)
+
+
+def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,
+                  preset: str | None = None, signal_map: Any = None, vehicle: Any = None
+                  ) -> Analysis:
+    """The plant a sweep of ``source`` runs on, without replaying anything
+    (``Analysis.choice``; ``Analysis.coupled_plant`` when it is the coupled plant, else
+    ``Analysis.plant``, the fallback's with ``Analysis.fast_fit`` when the log allows it), with
+    the notes saying why."""
+    if plant_model not in PLANT_MODELS:
+        raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
+                          f"{plant_model!r}")
+    out = analyse(source, controllers=(), preset=preset, signal_map=signal_map,
+                  vehicle=vehicle)
+    out.chose(choose_plant(out.run, out.fit, ReplayOptions(), plant_model=plant_model))
+    return out

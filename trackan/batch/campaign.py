@@ -23,6 +23,11 @@ bad file.
   `FLUSH_EVERY_S` seconds while files complete, at the end, and on an interrupt; each file's
   ``done.json`` holds its rows as soon as it is done, so an interrupted (even killed) batch
   keeps everything finished so far, and a re-run picks it up.
+* Never a hang on a dead worker: a file whose worker process dies is run again (by
+  ``distributed``, then once alone), and fails as ``KilledWorker`` if it kills its worker each
+  time; a task lost with its worker (no worker left, or never handed out again: `_Watch`)
+  fails its file after `STALL_MIN_S` (or 3 × the longest file) without any change on the
+  cluster, and the batch goes on with the others.
 * Resumable: a file whose content hash and options match its ``done.json`` is skipped on the
   next run and its rows reused; ``force=True`` redoes it. Failed files are always retried.
 * Hostile inputs: only regular files (and ROS2 bag folders of regular files) are read; a FIFO,
@@ -50,18 +55,18 @@ import stat
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pandas as pd
 
 from trackan._atomic import atomic_write
 from trackan._toml import file_kind
+from trackan.analysis.files import BatchLayout, Slot
 from trackan.errors import ConfigError, OutputError
-from trackan.files import BatchLayout, Slot
 
 __all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "parse_scheduler",
            "run_batch"]
@@ -171,8 +176,8 @@ def discover(inputs: Iterable[str | Path]) -> tuple[list[Path], list[tuple[str, 
     it or its suffix is one of `LOG_SUFFIXES` (so an empty or damaged log is listed as failed,
     not passed over).
     Returns (paths, [(input, problem)] for inputs that match nothing)."""
-    from trackan.errors import LogReadError
-    from trackan.io import sniff_format
+    from trackan.errors import LogReadError  # lazy: with the readers, when inputs are searched
+    from trackan.io import sniff_format  # lazy: the readers load only when inputs are searched
 
     found: list[Path] = []
     problems: list[tuple[str, str]] = []
@@ -291,7 +296,7 @@ def parse_scheduler(text: str) -> str:
     """A ``--scheduler`` address checked before use: ``SCHEME://HOST:PORT`` (or ``HOST:PORT``,
     taken as tcp) with a scheme of `SCHEDULER_SCHEMES`, a host and a port in 1–65535.
     Returns the normalised address; a `ConfigError` says what is wrong."""
-    from urllib.parse import urlsplit
+    from urllib.parse import urlsplit  # lazy: only a --scheduler address needs it
 
     raw = text.strip()
     addr = raw if "://" in raw else f"tcp://{raw}"
@@ -460,7 +465,7 @@ def process_file(path: str, slot: str, opts: Mapping[str, Any]
     """One log through the steps (runs on a Dask worker). Returns the result rows, or
     ``{"error": message}`` for a file trackan refuses with a named error (bad input); anything
     else raises, and the client records it."""
-    from trackan.errors import TrackanError
+    from trackan.errors import TrackanError  # lazy: imported on the worker, with the task
 
     try:
         return _process(path, slot, opts)
@@ -469,10 +474,10 @@ def process_file(path: str, slot: str, opts: Mapping[str, Any]
 
 
 def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, Any]]:
-    import math
+    import math  # lazy: with the analysis below
 
-    from trackan.files import Slot, params_toml
-    from trackan.pipeline import SweepRequest, analyse
+    from trackan.analysis.analyse import SweepRequest, analyse  # lazy: loads on the worker
+    from trackan.analysis.files import Slot, params_toml  # lazy: loads on the worker
 
     p, sl = Path(path), Slot(Path(slot))
     sl.folder.mkdir(parents=True, exist_ok=True)
@@ -515,7 +520,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
 
     if an.result is not None:
         for key, met in an.result.metrics.iterrows():
-            ctl_side: tuple[str, str] = key
+            ctl_side = cast(tuple[str, str], key)
             rows.append(row(ctl_side[1], ctl_side[0], {str(k): v for k, v in met.items()}))
     if an.sweep is not None:
         an.sweep.to_parquet(sl.sweep)
@@ -523,7 +528,7 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
             for side, sm in an.sweep.metrics_of(an.sweep.best).items():
                 rows.append(row(side, f"{opts['sweep_controller']}:swept", sm))
     if "report" in steps:
-        from trackan.report import build_report
+        from trackan.batch.reports import build_report  # lazy: only with the report step
 
         build_report(an, sl.report)
     if not rows:  # import/identify only: one row per side with what is known
@@ -574,12 +579,12 @@ def run_batch(
         raise ConfigError(f"--workers must be a whole number >= 1, got {workers!r}")
     address = parse_scheduler(scheduler) if scheduler is not None else None
     if "sweep" in steps:
-        from trackan.tune import Space
+        from trackan.analysis.sweep import Space  # lazy: only with the sweep step
 
         Space.from_mapping(sweep_controller, dict(sweep_space or DEFAULT_SWEEP_SPACE)
                            ).size("lhs", sweep_n)
     if signal_map or vehicle:  # a bad map fails the batch here, not every file in its task
-        from trackan.io.mapping import load_map, load_vehicle
+        from trackan.io.mapping import load_map, load_vehicle  # lazy: only with a map
 
         if signal_map:
             load_map(signal_map)
@@ -683,7 +688,7 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
     finally:  # an interrupt too: the tables hold every file finished so far
         flush()
     if "report" in steps:
-        from trackan.report import build_index
+        from trackan.report.page import build_index  # lazy: only with the report step
 
         reports = {f: str(layout.slot(Path(f)).report.relative_to(out_p.resolve()))
                    for f in results if layout.slot(Path(f)).report.is_file()}
@@ -725,7 +730,7 @@ def _connect(address: str, timeout: float) -> Any:
     """A `distributed.Client` on the scheduler at ``address`` with at least one worker, or a
     `ConfigError`: after ``timeout`` seconds when it cannot be reached, after `WORKER_WAIT_S`
     when it has no worker (tasks would wait for ever)."""
-    from distributed import Client
+    from distributed import Client  # lazy: distributed loads only for a batch
 
     try:
         client = Client(address, timeout=f"{timeout}s")  # type: ignore[no-untyped-call]
@@ -742,13 +747,94 @@ def _connect(address: str, timeout: float) -> Any:
     return client
 
 
+#: Seconds between two looks at the scheduler while no task of the batch completes.
+POLL_S = 2.0
+#: A task of the batch is lost with its worker when the scheduler has it running on no worker,
+#: none of the batch's tasks is running anywhere, and nothing has changed on the cluster (no task
+#: completing, starting or moving, no worker joining or leaving) for this long [s] at least...
+STALL_MIN_S = 300.0
+#: ... or for this many times the longest a file of the batch has taken so far, if longer.
+STALL_PER_FILE = 3.0
+#: Seconds to fetch the result of a task that completed (a few rows).
+RESULT_WAIT_S = 60.0
+
+
+class _Watch:
+    """When the tasks a batch waits for are lost with their workers, from the scheduler's view
+    of the cluster: its workers, and the tasks each is running (`Client.processing`).
+
+    A task whose worker dies is run again by the scheduler (on the worker its nanny restarts,
+    or another), up to ``distributed.scheduler.allowed-failures`` times, then fails with
+    ``KilledWorker``: either way its future ends. But a nanny does not always bring its
+    worker back (on a loaded machine, after a few deaths in a row, one stays without a worker
+    and logs nothing more), and when no worker is left, or the task is never handed out
+    again, its future stays pending for ever. `lost` says so once none of the batch runs
+    anywhere and nothing has changed on the cluster for `stall_s`: a deadline that grows with
+    the work (the longest file so far), not a guess at how fast the machine is. A task that
+    runs is never lost here, however long it takes (a worker that stops answering is the
+    scheduler's to remove, ``distributed.scheduler.worker-ttl``)."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self.state: tuple[frozenset[str], frozenset[tuple[str, str]]] | None = None
+        self.changed = time.monotonic()
+        self.running_since: dict[str, float] = {}
+        self.longest = 0.0
+        self.workers = 0
+
+    @property
+    def stall_s(self) -> float:
+        return max(STALL_MIN_S, STALL_PER_FILE * self.longest)
+
+    def ended(self, key: str) -> None:
+        """The task ``key`` ended (a change; its run time counts in `stall_s`)."""
+        now = time.monotonic()
+        self.changed = now
+        start = self.running_since.pop(key, None)
+        if start is not None:
+            self.longest = max(self.longest, now - start)
+
+    def lost(self, keys: Iterable[str]) -> str | None:
+        """Why the pending tasks ``keys`` will never end; None while they still may."""
+        now = time.monotonic()
+        try:
+            processing = self.client.processing()
+        except Exception:  # no answer from the scheduler: no news, so no change either
+            processing = None
+        if processing is not None:
+            running = {(str(w), str(k)) for w, ks in processing.items() for k in ks}
+            state = (frozenset(str(w) for w in processing), frozenset(running))
+            if state != self.state:
+                self.state, self.changed = state, now
+            self.workers = len(processing)
+            for _, k in running:
+                self.running_since.setdefault(k, now)
+            if {k for _, k in running} & set(keys):
+                return None
+        stall = self.stall_s
+        if now - self.changed < stall:
+            return None
+        if processing is None:
+            return (f"lost: the scheduler did not answer for {stall:.0f} s and no task "
+                    "ended (its worker died, or the scheduler is gone)")
+        if not self.workers:
+            return (f"lost with its worker: no worker left to run it for {stall:.0f} s (its "
+                    "worker died and none came back)")
+        return (f"lost with its worker: no worker ran it for {stall:.0f} s (its worker died "
+                "and the scheduler did not run it again)")
+
+
 def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                scheduler: str | None, workers: int, results: dict[str, list[dict[str, Any]]],
                failures: dict[str, str], processed: list[str], flush: Any, on_done: Any,
                connect_timeout: float = 5.0) -> None:
-    import logging
+    """Run the files of ``todo`` as tasks, recording each as it ends. Never waits for ever: a
+    task lost with its worker (`_Watch`) ends as a failure of its file, and the batch goes on
+    with the others."""
+    import logging  # lazy: only a batch configures distributed's logs
+    from concurrent.futures import CancelledError  # lazy: with distributed, only for a batch
 
-    from distributed import Client, LocalCluster, as_completed, wait
+    from distributed import Client, LocalCluster, wait  # lazy: distributed only for a batch
 
     cluster = None
     if scheduler is None:
@@ -758,17 +844,10 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
         client = Client(cluster)  # type: ignore[no-untyped-call]
     else:
         client = _connect(scheduler, connect_timeout)
+    watch = _Watch(client)
 
-    def finish(fut: Any, p: Path, slot: Path, key: str, final: bool) -> bool:
-        """Record one finished task; False when its worker died and it is worth a retry.
-
-        ``result()``, not the status: a worker that dies after computing a file loses its
-        result before the client gathers it, and the future is then pending again (the
-        scheduler recomputes it elsewhere) although ``as_completed`` yielded it."""
-        try:
-            out, err = fut.result(), None
-        except Exception as e:  # the task's own failure, or its workers' deaths
-            out, err = None, e
+    def ended(p: Path, slot: Path, key: str, out: Any, msg: str) -> None:
+        """Record one file's end: its rows (``out`` a list), else the failure ``msg``."""
         if isinstance(out, list):
             results[str(p)] = out
             failures.pop(str(p), None)
@@ -776,26 +855,80 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
                 json.dumps({"key": key, "rows": out}, default=_json_default),
                 encoding="utf-8"))
             processed.append(str(p))
-            said = out[0].get("notes") if out and isinstance(out[0], dict) else None
-            msg = f"ok ({said})" if said else "ok"
         else:
-            if isinstance(out, dict):
-                msg = out["error"]
-            else:
-                if type(err).__name__ in ("KilledWorker", "CancelledError",
-                                          "FutureCancelledError") and not final:
-                    fut.release()
-                    return False
-                msg = f"{type(err).__name__}: {err}".strip()
-                if type(err).__name__ == "KilledWorker":
-                    msg += " (its worker process died on this file, also when run alone)"
             failures[str(p)] = msg
             results.pop(str(p), None)
         flush(force=False)
         if on_done is not None:
             on_done(str(p), str(p) not in failures, msg)
+
+    def finish(fut: Any, p: Path, slot: Path, key: str, final: bool) -> str:
+        """Record one completed task: ``"done"``; ``"retry"`` when its worker died and it is
+        worth a retry; ``"pending"`` when it is running again.
+
+        ``result()``, not the status: a worker that dies after computing a file loses its
+        result before the client gathers it, and the future is then pending again (the
+        scheduler recomputes it elsewhere) although it was seen done."""
+        err: BaseException | None = None
+        try:
+            out = fut.result(timeout=RESULT_WAIT_S)
+        except TimeoutError as e:  # its result lost with its worker: being recomputed
+            if not fut.done():
+                return "pending"
+            out, err = None, e
+        except Exception as e:  # the task's own failure, or its workers' deaths
+            out, err = None, e
+        if isinstance(out, list):
+            said = out[0].get("notes") if out and isinstance(out[0], dict) else None
+            msg = f"ok ({said})" if said else "ok"
+        elif isinstance(out, dict):
+            msg = out["error"]
+        else:
+            if type(err).__name__ in ("KilledWorker", "CancelledError",
+                                      "FutureCancelledError") and not final:
+                fut.release()
+                return "retry"
+            msg = f"{type(err).__name__}: {err}".strip()
+            if type(err).__name__ == "KilledWorker":
+                msg += " (its worker process died on this file, also when run alone)"
         fut.release()
-        return True
+        ended(p, slot, key, out, msg)
+        return "done"
+
+    def settle(pending: dict[Any, tuple[Path, Path, str]], final: bool
+               ) -> list[tuple[Path, Path, str]]:
+        """Wait for the futures of ``pending`` (bounded: `POLL_S` at a time, then a look at
+        the cluster), recording each; returns the files whose worker died (or that were lost
+        with it), to retry; with ``final``, those fail."""
+        retry: list[tuple[Path, Path, str]] = []
+        while pending:
+            with suppress(TimeoutError, CancelledError):  # none done yet, or one cancelled
+                wait(list(pending), timeout=POLL_S,  # type: ignore[no-untyped-call]
+                     return_when="FIRST_COMPLETED")
+            for fut in [f for f in pending if f.done()]:
+                outcome = finish(fut, *pending[fut], final=final)
+                if outcome == "pending":
+                    continue
+                watch.ended(str(fut.key))
+                item = pending.pop(fut)
+                if outcome == "retry":
+                    retry.append(item)
+            if not pending:
+                break
+            why = watch.lost(str(f.key) for f in pending)
+            if why is not None:
+                for fut, item in list(pending.items()):
+                    del pending[fut]
+                    # forgotten, so a worker that comes back does not run it (unless the
+                    # scheduler is gone too: then there is nothing left to cancel)
+                    with suppress(Exception):
+                        fut.cancel()
+                    fut.release()
+                    if final:
+                        ended(*item, None, why)
+                    else:  # perhaps lost with the workers another file killed: run alone
+                        retry.append(item)
+        return retry
 
     try:
         futs = {}
@@ -803,17 +936,13 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
             fut = client.submit(process_file, str(p), str(slot), dict(opts), pure=False,
                                 key=f"trackan-{slot.name}-{key[:12]}")
             futs[fut] = (p, slot, key)
-        retry = []
-        for fut in as_completed(list(futs)):  # type: ignore[no-untyped-call]
-            if not finish(fut, *futs[fut], final=False):
-                retry.append(futs[fut])
+        retry = settle(futs, final=False)
         # a worker that dies takes the files queued on it down too: retry those one at a time,
         # so only a file that kills its worker on its own is reported as such
         for p, slot, key in retry:
             fut = client.submit(process_file, str(p), str(slot), dict(opts), pure=False,
                                 key=f"trackan-{slot.name}-{key[:12]}-retry")
-            wait([fut])  # type: ignore[no-untyped-call]
-            finish(fut, p, slot, key, final=True)
+            settle({fut: (p, slot, key)}, final=True)
     finally:
         client.close()  # type: ignore[no-untyped-call]
         if cluster is not None:

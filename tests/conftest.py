@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 import trackan as ta
-from trackan.simulate import reference_profile
+from trackan.analysis.simulate import reference_profile
 
 settings.register_profile(
     "trackan", deadline=None, suppress_health_check=[HealthCheck.too_slow], max_examples=40

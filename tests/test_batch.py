@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from trackan.batch import discover, run_batch
+from trackan.batch.campaign import discover, run_batch
 from trackan.cli import app
 
 SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"

@@ -1,4 +1,5 @@
-"""The logged controller's detection and the dead-time calibration (`trackan.calibrate`), and the
+"""The logged controller's detection and the dead-time calibration (`trackan.identify.deadtime`,
+`trackan.predict.logged`), and the
 pipeline's coupled default built on them."""
 
 from __future__ import annotations
@@ -6,10 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trackan.calibrate import calibrate_lag, detect_logged, prior, replay_plant
+from trackan.analysis.analyse import analyse
+from trackan.analysis.simulate import SensorModel, simulate_field_run, wave_reference
 from trackan.identify import identify_coupled
-from trackan.pipeline import analyse
-from trackan.simulate import SensorModel, simulate_field_run, wave_reference
+from trackan.identify.deadtime import calibrate_lag, prior
+from trackan.identify.replay_plant import replay_plant
+from trackan.predict.logged import detect_logged
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": {}, "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}
@@ -60,7 +63,8 @@ def test_noisy_body_sensors_do_not_swamp_the_dead_time_of_a_smooth_log() -> None
     time at 6 ms over most of the period, against the 2 ms motor lag; on the body-denoised
     states (`lag_states`) it is within 1 ms of the lag, and the interval is what the log gives
     — narrower than on the logged states."""
-    from trackan.calibrate import identify_with_dead_time, lag_states
+    from trackan.identify._states import lag_states
+    from trackan.identify.replay_plant import identify_with_dead_time
 
     ref = wave_reference(30.0)
     run = simulate_field_run("L", "dry-sand", "pid", gains=GAINS["pid"], seed=3, reference=ref,
@@ -160,7 +164,7 @@ def test_the_residual_slope_recovers_a_damping_the_plant_misses(runs, plants) ->
     """A plant whose drives lack 0.15 V·s/rad of damping leaves +0.15·ω in the residual load:
     `calibrate_slope` finds that much more slope there than on the identified plant (both at
     the dead time calibrated on the log), inside its interval."""
-    from trackan.calibrate import calibrate_slope
+    from trackan.identify.slope import calibrate_slope
     from trackan.model.drive import DriveParams
 
     run = runs["smc"]
@@ -181,7 +185,7 @@ def test_a_dead_time_at_zero_does_not_win_on_a_cut_interval() -> None:
     the dead time at 0 with an interval cut there ([0, 0.1] ms), narrower than the logged
     states' interior 0.9 ms [0.8, 1.0]; taken on width, the result was 0.00 ms (and the AITSM
     prediction from the log +22 % instead of +5 %). The interior estimate is kept."""
-    from trackan.calibrate import identify_with_dead_time
+    from trackan.identify.replay_plant import identify_with_dead_time
 
     run = simulate_field_run("L", "sandy-loam", "smc", seed=3, reference=wave_reference(20.0),
                              motor_lag=0.002)
@@ -205,7 +209,7 @@ def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -
     alternation the odd and even lags see with opposite signs), each ±0.05 ms over the
     stretches, give S ≫ 1 — the interval must cover the spread of the two, not the 0.1 ms the
     stretches' scatter of their mean claims."""
-    from trackan.calibrate import IV_LAGS, _consistency
+    from trackan.identify.deadtime import IV_LAGS, _consistency
 
     grid = np.linspace(0.0, 0.0095, 20)
     nl = len(IV_LAGS)
@@ -237,21 +241,22 @@ def test_instruments_that_disagree_widen_the_dead_time_by_their_scale_factor() -
 
 
 def test_the_model_error_term_measures_a_wrong_dead_time(runs, plants) -> None:
-    """The coupled intervals' model-error term (`pipeline._model_error_term`: each controller
+    """The coupled intervals' model-error term (`trackan.predict.model_error`: each controller
     on the residual's slow part with a fresh sensor noise, against the exact residual) is small
     on the plant with the dead time the log gives, and grows when the plant's dead time is
     wrong: the check can fail. For the logged controller the exact residual is its log."""
-    from trackan.calibrate import calibrate_lag
-    from trackan.pipeline import Analysis, _model_error_term
+    from trackan.identify.deadtime import calibrate_lag
+    from trackan.predict.model_error import model_error_term
+    from trackan.predict.sensors import sensors_of
 
     run, p = runs["smc"], plants["smc"]
     good = p.with_(lag=calibrate_lag(run, p).lag)  # type: ignore[attr-defined]
     terms = {}
     for name, plant in (("good", good), ("wrong", good.with_(lag=0.0))):
-        out = Analysis(run)
-        terms[name] = _model_error_term(out, run, tuple(GAINS), GAINS, plant, {})
-        assert terms[name] is not None, out.notes
-        assert any("model-error term" in n for n in out.notes), out.notes
+        terms[name], notes = model_error_term(run, tuple(GAINS), GAINS, plant, {},
+                                              sensors_of(run))
+        assert terms[name] is not None, notes
+        assert any("model-error term" in n for n in notes), notes
         assert set(terms[name]) == {(c, s) for c in GAINS for s in ("left", "right")}
     for s in ("left", "right"):
         assert terms["good"][("smc", s)]["rmse"] < 0.1, terms
@@ -263,8 +268,7 @@ def test_the_model_error_term_measures_a_wrong_dead_time(runs, plants) -> None:
                                motor_lag=0.004)
     pn = replay_plant(identify_coupled(noisy))[0].with_(substeps=4)
     pn = pn.with_(lag=calibrate_lag(noisy, pn).lag)
-    out = Analysis(noisy)
-    term = _model_error_term(out, noisy, ("smc",), {"smc": {}}, pn, {})
-    assert term is not None, out.notes
+    term, notes = model_error_term(noisy, ("smc",), {"smc": {}}, pn, {}, sensors_of(noisy))
+    assert term is not None, notes
     for s in ("left", "right"):
         assert term[("smc", s)]["rmse"] < 0.1 and term[("smc", s)]["maxe"] < 0.3, term

@@ -1,4 +1,5 @@
-"""`trackan.compare`: Table 2 across runs equals the logged columns computed with plain numpy,
+"""`trackan.analysis.compare`: Table 2 across runs equals the logged columns computed with plain
+numpy,
 the audit's errors equal (replayed − measured) / measured from an independent replay, the
 ranking follows the numbers, references are checked, unknown controllers and intervals."""
 
@@ -13,7 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from trackan.compare import (
+from trackan.analysis.analyse import analyse
+from trackan.analysis.compare import (
     AUDITED,
     CRITERIA,
     SCHEMA,
@@ -22,10 +24,9 @@ from trackan.compare import (
     logged_controller,
     references_agree,
 )
+from trackan.analysis.simulate import simulate_field_run, wave_reference
 from trackan.errors import ConfigError
-from trackan.pipeline import analyse
 from trackan.run import SIDES, FieldRun
-from trackan.simulate import simulate_field_run, wave_reference
 
 #: The issue's tuned AITSM and PID; SMC has Table 1's gains.
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
@@ -65,7 +66,7 @@ def _numpy_metrics(run: FieldRun, side: str) -> dict[str, float]:
 
 def test_runs_know_their_controller(cmp: Comparison, runs: list[FieldRun]) -> None:
     assert [r.controller for r in cmp.runs] == list(CTRLS)
-    assert all(r.controller_source == "the run's import report" for r in cmp.runs)
+    assert all(r.controller_source == "the run's metadata (simulate)" for r in cmp.runs)
     assert cmp.runs[0].gains.k1 == 0.5 and cmp.runs[2].gains.ki == 20.0
     assert cmp.baseline == cmp.runs[0].name
     assert logged_controller(FieldRun.from_frame(runs[0].data)) is None
@@ -241,8 +242,8 @@ def test_to_dict_schema(cmp: Comparison) -> None:
 
 
 def test_html_holds_the_tables(cmp: Comparison) -> None:
-    from trackan.compare_report import build_compare_report
-    from trackan.report import build_report
+    from trackan.report.compare import build_compare_report
+    from trackan.report.page import build_report
 
     page = build_compare_report(cmp)
     for text in ("Table 2 across runs", "prediction audit", "ranking of the controllers",

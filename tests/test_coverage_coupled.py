@@ -5,7 +5,8 @@ Each seed is a scenario of its own: path L or U, a soil (sandy loam, dry sand, s
 patches on every other seed, a first-order motor lag between 1 and 4 ms (the replay models a
 dead time, not a lag), the simulator's default sensors (encoder noise and quantisation,
 odometry and gyro noise), and the logged controller cycling over AITSM, SMC and PID. The log
-goes through `trackan.pipeline.analyse` as ``trackan replay`` does (coupled plant identified,
+goes through `trackan.analysis.analyse.analyse` as ``trackan replay`` does (coupled plant
+identified,
 dead time calibrated, intervals); the two other controllers then really drive the same
 references on the same terrain with another noise seed, and their measured metrics are the
 truth. This is trackan's own simulator, not an independent robot: the plant differs from the
@@ -16,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from trackan.analysis.analyse import analyse
+from trackan.analysis.simulate import SoilPatches, simulate_field_run, wave_reference
 from trackan.engine import replay
-from trackan.pipeline import analyse
-from trackan.simulate import SoilPatches, simulate_field_run, wave_reference
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0}, "smc": {},
          "pid": {"kp": 2.0, "ki": 20.0, "kd": 0.01}}

@@ -9,7 +9,7 @@ import pytest
 
 import trackan as ta
 from trackan._atomic import atomic_write_text
-from trackan.files import BatchLayout, gains_toml, params_toml, read_gains, read_params
+from trackan.analysis.files import BatchLayout, gains_toml, params_toml, read_gains, read_params
 
 
 @pytest.mark.parametrize("name", list(ta.CONTROLLERS))
@@ -21,7 +21,7 @@ def test_gains_file_round_trip_for_every_controller(name: str, tmp_path: Path) -
 
 
 def test_params_file_round_trip(tmp_path: Path) -> None:
-    from trackan.simulate import drive_bench_run
+    from trackan.analysis.simulate import drive_bench_run
 
     # the bench's wandering load is not coulomb: auto picks the model that determines m
     fit = ta.identify_drive(drive_bench_run(20.0, seed=1), load_model="auto")

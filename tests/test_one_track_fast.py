@@ -1,5 +1,5 @@
 """The one-track fallback: the drive with a dead time, its exact inversion, and the fast
-dynamics calibrated from a log without the body's signals (`trackan.calibrate.
+dynamics calibrated from a log without the body's signals (`trackan.identify.one_track.
 calibrate_one_track`), checked against a plain-Python integration of the continuous drive."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from trackan.calibrate import calibrate_one_track
+from trackan.analysis.analyse import analyse
 from trackan.control import coerce_gains, make_step
 from trackan.engine import replay
 from trackan.errors import ModelError
+from trackan.identify.one_track import calibrate_one_track
 from trackan.model.drive import DriveParams, invert_load
-from trackan.pipeline import analyse
 from trackan.run import FieldRun
 
 DT = 0.01
@@ -165,11 +165,12 @@ def test_the_fallback_predicts_another_controller_on_a_load_that_rises_with_spee
 
 
 def test_a_sweep_of_a_log_without_body_signals_runs_on_the_fallback_plant() -> None:
-    """`trackan sweep`'s plant (`trackan.pipeline.coupled_plant`) on a log without body signals
+    """`trackan sweep`'s plant (`trackan.analysis.analyse.coupled_plant`) on a log without body
+    signals
     is the fallback's: its defaults row (Table 1 SMC, the logged controller) scores what the
     replay scores, the logged RMSE, so sweep and replay predict on one plant and one load."""
-    from trackan.pipeline import coupled_plant
-    from trackan.tune import Axis, Space, sweep
+    from trackan.analysis.analyse import coupled_plant
+    from trackan.analysis.sweep import Axis, Space, sweep
 
     run = _log("smc", {}, 7, seconds=24.0)
     an = coupled_plant(run)

@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import trackan as ta
-from trackan.pipeline import analyse, choose_plant
-from trackan.simulate import BENCH_PLANT
+from trackan.analysis.analyse import analyse, choose_drives
+from trackan.analysis.simulate import BENCH_PLANT
 
 
 def test_plant_rule_given_then_identified_then_nominal(sample_path: Path) -> None:
@@ -20,7 +20,7 @@ def test_plant_rule_given_then_identified_then_nominal(sample_path: Path) -> Non
     assert set(an.plant) == set(BENCH_PLANT)
     an = analyse(run, identify=False, controllers=())
     assert an.plant_source == "nominal" and an.plant["left"] == ta.DriveParams.nominal()
-    assert choose_plant(None, None)[1] == "nominal"
+    assert choose_drives(None, None)[1] == "nominal"
 
 
 def test_what_cannot_be_done_is_a_note(mixed_run: ta.FieldRun) -> None:
@@ -36,7 +36,7 @@ def test_what_cannot_be_done_is_a_note(mixed_run: ta.FieldRun) -> None:
 
 
 def test_report_renders_the_analysis_it_is_given(sample_path: Path) -> None:
-    from trackan.report import build_report
+    from trackan.report.page import build_report
 
     an = analyse(ta.FieldRun.read_parquet(sample_path), controllers=("pid",))
     html = build_report(an)

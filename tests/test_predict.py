@@ -1,4 +1,5 @@
-"""Prediction intervals (`trackan.predict`): they collapse when nothing is uncertain, widen with
+"""Prediction intervals (`trackan.predict.intervals`): they collapse when nothing is uncertain,
+widen with
 the plant's uncertainty, and cover what a controller really does when it drives."""
 
 from __future__ import annotations
@@ -9,12 +10,12 @@ import numpy as np
 import pytest
 
 import trackan as ta
+from trackan.analysis.simulate import BENCH_GAINS, bench_noise, drive_bench_run, reference_profile
 from trackan.control import PIDGains, SMCGains
 from trackan.errors import IdentificationError, ReplayError
 from trackan.identify import identify_drive
 from trackan.metrics import compute_metrics
-from trackan.predict import INTERVAL_METRICS, drive_draws, drive_point, predict
-from trackan.simulate import BENCH_GAINS, bench_noise, drive_bench_run, reference_profile
+from trackan.predict.intervals import INTERVAL_METRICS, drive_draws, drive_point, predict
 
 SIDES = ("left", "right")
 GAINS = {"aitsm": BENCH_GAINS, "smc": SMCGains(), "pid": PIDGains(2.0, 20.0, 0.01)}

@@ -10,9 +10,10 @@ import pytest
 from typer.testing import CliRunner
 
 import trackan as ta
+from trackan.analysis.simulate import drive_bench_run, sample_follower
+from trackan.batch.reports import build_report
 from trackan.cli import app
-from trackan.report import build_report, minmax_downsample
-from trackan.simulate import drive_bench_run, sample_follower
+from trackan.report.page import minmax_downsample
 
 SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 EVIL = "/evil<script>alert(1)</script>"
@@ -185,8 +186,8 @@ def test_sweep_section_names_metrics_flags_ties_and_keeps_reference_rows_apart(
         tmp_path: Path) -> None:
     import pandas as pd
 
-    from trackan.pipeline import Analysis
-    from trackan.tune import Axis, Space, sweep
+    from trackan.analysis.analyse import Analysis
+    from trackan.analysis.sweep import Axis, Space, sweep
 
     run = ta.FieldRun.read_parquet(SAMPLES / "field_L_sandy_loam_aitsm.parquet")
     res = sweep(run, "aitsm", Space("aitsm", (Axis("k1", values=(0.5, 0.5, 2.0)),
@@ -216,7 +217,7 @@ def test_the_batch_index_summarises_each_file_and_filters(tmp_path: Path) -> Non
     and sortable headers (inline script, offline)."""
     import pandas as pd
 
-    from trackan.report import build_index
+    from trackan.report.page import build_index
 
     rows = [{"file": f"/d/{f}", "side": s, "controller": c,
              "rmse": r * (1.1 if s == "right" else 1), "plant_source": "identified", "notes": ""}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -164,3 +165,27 @@ def test_a_log_read_error_survives_pickling() -> None:
     err = pickle.loads(pickle.dumps(LogReadError("/x.bag", "cut short", detail="the long text")))  # noqa: S301 - our own bytes
     assert (err.path, err.reason, err.detail, str(err)) == (
         "/x.bag", "cut short", "the long text", "/x.bag: cut short")
+
+
+def test_the_logged_controller_is_structured_metadata(tmp_path) -> None:
+    """The controller that made a run travels as `LoggedController` (name, gains, source)
+    through a Parquet file; a file written before it was carried gets it from the simulator's
+    import-report line, read by pattern (a line that does not match gives none)."""
+    from trackan.run import ImportReport, LoggedController, RunMeta, legacy_logged_controller
+
+    lc = LoggedController.of("pid", {"kp": 2.0, "ki": 20.0, "anti_windup": True}, "simulate")
+    meta = RunMeta(logged_controller=lc)
+    back = RunMeta.from_json(meta.to_json())
+    assert back.logged_controller == lc and back.logged_controller.gains_dict()["ki"] == 20.0
+    old = RunMeta(import_report=ImportReport(derived=(
+        "simulated field run: controller smc with gains {'k': 3.2, 'variant': 'paper'}",)))
+    d = json.loads(old.to_json())
+    d.pop("logged_controller")
+    got = RunMeta.from_json(json.dumps(d)).logged_controller
+    assert got is not None and got.name == "smc" and got.gains_dict() == {"k": 3.2,
+                                                                          "variant": "paper"}
+    assert legacy_logged_controller(["controller smc with gains {'k': __import__('os')}"]) is None
+    bad = json.loads(meta.to_json())
+    bad["logged_controller"]["gains"] = {"k": [1, 2]}
+    with pytest.raises(ValueError, match=r"logged_controller\.gains\.k"):
+        RunMeta.from_json(json.dumps(bad))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import trackan as ta
-from trackan.simulate import BENCH_PLANT, drive_bench_run, make_samples, reference_profile
+from trackan.analysis.simulate import BENCH_PLANT, drive_bench_run, make_samples, reference_profile
 
 GAINS = Path(__file__).resolve().parent / "data" / "tuned_gains.toml"
 
@@ -38,7 +38,7 @@ def test_bench_run_obeys_the_plant() -> None:
     for side in ("left", "right"):
         a, b = BENCH_PLANT[side].zoh(run.dt)
         w, u = run.side(side, "omega"), run.side(side, "u")
-        from trackan.simulate import bench_load
+        from trackan.analysis.simulate import bench_load
 
         d = bench_load(run.t, side)
         np.testing.assert_allclose(w[1:], a * w[:-1] + b * (u[:-1] - d[:-1]), rtol=1e-12,

@@ -10,10 +10,10 @@ import pytest
 from typer.testing import CliRunner
 
 import trackan as ta
+from trackan.analysis.sweep import Axis, Space, parse_constraint, parse_grid, sweep
 from trackan.cli import app
 from trackan.control import SMCGains
 from trackan.engine import replay
-from trackan.tune import Axis, Space, parse_constraint, parse_grid, sweep
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data_samples" / "field_L_sandy_loam_aitsm.parquet"
 SPACE = Space("aitsm", (Axis("k1", 0.1, 5.0, "log"), Axis("k2", 0.3, 10.0, "log"),

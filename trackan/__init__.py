@@ -2,7 +2,7 @@
 
 The public API, by name (see README.md for the glossary of signals and units). Names are
 imported when first used (PEP 562), so ``import trackan`` and the command line start fast;
-every subpackage is reachable as an attribute (``trackan.tune``, ``trackan.report`` …).
+every subpackage is reachable as an attribute (``trackan.analysis``, ``trackan.report`` …).
 """
 
 from __future__ import annotations
@@ -54,18 +54,34 @@ _EXPORTS: dict[str, str] = {
     "RunMeta": "trackan.run",
     "SourceReport": "trackan.run",
     "VehicleGeometry": "trackan.run",
-    "simulate_field_run": "trackan.simulate",
+    "simulate_field_run": "trackan.analysis.simulate",
+    "Analysis": "trackan.analysis.analyse",
+    "analyse": "trackan.analysis.analyse",
+    "Comparison": "trackan.analysis.compare",
+    "compare_runs": "trackan.analysis.compare",
+    "sweep": "trackan.analysis.sweep",
+    "build_report": "trackan.batch.reports",
+    "run_batch": "trackan.batch",
 }
 
-#: subpackages and modules reachable as attributes
-_MODULES = ("batch", "cli", "control", "engine", "errors", "files", "identify", "io", "metrics",
-            "model", "pipeline", "report", "run", "simulate", "tune")
+#: subpackages and modules reachable as attributes: the parts in the order of the flow, and the
+#: modules' earlier top-level names (``trackan.tune`` is `trackan.analysis.sweep`)
+_MODULES: dict[str, str] = {
+    **{name: f"trackan.{name}" for name in (
+        "errors", "run", "metrics", "io", "model", "control", "engine", "identify", "predict",
+        "analysis", "report", "batch", "cli")},
+    "pipeline": "trackan.analysis.analyse", "tune": "trackan.analysis.sweep",
+    "compare": "trackan.analysis.compare", "simulate": "trackan.analysis.simulate",
+    "files": "trackan.analysis.files",
+}
 
 __all__ = [
     "CONTROLLERS",
     "TABLE1_ASSUMPTIONS",
     "AITSMGains",
+    "Analysis",
     "ArduPilotWRCGains",
+    "Comparison",
     "ConfigError",
     "ControllerSpec",
     "DriveFit",
@@ -92,6 +108,9 @@ __all__ = [
     "VehicleGeometry",
     "VerdictThresholds",
     "__version__",
+    "analyse",
+    "build_report",
+    "compare_runs",
     "compute_metrics",
     "identify_drive",
     "identify_soil",
@@ -102,8 +121,10 @@ __all__ = [
     "reconstruct_load",
     "replay",
     "replay_batch",
+    "run_batch",
     "simulate_field_run",
     "sniff_format",
+    "sweep",
 ]
 
 
@@ -114,7 +135,7 @@ def __getattr__(name: str) -> Any:
         globals()[name] = value
         return value
     if name in _MODULES:
-        return importlib.import_module(f"trackan.{name}")
+        return importlib.import_module(_MODULES[name])
     raise AttributeError(f"module 'trackan' has no attribute {name!r}")
 
 
@@ -123,6 +144,12 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from trackan.analysis.analyse import Analysis, analyse
+    from trackan.analysis.compare import Comparison, compare_runs
+    from trackan.analysis.simulate import simulate_field_run
+    from trackan.analysis.sweep import sweep
+    from trackan.batch import run_batch
+    from trackan.batch.reports import build_report
     from trackan.control import (
         CONTROLLERS,
         TABLE1_ASSUMPTIONS,
@@ -153,4 +180,3 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from trackan.metrics import Metrics, VerdictThresholds, compute_metrics, improvement
     from trackan.model.drive import DriveParams, reconstruct_load
     from trackan.run import FieldRun, ImportReport, RunMeta, SourceReport, VehicleGeometry
-    from trackan.simulate import simulate_field_run

@@ -1,4 +1,4 @@
-"""Tracking and chattering metrics (paper §4.3 eqs 37–38, Table 2; CONTROLLERS.md §6).
+"""Tracking and chattering metrics (paper §4.3 eqs 37–38, Table 2; docs/controllers.md §6).
 
 All functions are pure numpy on one side's arrays. The replay kernels accumulate the same
 quantities in-loop; tests check them against these functions.

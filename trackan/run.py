@@ -24,6 +24,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
+import stat as stat_mod
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -32,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from trackan._atomic import atomic_write
 from trackan.errors import FieldRunError, LogReadError, ModelError
 
 __all__ = [
@@ -44,6 +47,7 @@ __all__ = [
     "TIME_RTOL",
     "FieldRun",
     "ImportReport",
+    "LoggedController",
     "RunMeta",
     "SourceReport",
     "VehicleGeometry",
@@ -138,6 +142,92 @@ class ImportReport:
     warnings: tuple[str, ...] = ()
 
 
+#: the logged controller's gain values: numbers, words and switches, a bounded number of them
+_GAIN_VALUE = int | float | str | bool
+_MAX_GAINS = 64
+
+
+@dataclass(frozen=True, slots=True)
+class LoggedController:
+    """The controller that made a run, as the run's source says (written by the importers and
+    the simulator, read by the analysis, the comparison and the report; checked against the log
+    before it is believed).
+
+    Attributes:
+        name: the controller's registry name (``"aitsm"``, ``"ardupilot-wrc"`` …).
+        gains: its gain values by field name (plain numbers, words and switches, as the
+            controller's gains class takes them), empty when the source names no gains.
+        source: where it was found (``"simulate"``, ``"the log's WRC_* parameters"`` …).
+    """
+
+    name: str
+    gains: tuple[tuple[str, _GAIN_VALUE], ...] = ()
+    source: str = ""
+
+    @classmethod
+    def of(cls, name: str, gains: Mapping[str, _GAIN_VALUE], source: str) -> LoggedController:
+        return cls(str(name), tuple((str(k), v) for k, v in gains.items()), str(source))
+
+    def gains_dict(self) -> dict[str, _GAIN_VALUE]:
+        return dict(self.gains)
+
+    def to_dict(self) -> dict[str, object]:
+        return {"name": self.name, "gains": dict(self.gains), "source": self.source}
+
+    @classmethod
+    def from_dict(cls, d: object) -> LoggedController:
+        """Inverse of `to_dict`; ``ValueError`` (saying which key) when malformed."""
+        if not isinstance(d, dict):
+            raise ValueError("logged_controller is not an object")
+        g = d.get("gains", {})
+        if not isinstance(g, dict) or len(g) > _MAX_GAINS:
+            raise ValueError("logged_controller.gains is not an object of at most "
+                             f"{_MAX_GAINS} values")
+        for k, v in g.items():
+            if not isinstance(v, int | float | str | bool) or (isinstance(v, str)
+                                                                and len(v) > 40):
+                raise ValueError(f"logged_controller.gains.{str(k)[:40]}: expected a number, "
+                                 "a word or a switch")
+        return cls.of(_text(d.get("name"), "logged_controller.name")[:40], g,
+                      _text(d.get("source", ""), "logged_controller.source")[:200])
+
+
+#: the line the simulator wrote in the import report before runs carried `LoggedController`:
+#: ``… controller <name> with gains {'k1': 0.5, …}``, read by pattern, never evaluated
+_MADE_BY = re.compile(r"(?:^|: )(?:logged )?controller (?P<c>[\w-]{1,40}) with gains "
+                      r"(?P<g>\{.*\})\s*$")
+_PAIR = re.compile(r"'(?P<k>\w{1,40})':\s*(?P<v>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|"
+                   r"'[\w-]{0,40}'|True|False|inf|nan)\s*(?:,|$)")
+
+
+def legacy_logged_controller(derived: Sequence[str]) -> LoggedController | None:
+    """The logged controller of a run written before runs carried one, from the simulator's
+    import-report line (every pair must match its pattern; nothing is evaluated), or None."""
+    for line in derived:
+        mt = _MADE_BY.search(line)
+        if mt is None:
+            continue
+        body = mt["g"].strip()
+        if len(body) > 4000:
+            continue
+        body = body[1:-1].strip()
+        out: dict[str, _GAIN_VALUE] = {}
+        pos = 0
+        while pos < len(body):
+            m = _PAIR.match(body, pos)
+            if m is None:
+                break
+            v = m["v"]
+            out[m["k"]] = (v[1:-1] if v.startswith("'") else v == "True"
+                           if v in ("True", "False") else float(v))
+            pos = m.end()
+            while pos < len(body) and body[pos] == " ":
+                pos += 1
+        else:
+            return LoggedController.of(mt["c"], out, "the simulator, as its import report says")
+    return None
+
+
 @dataclass(frozen=True, slots=True)
 class RunMeta:
     """Metadata of a FieldRun.
@@ -150,6 +240,7 @@ class RunMeta:
         vehicle: geometry used for derivations.
         signal_map: canonical signal → source description, as applied.
         import_report: what the importer saw and did.
+        logged_controller: the controller that made the run, when its source says.
     """
 
     source: str = "memory"
@@ -159,12 +250,15 @@ class RunMeta:
     vehicle: VehicleGeometry = field(default_factory=VehicleGeometry)
     signal_map: tuple[tuple[str, str], ...] = ()
     import_report: ImportReport = field(default_factory=ImportReport)
+    logged_controller: LoggedController | None = None
 
     def to_json(self) -> str:
         """Serialise to JSON (used in Parquet metadata)."""
         d = dataclasses.asdict(self)
         d["start_time"] = self.start_time.isoformat() if self.start_time else None
         d["schema_version"] = _SCHEMA_VERSION
+        d["logged_controller"] = (self.logged_controller.to_dict()
+                                  if self.logged_controller is not None else None)
         return json.dumps(d, allow_nan=True)
 
     @classmethod
@@ -212,6 +306,10 @@ class RunMeta:
                 warnings=tuple(_text(x, "warnings") for x in _list(rep.get("warnings", ()),
                                                                    "warnings")),
             ),
+            logged_controller=(LoggedController.from_dict(lc)
+                               if (lc := d.get("logged_controller")) is not None else
+                               legacy_logged_controller(
+                                   [x for x in rep.get("derived", ()) if isinstance(x, str)])),
         )
 
 
@@ -447,10 +545,9 @@ class FieldRun:
 
     def to_parquet(self, path: str | Path) -> Path:
         """Write data and meta to a Parquet file (meta as JSON in the schema metadata)."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # lazy: pyarrow only for Parquet
+        import pyarrow.parquet as pq  # lazy: pyarrow only for Parquet
 
-        from trackan._atomic import atomic_write
 
         table = pa.Table.from_pandas(self.data, preserve_index=True)
         md = dict(table.schema.metadata or {})
@@ -469,10 +566,9 @@ class FieldRun:
         index out of order is sorted; both are said in the import report's warnings. Raises
         `LogReadError` naming the file when it is missing, not Parquet, or malformed.
         """
-        import stat as stat_mod
 
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # lazy: pyarrow only for Parquet
+        import pyarrow.parquet as pq  # lazy: pyarrow only for Parquet
 
         p = Path(path)
         try:

@@ -12,14 +12,14 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from trackan.analysis.files import read_gains
+from trackan.analysis.simulate import simulate_field_run
 from trackan.cli import app
 from trackan.control.ardupilot_log import wheel_pid_of
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains, gains_from_params, to_params
 from trackan.control.emit import read_param_file
-from trackan.files import read_gains
 from trackan.io.write import RoverOutputs, write_run
 from trackan.run import FieldRun
-from trackan.simulate import simulate_field_run
 
 runner = CliRunner()
 FLOWN = ArduPilotWRCGains(WRC_RATE_FF=4.0, WRC_RATE_P=2.0, WRC_RATE_I=20.0, WRC_RATE_IMAX=50.0,

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from trackan.analysis.compare import AUDITED, SCHEMA
+from trackan.analysis.simulate import simulate_field_run, wave_reference
 from trackan.cli import app
-from trackan.compare import AUDITED, SCHEMA
-from trackan.simulate import simulate_field_run, wave_reference
 
 runner = CliRunner()
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},

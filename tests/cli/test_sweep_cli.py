@@ -12,9 +12,9 @@ import pytest
 from typer.testing import CliRunner
 
 import trackan as ta
+from trackan.analysis.sweep import Axis, Space, sweep, tied_rows
 from trackan.cli import app
 from trackan.control import AITSMGains
-from trackan.tune import Axis, Space, sweep, tied_rows
 
 SAMPLE = (Path(__file__).resolve().parents[2] / "data_samples"
           / "field_L_sandy_loam_aitsm.parquet")
@@ -81,7 +81,7 @@ def test_sweep_cli_gains_file_alias_and_ties(tmp_path: Path) -> None:
 def test_sweep_cli_runs_the_coupled_plant_replay_uses(tmp_path: Path) -> None:
     """By default the sweep runs on the plant the replay identifies — the coupled one, on a
     log with the body's v and yaw rate — and its rows equal that replay's metrics."""
-    from trackan.pipeline import analyse
+    from trackan.analysis.analyse import analyse
 
     gains = tmp_path / "g.toml"
     gains.write_text("[aitsm]\nk1 = 1.0\nk2 = 2.0\nlambda0 = 5.0\neta2 = 7.0\n")

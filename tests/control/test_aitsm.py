@@ -1,4 +1,5 @@
-"""AITSM's predicted stability (CONTROLLERS.md §7): Table 1, the terminal band's closed form."""
+"""AITSM's predicted stability (docs/controllers.md §7): Table 1, the terminal band's closed
+form."""
 
 from __future__ import annotations
 

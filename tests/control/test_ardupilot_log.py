@@ -8,11 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from trackan.control.ardupilot_log import logged_terms, read_log_wrc, self_check, wheel_pid_of
+from trackan.analysis.firmware import read_log_wrc
+from trackan.analysis.simulate import simulate_field_run
+from trackan.control.ardupilot_log import self_check, wheel_pid_of
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains, to_params
+from trackan.io.ardupilot_log import logged_terms
 from trackan.io.write import RoverOutputs, write_run
 from trackan.run import FieldRun
-from trackan.simulate import simulate_field_run
 
 #: values exact in float32 (PARAM_VALUE and PARM carry float32), so the round trip is exact
 G = ArduPilotWRCGains(WRC_RATE_FF=4.0, WRC_RATE_P=8.0, WRC_RATE_I=60.0, WRC_RATE_IMAX=50.0,
@@ -65,7 +67,7 @@ def test_the_report_shows_the_self_check(rover_run: FieldRun, tmp_path: Path) ->
     comparison and its largest difference."""
     import re
 
-    from trackan.report import build_report
+    from trackan.batch.reports import build_report
 
     path = write_run(rover_run, tmp_path / "rover.tlog", "tlog", preset="ardupilot-rover",
                      rover=RoverOutputs(battery_v=24.0, extra_params=tuple(to_params(G).items()),

@@ -45,7 +45,7 @@ def test_designed_gains_are_stable_and_track_a_ramp_and_a_wave(name: str) -> Non
 def test_a_controller_without_a_rule_gets_its_defaults_said_so() -> None:
     from dataclasses import replace
 
-    from trackan import control
+    from trackan.control import registry as control  # the registry's own mapping
 
     sp = replace(spec("pid"), design=None)
     saved = dict(control.CONTROLLERS)

@@ -1,4 +1,4 @@
-"""PID's predicted stability (CONTROLLERS.md §7) against its closed forms."""
+"""PID's predicted stability (docs/controllers.md §7) against its closed forms."""
 
 from __future__ import annotations
 

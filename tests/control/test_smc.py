@@ -1,4 +1,4 @@
-"""SMC's predicted stability (CONTROLLERS.md §7)."""
+"""SMC's predicted stability (docs/controllers.md §7)."""
 
 from __future__ import annotations
 

@@ -100,7 +100,7 @@ def test_noise_is_seeded(mixed_run: ta.FieldRun) -> None:
 def test_replaying_the_logged_controller_reproduces_the_log(sample_path: Path) -> None:
     """Same controller, true plant, the noise it saw: with the true load the log comes back
     to round-off; with the reconstructed load, within a fraction of the tracking error."""
-    from trackan.simulate import BENCH_GAINS, BENCH_PLANT, bench_load, bench_noise
+    from trackan.analysis.simulate import BENCH_GAINS, BENCH_PLANT, bench_load, bench_noise
 
     run = ta.FieldRun.read_parquet(sample_path)
     nz = bench_noise(len(run.data), 0.005, 0)

@@ -15,10 +15,10 @@ import pandas as pd
 import pytest
 
 import trackan as ta
+from trackan.analysis.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 from trackan.control import CONTROLLERS
 from trackan.model.drive import DriveParams, invert_load
 from trackan.model.plant import CoupledPlant, invert
-from trackan.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 
 #: gains that drive the simulator at 100 Hz (Table 1's AITSM and PID do not)
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},

@@ -1,5 +1,8 @@
-"""Every fault test has a deadline of its own (pytest-timeout, thread method: the imports
-inside also run under SIGALRM deadlines)."""
+"""Every fault test has a deadline of its own: pytest-timeout's 180 s unless it sets its own
+(``pytest.mark.timeout``), by the signal method (pyproject.toml), which fails that test alone
+and lets the run go on. A test that arms SIGALRM itself (tests/_deadline.py) shares the one
+timer: inside its block its own deadline bounds it. The Dask tests that kill workers run their
+batch in a process of their own, killed past its bound (test_batch_faults._run_bounded)."""
 
 from __future__ import annotations
 

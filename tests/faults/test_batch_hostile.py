@@ -22,8 +22,8 @@ import pandas as pd
 import pytest
 
 import trackan as ta
-from trackan import batch
-from trackan.batch import LOCK_NAME, batch_lock, discover, parse_scheduler, run_batch
+from trackan.batch import campaign as batch
+from trackan.batch.campaign import LOCK_NAME, batch_lock, discover, parse_scheduler, run_batch
 
 SAMPLES = Path(__file__).resolve().parents[2] / "data_samples"
 #: A hostile input must end the CLI well within this [s] (its start-up included).

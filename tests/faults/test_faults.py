@@ -15,9 +15,9 @@ import pytest
 
 import trackan as ta
 from tests._deadline import deadline as _deadline
+from trackan.analysis.simulate import simulate_field_run
 from trackan.io import open_run
 from trackan.io.write import write_run
-from trackan.simulate import simulate_field_run
 
 FORMATS = {"mcap": "r.mcap", "bag": "r.bag", "ros2": "r_ros2", "ros2-mcap": "r_ros2m",
            "tlog": "r.tlog", "bin": "r.bin", "parquet": "r.parquet"}

@@ -24,10 +24,10 @@ from typer.testing import CliRunner
 import trackan as ta
 from trackan._text import TEXT_LIMIT, clean, cut
 from trackan._toml import MAX_BYTES, read_toml
+from trackan.analysis.sweep import MAX_SETS, MAX_TRIALS, Axis, Space
 from trackan.cli import app
 from trackan.cli._common import print_json
 from trackan.run import ImportReport, SourceReport
-from trackan.tune import MAX_SETS, MAX_TRIALS, Axis, Space
 
 SAMPLES = Path(__file__).resolve().parents[2] / "data_samples"
 BENCH = SAMPLES / "bench_mixed_aitsm.parquet"
@@ -267,7 +267,7 @@ def test_the_report_cleans_and_cuts_log_text(tmp_path: Path) -> None:
         warnings=("schema " + "S" * 6_000_000 + " is odd", "\x1b]0;pwned\x07title",
                   *(f"warning {i}" for i in range(3000))))
     hostile = ta.FieldRun(run.data, dataclasses.replace(run.meta, import_report=rep))
-    html = ta.report.build_report(hostile, tmp_path / "r.html", controllers=("smc",),
+    html = ta.build_report(hostile, tmp_path / "r.html", controllers=("smc",),
                                   identify=False)
     assert "\x1b" not in html and "\x07" not in html
     assert "… (6,000,014 characters)" in html and "\\x1b]0;pwned\\x07title" in html

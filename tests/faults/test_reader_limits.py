@@ -26,9 +26,9 @@ import pytest
 import zstandard
 
 import trackan as ta
+from trackan.analysis.simulate import simulate_field_run
 from trackan.io import check_regular_file, log_info, open_run
 from trackan.io.write import write_run
-from trackan.simulate import simulate_field_run
 
 AS_CAP = 3 << 30  # address space of the child [B]
 RSS_MB = 1536

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 import trackan as ta
-from trackan.files import BatchLayout
+from trackan.analysis.files import BatchLayout
+from trackan.analysis.simulate import simulate_field_run
 from trackan.io import open_run
 from trackan.io.mapping import parse_source
 from trackan.io.write import write_run
-from trackan.simulate import simulate_field_run
 
 PKG = Path(ta.__file__).resolve().parent
 FORBIDDEN_CALLS = {"eval", "exec", "compile", "__import__"}

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import trackan as ta
+from trackan.analysis.simulate import SensorModel, simulate_field_run
 from trackan.model import terrain as tr
 from trackan.model.vehicle import (
     PurePursuit,
@@ -16,7 +17,6 @@ from trackan.model.vehicle import (
     track_forces,
     vehicle_step,
 )
-from trackan.simulate import SensorModel, simulate_field_run
 
 SOIL = tr.SOIL_PRESETS["sandy-loam"]
 

@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 
 import trackan as ta
 from tests._deadline import deadline
+from trackan.analysis.simulate import simulate_field_run
 from trackan.io import open_run
 from trackan.io.write import write_run
-from trackan.simulate import simulate_field_run
 
 FORMATS = {"mcap": "r.mcap", "bag": "r.bag", "tlog": "r.tlog", "bin": "r.bin",
            "parquet": "r.parquet", "ros2": "r_ros2"}

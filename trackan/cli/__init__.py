@@ -62,6 +62,7 @@ def _simulate_outputs(opts: Mapping[str, Any]) -> None:
     check_output(out, "-o", folder=folder)
     if folder and isinstance(out, Path) and out.is_dir() and not (out / "metadata.yaml"
                                                                   ).is_file():
+        # lazy: the command loads the library when it runs (start-up)
         from trackan.errors import OutputError
 
         raise OutputError(f"-o {out}: is a folder that is not a ROS 2 bag; not replaced")

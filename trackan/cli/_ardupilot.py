@@ -3,13 +3,16 @@ self-check against the logged terms, and ``--emit-params``."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from trackan._atomic import atomic_write_text
 from trackan.cli._common import check_output
 from trackan.errors import ConfigError, TrackanError
+
+#: the parameter formats that are a robot firmware's own (its controller must be replayed)
+FIRMWARES = ("ardupilot",)
 
 __all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_base", "log_wrc_gains",
            "write_emitted"]
@@ -24,16 +27,31 @@ def check_emit(emit: tuple[str, str] | None, controllers: list[str]
     """``--emit-params FORMAT PATH`` checked before any work (None when not given)."""
     if emit is None:
         return None
+    fmt, path = emit
+    # lazy: start-up (the controllers load when a parameter file is asked for)
     from trackan.control.emit import EMIT_FORMATS
 
-    fmt, path = emit
     if fmt not in EMIT_FORMATS:
         raise ConfigError(f"--emit-params {fmt!r}: choose from {', '.join(EMIT_FORMATS)}")
-    if fmt == "ardupilot" and "ardupilot-wrc" not in controllers:
-        raise ConfigError("--emit-params ardupilot needs the ardupilot-wrc controller "
+    if fmt in FIRMWARES and _firmware_controller(controllers, fmt) is None:
+        own = _firmware_controller(list(_registry()), fmt)
+        raise ConfigError(f"--emit-params {fmt} needs the {own} controller "
                           f"(have {', '.join(controllers)}); use ros2 for the others")
     check_output(Path(path), "--emit-params")
     return fmt, Path(path)
+
+
+def _registry() -> Mapping[str, Any]:
+    from trackan.control import CONTROLLERS  # lazy: start-up (the registry loads controllers)
+
+    return CONTROLLERS
+
+
+def _firmware_controller(names: Sequence[str], firmware: str) -> str | None:
+    """The first of ``names`` that is ``firmware``'s own controller (the registry's
+    `trackan.control.ControllerSpec.firmware`), or None."""
+    reg = _registry()
+    return next((c for c in names if c in reg and reg[c].firmware == firmware), None)
 
 
 def log_wrc_gains(run_path: Path, names: list[str], gains: Any) -> tuple[Any, list[str]]:
@@ -42,10 +60,11 @@ def log_wrc_gains(run_path: Path, names: list[str], gains: Any) -> tuple[Any, li
     defaults): the log's own (WRC_* parameters, the median battery voltage as 100 %
     throttle) added to the mapping, and lines that say so, with the self-check where the log
     has the wheel-rate terms."""
-    given = isinstance(gains, Mapping) and "ardupilot-wrc" in gains
-    if "ardupilot-wrc" not in names or given or gains == "paper":
+    wrc = _firmware_controller(names, "ardupilot")
+    if wrc is None or (isinstance(gains, Mapping) and wrc in gains) or gains == "paper":
         return gains, []
-    from trackan.control.ardupilot_log import logged_terms, read_log_wrc, self_check
+    # lazy: start-up (the log is read only for ardupilot-wrc)
+    from trackan.analysis.firmware import logged_terms, read_log_wrc, self_check
 
     try:
         info = read_log_wrc(run_path)
@@ -71,7 +90,7 @@ def log_wrc_gains(run_path: Path, names: list[str], gains: Any) -> tuple[Any, li
                      f"{sc.dt * 1e3:.4g} ms): largest difference FF {sc.ff:.3g}, P {sc.p:.3g}, "
                      f"I {sc.i:.3g}, D {sc.d:.3g} % (terms up to {sc.scale:.3g} %)")
     base = dict(gains) if isinstance(gains, Mapping) else {}
-    return {**base, "ardupilot-wrc": g}, lines
+    return {**base, wrc: g}, lines
 
 
 def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_name: str,
@@ -79,9 +98,9 @@ def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_nam
     """Write ``--emit-params`` and return the line that says so."""
     if emit is None:
         return None
-    from trackan.control.emit import emit_params
-
     fmt, path = emit
+    from trackan.control.emit import emit_params  # lazy: start-up (the controllers)
+
     atomic_write_text(path, emit_params(fmt, gains, node_name, header))
     return f"wrote {path} ({fmt})"
 
@@ -90,7 +109,7 @@ def write_emitted(emit: tuple[str, Path] | None, gains: dict[str, Any], node_nam
 def log_wrc_base(run_path: Path, controller: str) -> tuple[Any, list[str]]:
     """For a sweep of ardupilot-wrc on a rover log: the log's own gains as the unswept ones
     (its WRC_* parameters and battery voltage), and the lines that say so; (None, []) else."""
-    if controller != "ardupilot-wrc":
+    if _firmware_controller([controller], "ardupilot") is None:
         return None, []
     g, lines = log_wrc_gains(run_path, [controller], None)
     if not lines or not isinstance(g, Mapping):

@@ -32,11 +32,16 @@ def batch_cmd(
     """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.
 
     Exits 1 when any file failed (every other file is still processed)."""
-    import math
+    import math  # lazy: the command loads it when it runs (start-up)
 
-    from trackan.batch import run_batch
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.sweep import MAX_SETS, Space
+
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.batch.campaign import run_batch
+
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.errors import ConfigError
-    from trackan.tune import MAX_SETS, Space
 
     check_count(workers, "--workers", 1, 1024)
     check_count(samples, "--samples", 1, MAX_SETS)

@@ -92,6 +92,7 @@ def check_count(value: int | None, option: str, lo: int, hi: int) -> None:
 
 
 def _kind(mode: int) -> str:
+    # lazy: the command loads the library when it runs (start-up)
     from trackan._toml import file_kind
 
     return file_kind(mode)
@@ -139,7 +140,7 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
              vehicle: Path | None = None, rate_hz: float = 100.0) -> FieldRun:
     """Open any supported log or run file by its content (`trackan.io.open_run`); the
     control clock is checked first (`check_rate`)."""
-    from trackan.io import open_run
+    from trackan.io import open_run  # lazy: the command loads the library when it runs (start-up)
 
     check_rate(rate_hz)
     return open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
@@ -147,15 +148,17 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
 
 
 def read_gains_file(path: Path) -> dict[str, Any]:
-    """Gains TOML (`trackan.files.read_gains`)."""
-    from trackan.files import read_gains
+    """Gains TOML (`trackan.analysis.files.read_gains`)."""
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.files import read_gains
 
     return read_gains(path)
 
 
 def read_params_file(path: Path) -> dict[str, DriveParams]:
-    """Params TOML (`trackan.files.read_params`); its warnings go to stderr."""
-    from trackan.files import read_params
+    """Params TOML (`trackan.analysis.files.read_params`); its warnings go to stderr."""
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.files import read_params
 
     out, warnings = read_params(path)
     for w in warnings:
@@ -165,6 +168,7 @@ def read_params_file(path: Path) -> dict[str, DriveParams]:
 
 def parse_plant(text: str) -> DriveParams:
     """``M,N`` → DriveParams."""
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.model.drive import DriveParams
 
     parts = text.split(",")

@@ -1,5 +1,5 @@
 """``trackan compare``: Table 2 across field runs and the prediction audit
-(`trackan.compare`)."""
+(`trackan.analysis.compare`)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def compare_cmd(
     preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
     map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
-    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout (schema trackan.compare/1)."),  # noqa: E501
+    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout (schema trackan.analysis.compare/1)."),  # noqa: E501
     html: Path | None = typer.Option(None, "--html", metavar="OUT.html", help="Write the comparison as a self-contained HTML page."),  # noqa: B008, E501
 ) -> None:
     """Compare field runs: each run's logged controller and measured RMSE, MAXE and chattering
@@ -77,7 +77,8 @@ def compare_cmd(
     run's controller with that run's gains, against that run's measured metrics — relative
     errors, and whether the ranking of the controllers agrees. A log that cannot be read is
     listed and the others still compared."""
-    from trackan.compare import compare_runs
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.compare import compare_runs
 
     check_output(html, "--html")
     missing = [p for p in logs if not p.exists()]
@@ -104,7 +105,8 @@ def compare_cmd(
             f"{r.name}: {r.error}" for r in cmp.runs))
     wrote = None
     if html is not None:
-        from trackan.compare_report import build_compare_report
+        # lazy: the command loads the library when it runs (start-up)
+        from trackan.report.compare import build_compare_report
 
         build_compare_report(cmp, html)
         wrote = f"wrote {html}"
@@ -130,7 +132,7 @@ def _fmt(v: Any, pct: bool = False) -> str:
 
 
 def _console() -> Any:
-    from rich.console import Console
+    from rich.console import Console  # lazy: rich only when a terminal shows progress
 
     con = Console(highlight=False)
     if not con.is_terminal:  # a pipe or a file: COLUMNS when set, else wide
@@ -140,8 +142,8 @@ def _console() -> Any:
 
 
 def _print(cmp: Any) -> None:
-    from rich.markup import escape
-    from rich.table import Table
+    from rich.markup import escape  # lazy: rich only when a terminal shows progress
+    from rich.table import Table  # lazy: rich only when a terminal shows progress
 
     con = _console()
 

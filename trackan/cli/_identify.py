@@ -27,6 +27,7 @@ MODELS = ("auto", "coupled", "one-track")
 
 
 def _coupled(run: Any, window: tuple[float, float] | None, as_json: bool) -> None:
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.identify import identify_coupled
 
     fit = identify_coupled(run, window=window)
@@ -80,6 +81,7 @@ def identify_cmd(
 ) -> None:
     """Identify the plant: the coupled drives, thrust and body (90 % intervals), or each track's
     drive alone (m, n and the load, 95 % intervals), with verdicts."""
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.identify import identify_drive
 
     if side not in ("left", "right", "both"):
@@ -108,13 +110,17 @@ def identify_cmd(
         absorbs += "; --model coupled separates them"
     soil_fit = None
     if soil:
+        # lazy: the command loads the library when it runs (start-up)
         from trackan.identify.soil import identify_soil_from_run
 
         soil_fit = identify_soil_from_run(run, fit)
         doc["soil"] = soil_fit.to_dict()
     if out is not None:
+        # lazy: the command loads the library when it runs (start-up)
         from trackan._atomic import atomic_write_text
-        from trackan.files import params_toml
+
+        # lazy: the command loads the library when it runs (start-up)
+        from trackan.analysis.files import params_toml
 
         atomic_write_text(out, params_toml(fit, soil_fit))
     if as_json:

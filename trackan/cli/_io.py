@@ -22,7 +22,7 @@ _UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 
 def parse_bytes(text: str | None) -> int:
     """``--max-memory``: bytes, or a number with K, M, G or T (binary units); default 1G."""
-    from trackan.io import MAX_MEMORY
+    from trackan.io import MAX_MEMORY  # lazy: the command loads the library when it runs (start-up)
 
     if text is None:
         return MAX_MEMORY
@@ -55,7 +55,7 @@ def info_cmd(
     max_memory: str | None = _MAXMEM,
 ) -> None:
     """List a log's topics or message types with counts and rates, and what each preset finds."""
-    from trackan.io import log_info
+    from trackan.io import log_info  # lazy: the command loads the library when it runs (start-up)
 
     try:
         doc = log_info(log, max_memory=parse_bytes(max_memory))
@@ -65,11 +65,12 @@ def info_cmd(
     if as_json:
         print_json(doc)
         return
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
+    from rich.console import Console  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a terminal shows progress
+    from rich.table import Table  # lazy: rich only when a terminal shows progress
 
     con = Console(highlight=False, width=140)
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.io._limits import clean_text
 
     dur = doc["duration_s"]
@@ -93,7 +94,7 @@ def info_cmd(
 
 def preset_lines(doc: dict[str, Any]) -> list[str]:
     """What each preset finds (by name), its warnings, and the automatic choice, as lines."""
-    from trackan._text import clean
+    from trackan._text import clean  # lazy: the command loads the library when it runs (start-up)
 
     out = []
     for name, pr in doc["presets"].items():
@@ -119,6 +120,7 @@ def preset_lines(doc: dict[str, Any]) -> list[str]:
 
 def report_lines(run: Any) -> list[str]:
     """The import report as lines (log text in it made safe: one line each)."""
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.io._limits import clean_text
 
     return [clean_text(x, 2000) for x in _report_lines(run)]
@@ -156,9 +158,9 @@ def import_cmd(
     max_memory: str | None = _MAXMEM,
 ) -> None:
     """Read LOG into a FieldRun (Parquet) and print the import report."""
-    import dataclasses
+    import dataclasses  # lazy: the command loads it when it runs (start-up)
 
-    from trackan.io import open_run
+    from trackan.io import open_run  # lazy: the command loads the library when it runs (start-up)
 
     check_rate(rate_hz)
     try:
@@ -187,7 +189,10 @@ def map_cmd(
 ) -> None:
     """Write a starter signal map for LOG: what the best preset finds, and every source of the
     log, commented; edit it and pass it to import (or any command) with --map."""
+    # lazy: the command loads the library when it runs (start-up)
     from trackan._atomic import atomic_write_text
+
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.io import starter_map
 
     try:
@@ -213,8 +218,11 @@ def simulate_cmd(
                                                                     "the path end)."),
 ) -> None:
     """Simulate a closed-loop field run and write it in a log format."""
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.simulate import simulate_field_run
+
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.io.write import WRITE_FORMATS, write_run
-    from trackan.simulate import simulate_field_run
 
     if fmt not in WRITE_FORMATS:
         raise ConfigError(f"--format must be one of {', '.join(WRITE_FORMATS)}, got {fmt!r}")

@@ -78,7 +78,8 @@ def replay_cmd(
     log's own metrics come first, as controller 'logged'. The plant is the identified one when
     the log determines it, else the nominal drive (--plant/--params give one); the table says
     which, and which gains."""
-    from trackan.pipeline import GAINS_CHOICES, analyse
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.analyse import GAINS_CHOICES, analyse
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     emit = check_emit(emit_params, names)
@@ -104,6 +105,7 @@ def replay_cmd(
                 f"--rate-hz {rate_hz:g}: {run.duration:.4g} s of run is {steps:,} steps, whose "
                 f"replay needs about {need / 2**30:.3g} GiB (budget "
                 f"{REPLAY_MEMORY_BUDGET / 2**30:g} GiB); choose a lower rate or a shorter run")
+    # lazy: the command loads the library when it runs (start-up)
     from trackan.control import CONTROLLERS
 
     unknown = [c for c in names if c not in CONTROLLERS]
@@ -179,9 +181,9 @@ def _diverged_at(v: Any) -> float | None:
 
 
 def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: Any) -> None:
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
+    from rich.console import Console  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a terminal shows progress
+    from rich.table import Table  # lazy: rich only when a terminal shows progress
 
     con = Console(highlight=False)
     if not con.is_terminal:  # a pipe or a file: COLUMNS when set, else wide

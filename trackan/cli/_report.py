@@ -42,9 +42,17 @@ def report_cmd(
     traces), then the replays of each side against it, the Table 2 comparison, spectra,
     identification, sweep results, the run details and the import report. A batch OUT folder's
     reports are rendered in parallel (--workers processes)."""
+    # lazy: the command loads the library when it runs (start-up)
     from trackan._atomic import atomic_write_bytes
-    from trackan.files import BatchLayout
-    from trackan.report import build_index, build_report, check_report_source, render_reports
+
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.files import BatchLayout
+
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.batch.reports import build_report, check_report_source, render_reports
+
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.report.page import build_index
 
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
@@ -56,11 +64,12 @@ def report_cmd(
     ctls = tuple(c.strip() for c in controllers.split(",") if c.strip())
     t0 = time.perf_counter()
     if is_batch:
-        import csv
+        import csv  # lazy: the command loads it when it runs (start-up)
 
-        import pandas as pd
+        import pandas as pd  # lazy: pandas only when this runs (start-up)
 
-        from trackan.batch import batch_lock
+        # lazy: the command loads the library when it runs (start-up)
+        from trackan.batch.campaign import batch_lock
 
         reports: dict[str, str] = {}
         cpus = os.cpu_count() or 1

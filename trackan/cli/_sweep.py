@@ -9,26 +9,14 @@ import typer
 
 from trackan._atomic import atomic_write_text
 from trackan._text import clean
+from trackan.cli import _common as cc
 from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, log_wrc_base, write_emitted
-from trackan.cli._common import (
-    check_count,
-    check_output,
-    cli_errors,
-    coupled_dict,
-    load_run,
-    parse_plant,
-    parse_window,
-    plant_line,
-    print_json,
-    read_gains_file,
-    read_params_file,
-)
 from trackan.errors import ConfigError
 
 __all__ = ["sweep_cmd"]
 
 
-@cli_errors
+@cc.cli_errors
 def sweep_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
     controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid (one)."),  # noqa: E501
@@ -62,21 +50,22 @@ def sweep_cmd(
     node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
 ) -> None:
     """Replay many gain sets and rank them; print the best and the Pareto front."""
-    from trackan.tune import Space, parse_grid, sweep
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.sweep import Space, parse_grid, sweep
 
     emit = check_emit(emit_params, [controller])
     if (space_path is None) == (not grid):
         raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
-    check_count(seed, "--seed", 0, 2**63 - 1)
-    check_count(top, "--top", 1, 10_000)
-    check_output(out, "-o")
-    check_output(emit_gains, "--emit-gains")
-    pl: Any = parse_plant(plant) if plant else (read_params_file(params) if params else None)
+    cc.check_count(seed, "--seed", 0, 2**63 - 1)
+    cc.check_count(top, "--top", 1, 10_000)
+    cc.check_output(out, "-o")
+    cc.check_output(emit_gains, "--emit-gains")
+    pl: Any = cc.parse_plant(plant) if plant else (cc.read_params_file(params) if params else None)
     base = None
     if gains is not None:
-        table = read_gains_file(gains)
+        table = cc.read_gains_file(gains)
         if controller not in table:
             raise ConfigError(f"--gains {gains}: no [{controller}] table (has "
                               f"{', '.join(table) or 'none'}); the sweep is for {controller}")
@@ -88,12 +77,13 @@ def sweep_cmd(
         space = Space(controller, tuple(parse_grid(g) for g in grid))
     if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
         space.size(method, samples)  # before the run is read or anything allocated
-    from trackan.pipeline import PLANT_MODELS, analyse, choose_gains, coupled_plant
+    # lazy: the command loads the library when it runs (start-up)
+    from trackan.analysis.analyse import PLANT_MODELS, analyse, choose_gains, coupled_plant
 
     if plant_model not in PLANT_MODELS:
         raise ConfigError(f"--plant-model must be one of {', '.join(PLANT_MODELS)}, got "
                           f"{plant_model!r}")
-    run = load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
+    run = cc.load_run(run_path, preset=preset, signal_map=map_path, vehicle=vehicle)
     # one plant rule with replay and report: given, else the coupled plant identified from the
     # log when it has the body signals, else (auto) the one-track fallback's plant with the
     # inertia and dead time the log gives (swept on the exact residual, as replay runs it),
@@ -111,10 +101,10 @@ def sweep_cmd(
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed,
                 plant=an.coupled_plant if an.coupled_plant is not None else an.plant,
-                u_max=u_max, window=parse_window(window), base=base,
+                u_max=u_max, window=cc.parse_window(window), base=base,
                 disturbance="exact" if an.coupled_plant is None
                 and getattr(an, "fast_fit", None) is not None else None)
-    context = [plant_line(an), *an.notes, f"unswept gains: {base_src}"]
+    context = [cc.plant_line(an), *an.notes, f"unswept gains: {base_src}"]
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
@@ -127,9 +117,9 @@ def sweep_cmd(
     if as_json:
         doc = res.summary(str(out) if out is not None else None)
         doc.update(plant_source=an.plant_source, plant_model=an.plant_model,
-                   coupled_plant=coupled_dict(an.coupled_plant), unswept_gains=base_src,
+                   coupled_plant=cc.coupled_dict(an.coupled_plant), unswept_gains=base_src,
                    notes=list(an.notes))
-        print_json(doc)
+        cc.print_json(doc)
         return
     _print(res, top, out, emit_gains, base_src)
     for line in [*context, *wrc_lines, *([wrote] if wrote else [])]:
@@ -138,8 +128,8 @@ def sweep_cmd(
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None,
            base_src: str = "given (--gains)") -> None:
-    from rich.console import Console
-    from rich.table import Table
+    from rich.console import Console  # lazy: rich only when a terminal shows progress
+    from rich.table import Table  # lazy: rich only when a terminal shows progress
 
     con = Console(highlight=False)
     if not con.is_terminal:
@@ -169,18 +159,17 @@ def _print(res: Any, top: int, out: Path | None, emit: Path | None,
                       f"{res.objective} and {res.chatter} as the best; it was picked by row "
                       "order (narrow the space or add a constraint to separate them)",
                       markup=False)
-    if "defaults" in set(t["origin"]):
-        d = t[t["origin"] == "defaults"].iloc[0]
-        con.print(f"defaults (Table 1 for AITSM/SMC): {res.objective} {d['objective']:.4g}, "
-                  f"{res.chatter} {d['chatter']:.4g}, predicted "
-                  f"{'stable' if all(bool(d[f'{s}.stable']) for s in res.sides) else 'unstable'}"
-                  f", verdicts {'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}",
-                  markup=False)
-    if "gains" in set(t["origin"]):
-        d = t[t["origin"] == "gains"].iloc[0]
-        con.print(f"unswept gains as they are (row {d.name}, {base_src}): "
-                  f"{res.objective} {d['objective']:.4g}, "
-                  f"{res.chatter} {d['chatter']:.4g}, verdicts "
+    for origin in ("defaults", "gains"):  # the reference rows, as they are
+        if origin not in set(t["origin"]):
+            continue
+        d = t[t["origin"] == origin].iloc[0]
+        stable = all(bool(d[f"{s}.stable"]) for s in res.sides)
+        label, predicted = (("defaults (Table 1 for AITSM/SMC)",
+                             f"predicted {'stable' if stable else 'unstable'}, ")
+                            if origin == "defaults" else
+                            (f"unswept gains as they are (row {d.name}, {base_src})", ""))
+        con.print(f"{label}: {res.objective} {d['objective']:.4g}, {res.chatter} "
+                  f"{d['chatter']:.4g}, {predicted}verdicts "
                   f"{'/'.join(str(d[f'{s}.verdict']) for s in res.sides)}", markup=False)
     con.print(f"Pareto front: {int(t['pareto'].sum())} set(s); "
               f"{res.steps_per_s:.3g} controller steps/s", markup=False)

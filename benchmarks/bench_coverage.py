@@ -1,6 +1,6 @@
 """Do the default 95 % intervals of `trackan.identify_drive` cover the truth under model error?
 
-Per sample and seed a closed-loop drive-bench run (`trackan.simulate.drive_bench_run`, the
+Per sample and seed a closed-loop drive-bench run (`trackan.analysis.simulate.drive_bench_run`, the
 simulator behind ``data_samples/bench_mixed_aitsm.parquet``) is fitted with the defaults
 (load model ``coulomb``, Newey–West HAC intervals), while the load that really acts is a shape
 the model does not have:
@@ -38,9 +38,14 @@ from pathlib import Path
 import numpy as np
 
 import trackan as ta
+from trackan.analysis.simulate import (
+    BENCH_PLANT,
+    drive_bench_run,
+    reference_profile,
+    wave_reference,
+)
 from trackan.identify import identify_drive
 from trackan.model.drive import DriveParams
-from trackan.simulate import BENCH_PLANT, drive_bench_run, reference_profile, wave_reference
 
 SIDES = ("left", "right")
 SAMPLES = ("bench", "field", "slip")

@@ -14,11 +14,11 @@ the three controllers (by RMSE) right per (log, side), and the self-replay error
 
 The one-track rows use the nominal drive, which is the simulator's drive: what they measure is
 the load model alone, not identification. The coupled row is ``--plant-model auto`` end to end
-(`trackan.pipeline.analyse`: the coupled plant identified from the log, the logged
+(`trackan.analysis.analyse.analyse`: the coupled plant identified from the log, the logged
 controller found, the loop's dead time estimated from the log, intervals), so it also carries the
 identification's errors; its interval coverage is printed. The fallback row is the same on
 the log without the body's signals (v, yaw rate, pose): the one-track plant with its fast
-dynamics calibrated from the log (`trackan.calibrate.calibrate_one_track`) on the exact
+dynamics calibrated from the log (`trackan.identify.one_track.calibrate_one_track`) on the exact
 residual, with intervals. This is trackan's own simulator, not an
 independent robot: agreement here is necessary, not sufficient.
 
@@ -34,8 +34,8 @@ import time
 import numpy as np
 
 import trackan as ta
-from trackan.pipeline import analyse
-from trackan.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
+from trackan.analysis.analyse import analyse
+from trackan.analysis.simulate import SensorModel, SoilPatches, simulate_field_run, wave_reference
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": None,  # Table 1

@@ -2,7 +2,7 @@
 
 Each of AITSM (tuned), SMC (Table 1) and PID (tuned) really drives the same references on the
 same soil; every log then goes through what ``trackan replay LOG --gains G.toml`` does
-(`trackan.pipeline.analyse`: identify, choose the plant, replay all three), and each
+(`trackan.analysis.analyse.analyse`: identify, choose the plant, replay all three), and each
 prediction is compared with the controller's own driven log. Printed: the median and worst
 relative error of the cross-controller RMSE, MAXE and tv_rate predictions, the self-replay
 error, the ranking per (log, side), the share of predictions within 20 % (RMSE) / 30 %
@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from indep_robot import Robot, drive, references
 
-from trackan.pipeline import analyse
+from trackan.analysis.analyse import analyse
 
 GAINS = {"aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},
          "smc": {},  # Table 1

@@ -1,6 +1,8 @@
-"""Do `trackan.predict`'s 90 % intervals cover what a controller really does, and at what cost?
+"""Do `trackan.predict.intervals`'s 90 % intervals cover what a controller really does, and at what
+cost?
 
-Coverage: per seed a drive-bench log (`trackan.simulate.drive_bench_run`: the one-track model
+Coverage: per seed a drive-bench log (`trackan.analysis.simulate.drive_bench_run`: the one-track
+model
 with a known exogenous load is the truth there) of the logged controller (AITSM, `BENCH_GAINS`)
 on the bench profile from a random phase, identified (`identify_drive`, ``load_model="drift"``:
 what ``"auto"`` picks for the bench load), then SMC (Table 1) and PID (2, 20, 0.01) predicted
@@ -28,12 +30,12 @@ from typing import Any
 import numpy as np
 
 from benchmarks._timing import timed
+from trackan.analysis.simulate import BENCH_GAINS, bench_noise, drive_bench_run, reference_profile
 from trackan.control import PIDGains, SMCGains
 from trackan.engine import replay, replay_batch
 from trackan.identify import identify_drive
 from trackan.metrics import compute_metrics
-from trackan.predict import drive_draws, drive_point, predict
-from trackan.simulate import BENCH_GAINS, bench_noise, drive_bench_run, reference_profile
+from trackan.predict.intervals import drive_draws, drive_point, predict
 
 SIDES = ("left", "right")
 GAINS: dict[str, Any] = {"aitsm": BENCH_GAINS, "smc": SMCGains(), "pid": PIDGains(2.0, 20.0, 0.01)}

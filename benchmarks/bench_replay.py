@@ -28,10 +28,10 @@ import pandas as pd
 from _timing import timed
 
 import trackan as ta
+from trackan.analysis.plant_choice import COUPLED_SUBSTEPS
+from trackan.analysis.simulate import reference_profile
 from trackan.control._pow import mode_of, pow_of
 from trackan.model.plant import CoupledPlant
-from trackan.pipeline import COUPLED_SUBSTEPS
-from trackan.simulate import reference_profile
 
 
 def _plain_aitsm(g: Any, ref: list[float], dref: list[float], dist: list[float], a: float,

@@ -1,4 +1,5 @@
-"""Sweep speed, side by side in one run: a full `trackan.tune.sweep` against the bare batched
+"""Sweep speed, side by side in one run: a full `trackan.analysis.sweep.sweep` against the bare
+batched
 kernel it drives, on a 10-minute 100 Hz run.
 
     python benchmarks/bench_sweep.py [--points 10000] [--seconds 600] [--repeat 1]
@@ -19,9 +20,9 @@ import argparse
 import numpy as np
 from _timing import timed
 
+from trackan.analysis.simulate import drive_bench_run
+from trackan.analysis.sweep import Axis, Space, sweep
 from trackan.engine import replay_batch
-from trackan.simulate import drive_bench_run
-from trackan.tune import Axis, Space, sweep
 
 
 def main() -> None:

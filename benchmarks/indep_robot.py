@@ -1,4 +1,5 @@
-"""A second robot model, written apart from `trackan.simulate`, to check predictions against.
+"""A second robot model, written apart from `trackan.analysis.simulate`, to check predictions
+against.
 
 trackan's own simulator and its replay share their author's assumptions; agreement between them
 is necessary, not sufficient. This model shares none of trackan's physics code: it is written
@@ -109,7 +110,7 @@ def _deriv(x: list[float], u: tuple[float, float], fmax: float, k: float, rb: Ro
 def references(duration: float = 40.0, dt: float = 0.01, speed: float = 0.55, rb: Robot = Robot()
                ) -> dict[str, np.ndarray]:
     """Per-side references: a ramp, straights with speed waves, a left and a right turn, a stop,
-    every 25 s (not the schedule of `trackan.simulate.wave_reference`)."""
+    every 25 s (not the schedule of `trackan.analysis.simulate.wave_reference`)."""
     t = np.arange(round(duration / dt)) * dt
     ph = np.mod(t, 25.0)
     v = speed * np.clip(ph / 3.0, 0, 1)

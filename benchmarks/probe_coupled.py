@@ -23,10 +23,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 import trackan as ta
+from trackan.analysis.simulate import SensorModel, simulate_field_run
 from trackan.model import terrain
 from trackan.model.plant import CoupledPlant, thrust
 from trackan.model.vehicle import VehicleParams, VehicleState, track_forces
-from trackan.simulate import SensorModel, simulate_field_run
 
 GAINS: dict[str, dict[str, Any]] = {
     "aitsm": {"k1": 0.5, "k2": 2.0, "lambda0": 5.0, "eta2": 10.0},

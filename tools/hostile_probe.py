@@ -49,8 +49,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from faults import test_reader_limits as trl  # noqa: E402
 
 import trackan as ta  # noqa: E402
+from trackan.analysis.simulate import simulate_field_run  # noqa: E402
 from trackan.io.write import write_run  # noqa: E402
-from trackan.simulate import simulate_field_run  # noqa: E402
 
 PY = sys.executable
 SAMPLES = ROOT / "data_samples"

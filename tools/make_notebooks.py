@@ -28,7 +28,7 @@ NOTEBOOKS = {
                  "{s: (f.verdict, round(f.m, 4), [round(x, 4) for x in f.ci['m']], "
                  "round(f.n, 4)) for s, f in fit.sides.items()}"),
         ("md", "## Replay the three controllers against the identified plant"),
-        ("code", "from trackan.simulate import BENCH_GAINS\n\n"
+        ("code", "from trackan.analysis.simulate import BENCH_GAINS\n\n"
                  "res = ta.replay(run, plant=fit.params(), gains={'aitsm': BENCH_GAINS})\n"
                  "res.table2()"),
         ("code", "tr = res.trace('aitsm', 'left')\nfig = go.Figure()\n"
@@ -42,8 +42,9 @@ NOTEBOOKS = {
     "02_tuning_sweep": [
         ("md", "# Tuning sweep\n\nSearch corrected-AITSM gains on a sample log; the paper's "
                "Table 1 set is row 0 of the table."),
-        ("code", "from pathlib import Path\n\nimport trackan as ta\nfrom trackan.tune import "
-                 "Axis, Space, sweep\n\nrun = ta.FieldRun.read_parquet(Path('..') / "
+        ("code", "from pathlib import Path\n\nimport trackan as ta\n"
+                 "from trackan.analysis.sweep import Axis, Space, sweep\n\n"
+                 "run = ta.FieldRun.read_parquet(Path('..') / "
                  "'data_samples' / 'field_L_sandy_loam_aitsm.parquet')\n"
                  "space = Space('aitsm', (Axis('k1', 0.1, 5, 'log'), Axis('k2', 0.3, 10, 'log'),"
                  " Axis('lambda0', 0.5, 20, 'log'), Axis('eta2', 1, 100, 'log')),"
@@ -91,7 +92,7 @@ NOTEBOOKS = {
         ("md", "# A batch campaign on Dask\n\nEvery sample log of one format through import, "
                "identify and replay on a local cluster of worker processes; a re-run skips "
                "what is done."),
-        ("code", "import tempfile\nfrom pathlib import Path\n\nfrom trackan.batch import "
+        ("code", "import tempfile\nfrom pathlib import Path\n\nfrom trackan.batch.campaign import "
                  "run_batch\n\nlogs = sorted((Path('..') / 'data_samples').glob('*.tlog'))\n"
                  "out = Path(tempfile.mkdtemp()) / 'campaign'\n"
                  "res = run_batch(logs, out, workers=2)\nres.ok, len(res.results)"),

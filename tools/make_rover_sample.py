@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trackan.analysis.simulate import sample_follower, simulate_field_run
 from trackan.control.ardupilot_log import wheel_pid_of
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains, to_params
 from trackan.io.write import RoverOutputs, write_run
-from trackan.simulate import sample_follower, simulate_field_run
 
 BATTERY_V = 14.8
 #: what the rover flew: a soft, slow tune (FF close to the drive's n, little P and I)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from trackan.simulate import make_samples
+from trackan.analysis.simulate import make_samples
 
 
 def main() -> None:

@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: file
   custom_data: null
   duration:
-    nanoseconds: 34400000000
+    nanoseconds: 34390000000
   files:
   - duration:
-      nanoseconds: 34400000000
-    message_count: 11013
+      nanoseconds: 34390000000
+    message_count: 11008
     path: field_U_sandy_loam_aitsm_ros2.db3.zstd
     starting_time:
       nanoseconds_since_epoch: 1777636800000000000
-  message_count: 11013
+  message_count: 11008
   relative_file_paths:
   - field_U_sandy_loam_aitsm_ros2.db3.zstd
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 1777636800000000000
   storage_identifier: sqlite3
   topics_with_message_count:
-  - message_count: 3441
+  - message_count: 3440
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: ''
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 3441
+  - message_count: 3440
     topic_metadata:
       name: /wheel_cmd
       offered_qos_profiles: ''
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 3441
+  - message_count: 3440
     topic_metadata:
       name: /motor_voltage
       offered_qos_profiles: ''
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 345
+  - message_count: 344
     topic_metadata:
       name: /odom
       offered_qos_profiles: ''
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 345
+  - message_count: 344
     topic_metadata:
       name: /sinkage
       offered_qos_profiles: ''

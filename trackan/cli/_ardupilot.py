@@ -7,6 +7,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import typer
+
 from trackan._atomic import atomic_write_text
 from trackan.cli._common import check_output
 from trackan.errors import ConfigError, TrackanError
@@ -14,12 +16,15 @@ from trackan.errors import ConfigError, TrackanError
 #: the parameter formats that are a robot firmware's own (its controller must be replayed)
 FIRMWARES = ("ardupilot",)
 
-__all__ = ["EMIT_HELP", "NODE_HELP", "check_emit", "log_wrc_base", "log_wrc_gains",
-           "write_emitted"]
+__all__ = ["EMIT_HELP", "EMIT_OPTION", "NODE_HELP", "NODE_OPTION", "check_emit", "log_wrc_base",
+           "log_wrc_gains", "write_emitted"]
 
 EMIT_HELP = ("FORMAT PATH: the gains back to the robot — ardupilot (Mission Planner .param, "
              "WRC_RATE_* and WRC2_RATE_*) or ros2 (a ROS 2 parameters YAML).")
 NODE_HELP = "Node name of --emit-params ros2."
+# the options every gain-producing command takes, declared once
+EMIT_OPTION = typer.Option(None, "--emit-params", help=EMIT_HELP)
+NODE_OPTION = typer.Option("trackan_controller", "--node-name", help=NODE_HELP)
 
 
 def check_emit(emit: tuple[str, str] | None, controllers: list[str]

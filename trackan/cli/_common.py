@@ -23,7 +23,12 @@ if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --
 
 __all__ = [
     "EXIT_BAD_INPUT",
+    "JSON_OPTION",
+    "MAP_OPTION",
     "MAX_RATE_HZ",
+    "PLANT_MODEL_OPTION",
+    "PRESET_OPTION",
+    "VEHICLE_OPTION",
     "check_count",
     "check_output",
     "check_rate",
@@ -40,6 +45,17 @@ __all__ = [
 ]
 
 EXIT_BAD_INPUT = 2
+# the options the commands that read a log share, declared once
+PRESET_OPTION = typer.Option(None, "--preset", help="Signal-map preset for raw logs.")
+MAP_OPTION = typer.Option(None, "--map", help="Signal-map TOML for raw logs.")
+VEHICLE_OPTION = typer.Option(None, "--vehicle", help="Vehicle TOML.")
+JSON_OPTION = typer.Option(False, "--json", help="Print JSON on stdout.")
+PLANT_MODEL_OPTION = typer.Option(
+    "auto", "--plant-model",
+    help="auto (default: coupled when the log allows, else one-track, and the notes say why), "
+         "coupled (both drives, thrust on slip and the body, identified from the log; needs "
+         "both sides' ω, u and v, yaw_rate) or one-track (each drive alone under the logged "
+         "load).")
 #: Highest control clock an option may ask for [Hz] (ten times a fast drive loop).
 MAX_RATE_HZ = 20_000.0
 #: Longest string of a ``--json`` document (a path of PATH_MAX still fits).

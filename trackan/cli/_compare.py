@@ -11,6 +11,7 @@ from typing import Any
 import typer
 
 from trackan._text import clean
+from trackan.cli import _common as cc
 from trackan.cli._common import (
     check_output,
     cli_errors,
@@ -62,12 +63,10 @@ def compare_cmd(
     u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
     window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
     ref_tol: float = typer.Option(0.02, "--ref-tol", help="References agree when their RMS difference is at most this share of the reference's RMS."),  # noqa: E501
-    plant_model: str = typer.Option(
-        "auto", "--plant-model",
-        help="The replays' plant: auto (default), coupled or one-track (see trackan replay)."),
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    plant_model: str = cc.PLANT_MODEL_OPTION,
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
+    vehicle: Path | None = cc.VEHICLE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout (schema trackan.analysis.compare/1)."),  # noqa: E501
     html: Path | None = typer.Option(None, "--html", metavar="OUT.html", help="Write the comparison as a self-contained HTML page."),  # noqa: B008, E501
 ) -> None:

@@ -8,6 +8,7 @@ from typing import Any
 
 import typer
 
+from trackan.cli import _common as cc
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -68,12 +69,12 @@ def identify_cmd(
     hint: bool = typer.Option(True, "--hint/--no-hint",
                               help="Fit the other load models and note a much better one."),
     soil: bool = typer.Option(False, "--soil", help="Also fit K and F_max from the drive."),
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
+    vehicle: Path | None = cc.VEHICLE_OPTION,
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
     out: Path | None = typer.Option(None, "-o", "--output",  # noqa: B008
                                     help="Write params TOML for `trackan replay --params`."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
+    as_json: bool = cc.JSON_OPTION,
     model: str = typer.Option("auto", "--model",
                               help="coupled (drives + thrust on slip + body, needs v and "
                                    "yaw_rate), one-track (per side, the body absorbed into m), "

@@ -10,7 +10,14 @@ from typing import Any
 import typer
 
 from trackan._text import clean
-from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, log_wrc_gains, write_emitted
+from trackan.cli import _common as cc
+from trackan.cli._ardupilot import (
+    EMIT_OPTION,
+    NODE_OPTION,
+    check_emit,
+    log_wrc_gains,
+    write_emitted,
+)
 from trackan.cli._common import (
     check_count,
     check_rate,
@@ -56,23 +63,18 @@ def replay_cmd(
     rate_hz: float | None = typer.Option(None, "--rate-hz", help="Controller rate [Hz]."),
     noise: float = typer.Option(0.0, "--noise", help="Measurement-noise σ [rad/s]."),
     seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for logs."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML for logs."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
+    vehicle: Path | None = cc.VEHICLE_OPTION,
     load: str = typer.Option("reconstructed", "--load",
                              help="Load from the log: reconstructed (smoothed), exact (the "
                                   "residual that replays the log as itself) or none. With "
                                   "--plant-model auto the coupled plant and the one-track "
                                   "fallback always take the exact residual."),
-    plant_model: str = typer.Option(
-        "auto", "--plant-model",
-        help="auto (default: coupled when the log allows, else one-track, and the notes say "
-             "why), coupled (both drives, thrust on slip and the body, identified from the "
-             "log; needs both sides' ω, u and v, yaw_rate) or one-track (each drive alone "
-             "under the logged load)."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
-    emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
-    node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
+    plant_model: str = cc.PLANT_MODEL_OPTION,
+    as_json: bool = cc.JSON_OPTION,
+    emit_params: tuple[str, str] | None = EMIT_OPTION,
+    node_name: str = NODE_OPTION,
 ) -> None:
     """Replay controllers on LOG's references against the plant and the logged load; the
     log's own metrics come first, as controller 'logged'. The plant is the identified one when

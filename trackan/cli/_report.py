@@ -9,6 +9,7 @@ from typing import Any
 
 import typer
 
+from trackan.cli import _common as cc
 from trackan.cli._common import (
     check_count,
     check_output,
@@ -33,9 +34,9 @@ def report_cmd(
     params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
     sweep: Path | None = typer.Option(None, "--sweep", help="A sweep table (Parquet) to show."),  # noqa: B008
     no_identify: bool = typer.Option(False, "--no-identify", help="Skip the identification."),
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
+    vehicle: Path | None = cc.VEHICLE_OPTION,
     workers: int | None = typer.Option(None, "--workers", help="Processes rendering a batch OUT folder's reports (default: the CPU count; 1: one at a time)."),  # noqa: E501
 ) -> None:
     """Write one HTML file: first how the logged run went (plant and gains used, its metrics and

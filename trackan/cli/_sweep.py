@@ -10,7 +10,7 @@ import typer
 from trackan._atomic import atomic_write_text
 from trackan._text import clean
 from trackan.cli import _common as cc
-from trackan.cli._ardupilot import EMIT_HELP, NODE_HELP, check_emit, log_wrc_base, write_emitted
+from trackan.cli._ardupilot import EMIT_OPTION, NODE_OPTION, check_emit, log_wrc_base, write_emitted
 from trackan.errors import ConfigError
 
 __all__ = ["sweep_cmd"]
@@ -37,17 +37,13 @@ def sweep_cmd(
     top: int = typer.Option(10, "--top", help="Rows of the ranking to print."),
     out: Path | None = typer.Option(None, "-o", "--output", help="Write the full table (Parquet)."),  # noqa: B008
     emit_gains: Path | None = typer.Option(None, "--emit-gains", help="Write the best set as a gains TOML."),  # noqa: B008, E501
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset for raw logs."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML for raw logs."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
-    plant_model: str = typer.Option(
-        "auto", "--plant-model",
-        help="auto (default: coupled when the log has both sides' ω, u and the body's v and "
-             "yaw rate, as replay), coupled, or one-track (each drive alone under the logged "
-             "load)."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
-    emit_params: tuple[str, str] | None = typer.Option(None, "--emit-params", help=EMIT_HELP),
-    node_name: str = typer.Option("trackan_controller", "--node-name", help=NODE_HELP),
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
+    vehicle: Path | None = cc.VEHICLE_OPTION,
+    plant_model: str = cc.PLANT_MODEL_OPTION,
+    as_json: bool = cc.JSON_OPTION,
+    emit_params: tuple[str, str] | None = EMIT_OPTION,
+    node_name: str = NODE_OPTION,
 ) -> None:
     """Replay many gain sets and rank them; print the best and the Pareto front."""
     # lazy: the command loads the library when it runs (start-up)

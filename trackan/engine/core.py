@@ -1,4 +1,4 @@
-"""Offline replay of the registered controllers on a FieldRun's references (CONTROLLERS.md).
+"""Offline replay of the registered controllers on a FieldRun's references (docs/controllers.md).
 
 `replay` runs one gain set per controller and keeps traces; `replay_batch` runs a table of gain
 sets of one controller and keeps only metrics, for sweeps. Both go through the compiled kernels

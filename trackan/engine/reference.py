@@ -2,7 +2,7 @@
 
 One gain set, one side: the controller's own step object (``spec.step``, plain Python) and the
 drive step of the kernels (`trackan.engine.kernels._common.drive_next`, through its
-``py_func``) in a Python loop, for any registered controller. The semantics (CONTROLLERS.md
+``py_func``) in a Python loop, for any registered controller. The semantics (docs/controllers.md
 §1–5) of step k:
 
 1. the controller sees ``ωm = ω[k] + noise[k]`` (on the quantisation grid ``quant`` when > 0);

@@ -257,33 +257,26 @@ def _u32(buf, pos, le):  # type: ignore[no-untyped-def]  # pragma: no cover - co
 
 
 @njit(cache=True, inline="always")
-def _val(buf, pos, kind, size, le, sc, i1, u1, i2, u2, i4, u4, i8, u8, f4, f8):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def _val(buf, pos, kind, size, le, sc, i8, f4, f8):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     if kind == 10 and le:  # float64, little endian: assembled by shifts, no byte copies
-        v = np.int64(0)
+        b = np.int64(0)
         for k in range(7, -1, -1):
-            v = (v << 8) | np.int64(buf[pos + k])
-        i8[0] = v
+            b = (b << 8) | np.int64(buf[pos + k])
+        i8[0] = b
         return f8[0]
+    if kind == 0:
+        return 1.0 if buf[pos] != 0 else 0.0
+    if kind <= 8:  # integers (odd kinds signed), assembled by shifts, then sign-extended
+        w = np.uint64(0)
+        for k in range(size):
+            w = (w << np.uint64(8)) | np.uint64(buf[pos + size - 1 - k] if le else buf[pos + k])
+        if kind == 8:
+            return np.float64(w)
+        if kind % 2 == 1 and size < 8 and (w >> np.uint64(8 * size - 1)) != np.uint64(0):
+            return np.float64(np.int64(w) - (np.int64(1) << np.int64(8 * size)))
+        return np.float64(np.int64(w))
     for k in range(size):
         sc[k] = buf[pos + k] if le else buf[pos + size - 1 - k]
-    if kind == 0:
-        return 1.0 if sc[0] != 0 else 0.0
-    if kind == 1:
-        return np.float64(i1[0])
-    if kind == 2:
-        return np.float64(u1[0])
-    if kind == 3:
-        return np.float64(i2[0])
-    if kind == 4:
-        return np.float64(u2[0])
-    if kind == 5:
-        return np.float64(i4[0])
-    if kind == 6:
-        return np.float64(u4[0])
-    if kind == 7:
-        return np.float64(i8[0])
-    if kind == 8:
-        return np.float64(u8[0])
     if kind == 9:
         return np.float64(f4[0])
     return f8[0]
@@ -294,6 +287,20 @@ def _align(pos, origin, size, ros1):  # type: ignore[no-untyped-def]  # pragma: 
     if ros1 or size <= 1:
         return pos
     return origin + ((pos - origin + size - 1) & -size)
+
+
+@njit(cache=True, inline="always")
+def _count(buf, pos, end, origin, le, ros1, each):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """A sequence's length at ``pos`` (4-aligned in CDR): (the position after it, the count);
+    the count is -1 when the length, or the ``each`` bytes at least that every element it
+    promises takes, runs past ``end``."""
+    pos = _align(pos, origin, 4, ros1)
+    if pos + 4 > end:
+        return pos, -1
+    count = _u32(buf, pos, le)
+    if pos + 4 + count * each > end:
+        return pos + 4, -1
+    return pos + 4, count
 
 
 @njit(cache=True)
@@ -319,9 +326,7 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
     """`walk` over messages ``lo``..``hi`` (its own scratch, registers and loop stack)."""
     nprog = prog.shape[0]
     sc = np.zeros(8, dtype=np.uint8)
-    i1, u1, i2, u2 = sc.view(np.int8), sc.view(np.uint8), sc.view(np.int16), sc.view(np.uint16)
-    i4, u4, i8, u8 = sc.view(np.int32), sc.view(np.uint32), sc.view(np.int64), sc.view(np.uint64)
-    f4, f8 = sc.view(np.float32), sc.view(np.float64)
+    i8, f4, f8 = sc.view(np.int64), sc.view(np.float32), sc.view(np.float64)
     regs = np.full(max(nregs, 1), -1, dtype=np.int64)
     stk_pc = np.zeros(_MAX_DEPTH + 2, dtype=np.int64)
     stk_n = np.zeros(_MAX_DEPTH + 2, dtype=np.int64)
@@ -351,8 +356,7 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                     break
                 slot = prog[pc, 3]
                 if slot >= 0:
-                    vals[i, slot] = _val(buf, pos, prog[pc, 1], size, le, sc, i1, u1, i2, u2,
-                                         i4, u4, i8, u8, f4, f8)
+                    vals[i, slot] = _val(buf, pos, prog[pc, 1], size, le, sc, i8, f4, f8)
                     status[i, slot] = 1
                 pos += size
             elif op == OP_STR or op == OP_ARRS or op == OP_SEQS:  # noqa: PLR1714, SIM109
@@ -361,13 +365,8 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                 elif op == OP_ARRS:
                     count = prog[pc, 5]
                 else:
-                    pos = _align(pos, origin, 4, ros1)
-                    if pos + 4 > end:
-                        good = False
-                        break
-                    count = _u32(buf, pos, le)
-                    pos += 4
-                    if pos + count * smin > end:
+                    pos, count = _count(buf, pos, end, origin, le, ros1, smin)
+                    if count < 0:
                         good = False
                         break
                 for k in range(count):
@@ -400,13 +399,8 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
             elif op == OP_SEQP or op == OP_ARRP:  # noqa: PLR1714, SIM109
                 size = prog[pc, 2]
                 if op == OP_SEQP:
-                    pos = _align(pos, origin, 4, ros1)
-                    if pos + 4 > end:
-                        good = False
-                        break
-                    count = _u32(buf, pos, le)
-                    pos += 4
-                    if pos + count * size > end:
+                    pos, count = _count(buf, pos, end, origin, le, ros1, size)
+                    if count < 0:
                         good = False
                         break
                     if count:
@@ -428,21 +422,17 @@ def _walk_block(buf, starts, lens, prog, caps, matches, names, nregs, ros1, lo, 
                         if idx < 0:
                             continue  # the name is not there: no value, no error
                     if 0 <= idx < count:
-                        vals[i, slot] = _val(buf, pos + idx * size, prog[pc, 1], size, le, sc,
-                                             i1, u1, i2, u2, i4, u4, i8, u8, f4, f8)
+                        vals[i, slot] = _val(buf, pos + idx * size, prog[pc, 1], size, le,
+                                             sc, i8, f4, f8)
                         status[i, slot] = 1
                     else:
                         status[i, slot] = 2
                 pos += count * size
             elif op == OP_LOOPS or op == OP_LOOPA:  # noqa: PLR1714, SIM109
                 if op == OP_LOOPS:
-                    pos = _align(pos, origin, 4, ros1)
-                    if pos + 4 > end:
-                        good = False
-                        break
-                    count = _u32(buf, pos, le)
-                    pos += 4
-                    if pos + count * max(prog[pc, 4], 0 if ros1 else 1) > end:
+                    each = max(prog[pc, 4], 0 if ros1 else 1)
+                    pos, count = _count(buf, pos, end, origin, le, ros1, each)
+                    if count < 0:
                         good = False
                         break
                 else:

@@ -4,7 +4,7 @@ checked against (``tests/io/test_ros_bulk.py``) and the "library way" of the ben
 does not call this module.
 
 MCAP is read with the ``mcap`` library and CDR decoded with rosbags' typestore (about twice as
-fast as mcap-ros2-support's decoder, ../shared/design/PERFORMANCE.md); ROS1-encoded MCAP
+fast as mcap-ros2-support's decoder, measured by ``benchmarks/bench_import.py``); ROS1-encoded MCAP
 channels with ``typestore.deserialize_ros1``; JSON channels with `json.loads` (data only). Bags
 go through rosbags' `AnyReader`. Only the topics a signal map needs are decoded. Decoded counts
 are cross-checked against the file's own summary (MCAP statistics, ROS2 metadata): a reader that

@@ -8,7 +8,7 @@ can couple the two tracks of a set), and whose rows are the accumulators, the pl
 the controller's own state. One base pointer and constant strides let LLVM vectorise the loops
 over a side's lanes; conditions are selects (``x if c else y`` on booleans combined with ``&``
 and ``|``, never ``and``/``or``, which become branches); a lane that diverged keeps stepping on
-a harmless reset state and stops accumulating (see ../shared/design/PERFORMANCE.md).
+a harmless reset state and stops accumulating (docs/architecture.md, the kernels).
 
 Accumulator rows (copied to ``out[set, side, :]``): sample count, Σe², max|e|, Σ|e|, Σu², Σ|Δu|,
 reversals, Σy² (high-passed u), Σ(u−c), Σ(u−c)² (c = first in-window u), saturated count,

@@ -40,7 +40,7 @@ from trackan.engine.kernels import ACC_PROJ, BLOCK
 from trackan.engine.kernels import _common as cm
 from trackan.model import plant as mp
 
-__all__ = ["no_reset", "no_side", "no_trace", "replay"]
+__all__ = ["copy_trace", "keep_or_zero", "no_reset", "no_side", "no_trace", "replay"]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -53,6 +53,22 @@ def no_side(st, bc, base, rk, nk, qk, iq):  # type: ignore[no-untyped-def]  # pr
 def no_reset(st, ln, still):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """No controller state to reset."""
     return None
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def copy_trace(st, tr, sd, k, ln, row):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """A law's ``trace`` when its trace values sit in consecutive state rows from ``row``:
+    they become the trace columns 3, 4, …"""
+    for j in range(tr.shape[1] - 3):
+        tr[sd, 3 + j, k] = st[row + j, ln]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def keep_or_zero(st, ln, still, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """A law's ``reset`` of its state rows ``lo``…``hi - 1``: kept while the lane is
+    ``still`` alive, else 0."""
+    for r in range(lo, hi):
+        st[r, ln] = st[r, ln] if still else 0.0
 
 
 @njit(cache=True, inline="always", error_model="numpy")

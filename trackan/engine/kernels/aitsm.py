@@ -16,7 +16,7 @@ from trackan.control._pow import pow_cheap, pow_general, pow_mode
 from trackan.control.aitsm import AITSMGains
 from trackan.engine.kernels import BLOCK
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import replay
+from trackan.engine.kernels._drive import copy_trace, keep_or_zero, replay
 
 __all__ = ["run"]
 
@@ -122,18 +122,13 @@ def _step(st, bc, ln, k, wj, wm, rk, drk, dt, u_max):  # type: ignore[no-untyped
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _reset(st, ln, still):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    keep_or_zero(st, ln, still, _EI, _D1 + 1)  # ∫e, λ̂, D̂0, D̂1; then λ̂ restarts at λ_min
     st[_LAM, ln] = st[_LAM, ln] if still else st[_G + _LMIN, ln]
-    st[_D0, ln] = st[_D0, ln] if still else 0.0
-    st[_D1, ln] = st[_D1, ln] if still else 0.0
-    st[_EI, ln] = st[_EI, ln] if still else 0.0
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _trace(st, tr, sd, k, ln):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    tr[sd, 3, k] = st[_T_S, ln]
-    tr[sd, 4, k] = st[_T_LAM, ln]
-    tr[sd, 5, k] = st[_T_D0, ln]
-    tr[sd, 6, k] = st[_T_D1, ln]
+    copy_trace(st, tr, sd, k, ln, _T_S)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -14,7 +14,7 @@ from trackan._numba import njit
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains
 from trackan.engine.kernels import BLOCK
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import no_side, replay
+from trackan.engine.kernels._drive import copy_trace, keep_or_zero, no_side, replay
 
 __all__ = ["run"]
 
@@ -87,19 +87,12 @@ def _step(st, bc, ln, k, wj, wm, rk, drk, dt, u_max):  # type: ignore[no-untyped
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _reset(st, ln, still):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    st[_T, ln] = st[_T, ln] if still else 0.0
-    st[_E, ln] = st[_E, ln] if still else 0.0
-    st[_D, ln] = st[_D, ln] if still else 0.0
-    st[_I, ln] = st[_I, ln] if still else 0.0
-    st[_LIM, ln] = st[_LIM, ln] if still else 0.0
+    keep_or_zero(st, ln, still, _T, _LIM + 1)  # target, error, derivative, integrator, limited
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _trace(st, tr, sd, k, ln):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    tr[sd, 3, k] = st[_T_FF, ln]
-    tr[sd, 4, k] = st[_T_P, ln]
-    tr[sd, 5, k] = st[_T_I, ln]
-    tr[sd, 6, k] = st[_T_D, ln]
+    copy_trace(st, tr, sd, k, ln, _T_FF)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

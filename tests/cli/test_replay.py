@@ -40,7 +40,7 @@ def test_replay_json_has_the_metric_keys(sample_path: Path) -> None:
     # the bench log has no body signals: the one-track fallback gives every prediction its
     # 90 % interval and its noise-free metrics (issue 13, items 1, 3 and 4)
     extra = {f"{k}_{e}" for k in ("rmse", "maxe", "tv_rate")
-             for e in ("lo", "hi", "noise_free")} | {"interval_note"}
+             for e in ("lo", "hi", "noise_free")} | {"interval_note", "runaway"}
     assert all(set(r) == keys | extra for r in recs)
     assert doc["plant_model"] == "one-track" and doc["one_track_fast"]["left"]["status"]
     assert all(r[f"{k}_lo"] <= r[k] <= r[f"{k}_hi"] for r in recs if r["controller"] != "logged"

@@ -39,11 +39,15 @@ def _coupled(run: Any, window: tuple[float, float] | None, as_json: bool) -> Non
         echo(line)
 
 
-def _pm(v: float | None, ci: tuple[float, float] | list[float] | None) -> str:
+def _pm(v: float | None, ci: tuple[float, float] | list[float] | None, unit: str = "",
+        positive: bool = False) -> str:
     if v is None or ci is None:
         return "not determined"
+    if positive and not (v > 0 and ci[0] > 0):  # > 0 by physics: a bound, never a value <= 0
+        return (f"not determined; > 0 by physics, at most {ci[1]:.4g} {unit} (the interval's "
+                "upper end)" if ci[1] > 0 else "not determined (no value > 0 in its interval)")
     half = (ci[1] - ci[0]) / 2
-    return f"{v:.4g} ± {half:.2g}  [{ci[0]:.4g}, {ci[1]:.4g}]"
+    return f"{v:.4g} ± {half:.2g} {unit}".rstrip() + f"  [{ci[0]:.4g}, {ci[1]:.4g}]"
 
 
 @cli_errors
@@ -133,8 +137,8 @@ def identify_cmd(
             continue
         typer.echo(f"{s}: verdict {f['verdict']}  (R² {f['r2']:.4f}, NRMSE {f['nrmse']:.3g}, "
                    f"{f['n_samples']} samples, condition number {f['condition_number']:.3g})")
-        typer.echo(f"  m = {_pm(f['m'], f['m_ci'])}")
-        typer.echo(f"  n = {_pm(f['n'], f['n_ci'])}")
+        typer.echo(f"  m = {_pm(f['m'], f['m_ci'], 'V·s²/rad', positive=True)}")
+        typer.echo(f"  n = {_pm(f['n'], f['n_ci'], 'V·s/rad', positive=True)}")
         for k in fit[s].load:
             if k.startswith("d@") or k.split(".")[-1].startswith("d@"):
                 continue

@@ -211,8 +211,11 @@ def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: An
         cells = [r["controller"], r["side"], *[_fmt(r[c]) for c in cols], verdict]
         if interval:
             lo, hi = r.get("rmse_lo"), r.get("rmse_hi")
-            cells.append("–" if lo is None or not math.isfinite(float(lo)) else
-                         f"{_fmt(float(lo))}–{_fmt(float(hi or math.nan))}")
+            away = r.get("runaway")
+            cells.append(("–" if lo is None or not math.isfinite(float(lo)) else
+                          f"{_fmt(float(lo))}–{_fmt(float(hi or math.nan))}")
+                         + (f" ({100 * float(away):.0f} % of draws run away)"
+                            if away is not None and float(away) > 0 else ""))
         t.add_row(*(escape(clean(x)) for x in cells))
     con.print(t)
     con.print("units: rmse, maxe [rad/s]; iae [rad]; energy [V²·s]; tv_rate [V/s]; "

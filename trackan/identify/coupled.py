@@ -94,6 +94,13 @@ LINEAR_NAMES = ("left.m", "right.m", "left.n", "right.n", "body_mass", "body_ine
                 "rolling", "turning", "offset_sum", "offset_diff")
 THRUST_NAMES = ("thrust_max", "slip_scale")
 _INERTIA = ("left.m", "right.m", "body_mass", "body_inertia")
+#: the units of the estimates (by the name's last part)
+UNITS = {"m": "V·s²/rad", "n": "V·s/rad", "m_eff": "V·s²/rad", "body_mass": "V·s²/m",
+         "body_inertia": "V·s²·m", "rolling": "V", "turning": "V·m", "offset_sum": "V",
+         "offset_diff": "V", "thrust_max": "V", "slip_scale": "–", "slip_stiffness": "V"}
+#: the estimates physics makes positive
+POSITIVE = ("m", "n", "m_eff", "body_mass", "body_inertia", "thrust_max", "slip_scale",
+            "slip_stiffness")
 
 
 @dataclass(frozen=True)
@@ -221,8 +228,17 @@ class CoupledFit:
                  f"filter {self.filter_hz:g} Hz; 90 % intervals)"]
         for k, v in self.estimate.items():
             lo, hi = self.ci[k]
-            st = "" if self.status[k] == "ok" else "   (not determined)"
-            lines.append(f"  {k} = {v:.4g}  [{lo:.4g}, {hi:.4g}]{st}")
+            unit = UNITS.get(k.split(".")[-1], "")
+            if self.status[k] == "ok":
+                lines.append(f"  {k} = {v:.4g} {unit}  [{lo:.4g}, {hi:.4g}]")
+            elif k.split(".")[-1] in POSITIVE and not (v > 0 and lo > 0):
+                # a physical quantity > 0 the log leaves open: its bound, never a value <= 0
+                lines.append(f"  {k}: not determined; > 0 by physics, at most {hi:.4g} {unit} "
+                             "(the 90 % interval's upper end)" if hi > 0 else
+                             f"  {k}: not determined (the log's 90 % interval holds no value "
+                             "> 0)")
+            else:
+                lines.append(f"  {k} ≈ {v:.4g} {unit}  [{lo:.4g}, {hi:.4g}]   (not determined)")
         lines += [f"  note: {x}" for x in self.notes]
         return lines
 

@@ -35,6 +35,9 @@ def coupled_draws(run: FieldRun, fit: Any, point: CoupledPlant, lag_fit: LagFit,
                  f"leaves of the load's dependence on ω): the intervals draw it over "
                  f"[{slo:+.3g}, {shi:+.3g}]")
     cand = _draws(fit, point, 2 * n, (lo, hi), knots, run.dt, (slo, shi))
+    if len(cand) < 2 * n:
+        notes.append(f"intervals: {2 * n - len(cand)} of {2 * n} plant draws have an inertia or "
+                     "a damping <= 0 (what the log leaves of m_eff and n reaches 0): rejected")
     plants, dropped = _reproducible(run, cand)
     plants = plants[:n]
     if dropped:
@@ -73,7 +76,8 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
     time uniform over its interval — about the dead time the log gives at the draw's split
     (``lag_knots`` at `SHARE_KNOTS`, interpolated) when those are given, else about the point's; the
     residual load's slope uniform over ``slope_range`` (`trackan.identify.slope.calibrate_slope`:
-    the draw's drives damp by n + κ, so its residual is d − κ·ω)."""
+    the draw's drives damp by n + κ, so its residual is d − κ·ω). A draw of m_eff or n <= 0
+    is no drive: it is rejected (fewer than ``n`` come back), never clipped to a tiny value."""
 
     rng = np.random.default_rng(12345)
     prior_split = _split_prior(fit)
@@ -88,8 +92,10 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
         if share is None or eff is None:
             p = d.with_(lag=lag0 + off, substeps=point.substeps, slip_eps=point.slip_eps)
         else:
-            me = {"left": max(float(eff[i, 0]), 1e-9), "right": max(float(eff[i, 1]), 1e-9)}
-            nn = {"left": max(float(eff[i, 2]), 1e-9), "right": max(float(eff[i, 3]), 1e-9)}
+            if not bool(np.all(eff[i] > 0)):
+                continue  # an inertia or a damping <= 0 is no drive: rejected, not clipped
+            me = {"left": float(eff[i, 0]), "right": float(eff[i, 1])}
+            nn = {"left": float(eff[i, 2]), "right": float(eff[i, 3])}
             centre = (float(np.interp(share, SHARE_KNOTS, lag_knots)) if lag_knots is not None
                       else lag0)
             lag = min(max(centre + off, 0.0), top)

@@ -17,7 +17,11 @@ The rule, per controller, side and metric, in log space around the point value `
    measurement noise the controller sees: a log is one realisation, and the chattering indices
    of a controller that reacts to the encoder (a PID's tv_rate) move with it, so the draws
    hold both spreads at the cost of one replay each. Without a noise level the replay is
-   deterministic and identical draws give exactly the point.
+   deterministic and identical draws give exactly the point. A draw whose replay *runs away*
+   from the point's — it diverges, or its RMSE is `RUNAWAY_FACTOR` (10) times the point's or
+   more — is information, not a bound: the share of such draws is the row's ``runaway``
+   column, a note says the log does not rule that regime out, and the quantiles are taken over
+   the other draws (none when fewer than 2 remain).
 2. **The log's own noise in the load** (with a noise level, when the load comes from the
    log) — the load a replay takes from a log carries that log's sensor noise, which every
    replayed controller then rejects as if it were load. Replaying the first ``noise_draws``
@@ -75,8 +79,8 @@ from trackan.metrics import maxe, rmse, tv_rate, window_slice
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["DEFAULT_NOISE_DRAWS", "INTERVAL_METRICS", "Prediction", "drive_draws", "drive_point",
-           "predict"]
+__all__ = ["DEFAULT_NOISE_DRAWS", "INTERVAL_METRICS", "RUNAWAY_FACTOR", "Prediction", "drive_draws",
+           "drive_point", "predict"]
 
 #: the metrics that get an interval
 INTERVAL_METRICS: tuple[str, ...] = ("rmse", "maxe", "tv_rate")
@@ -95,8 +99,9 @@ class Prediction:
     Attributes:
         metrics: DataFrame indexed by (controller, side): the point replay's metric columns
             (with the log's own row ``logged`` first when the replay gave one, without an
-            interval), ``<m>_lo`` / ``<m>_hi`` for each of `INTERVAL_METRICS`, and
-            ``interval_note`` (None, or why the interval of that row deserves a look).
+            interval), ``<m>_lo`` / ``<m>_hi`` for each of `INTERVAL_METRICS`, ``runaway``
+            (the share of plant draws whose replay ran away, rule 1) and ``interval_note``
+            (None, or why the interval of that row deserves a look).
         terms: DataFrame indexed by (controller, side, metric): the point value, each term of
             the rule (module docstring; log units, i.e. relative half-widths) and lo, hi.
         result: the point replay (`trackan.engine.ReplayResult`).
@@ -234,6 +239,19 @@ def _log(x: np.ndarray | float) -> np.ndarray:
     return np.log(np.maximum(np.asarray(x, dtype=np.float64), _TINY))
 
 
+#: a draw whose RMSE is this many times the point's (or that diverges) has left the point's
+#: regime: an order of magnitude is a different behaviour, not a spread around it
+RUNAWAY_FACTOR = 10.0
+
+
+def _runaway(d: Mapping[str, Any], point: Mapping[str, Any]) -> bool:
+    """Whether a draw's replay ran away from the point's (module docstring, rule 1)."""
+    if d["diverged"] and not point["diverged"]:
+        return True
+    r, p = d["rmse"], point["rmse"]
+    return bool(not math.isfinite(r) or (p > 0 and r >= RUNAWAY_FACTOR * p))
+
+
 def _spread(c: float, xs: np.ndarray, q: tuple[float, float]) -> tuple[float, float]:
     """Distances (below, above) from log-point c to the quantiles of the log values xs."""
     lo, hi = np.quantile(_log(xs), q, method="weibull")
@@ -341,13 +359,30 @@ def predict(
     row_notes: dict[tuple[str, str], list[str]] = {}
     for (c, s), v in pv.items():
         rec: dict[str, Any] = {}
+        away = [_runaway(d[(c, s)], v) for d in draws]
+        stable = [d for d, a in zip(draws, away, strict=True) if not a]
+        rec["runaway"] = sum(away) / len(away)
+        if any(away):
+            row_notes.setdefault((c, s), []).append(
+                f"{sum(away)} of {len(away)} plant draws run away (diverge, or an RMSE "
+                f"{RUNAWAY_FACTOR:g}× the point's or more): the log does not determine the plant "
+                "enough to rule that regime out; the interval is over the other draws")
         for m in INTERVAL_METRICS:
             p = v[m]
             cl = float(_log(p))
-            xs = np.array([d[(c, s)][m] for d in draws])
+            if len(stable) < 2:  # nearly every draw runs away: no interval to give
+                rec[f"{m}_lo"] = rec[f"{m}_hi"] = math.nan
+                term_rows.append({"controller": c, "side": s, "metric": m, "point": p,
+                                  "draws_lo": math.nan, "draws_hi": math.nan,
+                                  "sensor_shift": math.nan, "model": math.nan,
+                                  "lo": math.nan, "hi": math.nan})
+                continue
+            xs = np.array([d[(c, s)][m] for d in stable])
             d_lo, d_hi = _spread(cl, xs, q)
-            shift = (float(np.mean(_log(np.array([d[(c, s)][m] for d in shifted]))
-                                   - _log(xs[:len(shifted)]))) if shifted else 0.0)
+            pairs = [(a[(c, s)][m], b[(c, s)][m]) for a, b, r
+                     in zip(shifted, draws, away, strict=False)
+                     if not r and not _runaway(a[(c, s)], v)]
+            shift = (float(np.mean([_log(a) - _log(b) for a, b in pairs])) if pairs else 0.0)
             mod = model.get((c, s), model.get(s, {})).get(m, 0.0)
             half_lo = math.sqrt(d_lo**2 + (z * mod)**2 + max(shift, 0.0)**2)
             half_hi = math.sqrt(d_hi**2 + (z * mod)**2 + max(-shift, 0.0)**2)
@@ -357,7 +392,7 @@ def predict(
                               "draws_lo": d_lo, "draws_hi": d_hi, "sensor_shift": shift,
                               "model": z * mod,
                               "lo": lo, "hi": hi})
-        verdicts = [d[(c, s)]["verdict"] for d in draws]
+        verdicts = [d[(c, s)]["verdict"] for d in stable]
         other = sum(x != v["verdict"] for x in verdicts)
         if other:
             div = sum(x == "diverged" for x in verdicts)
@@ -370,6 +405,7 @@ def predict(
     table = point.metrics.copy()
     for col in (f"{m}_{e}" for m in INTERVAL_METRICS for e in ("lo", "hi")):
         table[col] = np.nan
+    table["runaway"] = np.nan
     table["interval_note"] = None
     for key, rec in rows:
         for col, val in rec.items():

@@ -54,7 +54,8 @@ def scenarios(draw: Any) -> dict[str, Any]:
                          body_mass=draw(st.floats(0.1, 1.0)),
                          body_inertia=draw(st.floats(0.005, 0.05)),
                          lag=draw(st.sampled_from([0.0, 0.4])) * dt,
-                         substeps=draw(st.sampled_from([1, 2, 3])))
+                         substeps=draw(st.sampled_from([1, 2, 3])),
+                         sensor=draw(st.sampled_from(["sample", "mean"])))
     x0 = np.array([refs["left"][0] + draw(st.floats(-0.5, 0.5)),
                    refs["right"][0] + draw(st.floats(-0.5, 0.5)),
                    draw(st.floats(-0.1, 0.7)), draw(st.floats(-0.3, 0.3))])

@@ -27,6 +27,8 @@ PLANT_MODELS = ("auto", "coupled", "one-track")
 #: The named loads of a replay; the first two come from the log.
 LOADS = ("reconstructed", "exact", "none")
 LOADS_FROM_LOG = ("reconstructed", "exact")
+#: what the log's track speeds are (`ReplayOptions.sensor`)
+SENSOR_CHOICES: tuple[str, ...] = ("auto", "mean", "sample")
 #: |ω| [rad/s] beyond which a replay has diverged (`trackan.engine.DEFAULT_OMEGA_BOUND`).
 _OMEGA_BOUND = 1e3
 
@@ -49,6 +51,12 @@ class ReplayOptions:
         omega_bound: |ω| beyond which a replay has diverged [rad/s].
         cutoff_hz: high-pass cutoff of ``hf_share`` [Hz].
         thresholds: the verdicts' thresholds.
+        sensor: what the log's track speeds are, for the coupled plant
+            (`trackan.model.plant.CoupledPlant.sensor`): ``"mean"`` (the mean over the period
+            just ended: encoder counts differenced per period), ``"sample"`` (the speed at the
+            sample), or ``"auto"`` (the default): the mean when the loop's dead time the log
+            determines is at least half a period — what a period mean is to the loop — else
+            the sample.
     """
 
     u_max: float = 24.0
@@ -61,6 +69,7 @@ class ReplayOptions:
     omega_bound: float = _OMEGA_BOUND
     cutoff_hz: float = 10.0
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS
+    sensor: str = "auto"
 
     @classmethod
     def of(cls, value: ReplayOptions | Mapping[str, Any] | None) -> ReplayOptions:
@@ -81,6 +90,9 @@ class ReplayOptions:
                               f"known: {', '.join(sorted(names))}")
         opts = cls(**{k: v for k, v in given.items()
                       if v is not None or k in ("window", "noise", "rate_hz")})
+        if opts.sensor not in SENSOR_CHOICES:
+            raise ConfigError(f"the sensor must be one of {', '.join(SENSOR_CHOICES)}, got "
+                              f"{opts.sensor!r}")
         if isinstance(opts.load, str) and opts.load not in LOADS:
             raise ConfigError(f"the load must be one of {', '.join(LOADS)} or a mapping side → "
                               f"array, got {opts.load!r}")

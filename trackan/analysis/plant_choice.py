@@ -23,7 +23,7 @@ the fallback's on its plant) and the notes saying why each step above was or was
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -122,8 +122,12 @@ def choose_plant(run: FieldRun, fit: DriveFit | None, options: ReplayOptions, *,
             notes.append(f"loop dead time {lag_fit.lag * 1e3:.2f} ms [{lo * 1e3:.2f}, "
                          f"{hi * 1e3:.2f}] ({lag_fit.status}; from the log's residual and "
                          f"commands)")
+            plant, lag_fit = with_sensor(plant, lag_fit, run.dt, options.sensor, notes)
             return PlantChoice("coupled", drives, "identified", drives, plant, None, cfit,
                                lag_fit, tuple(notes))
+    if options.sensor != "auto":
+        notes.append(f"sensor {options.sensor!r} not used: it is a property of the coupled "
+                     f"plant, and this replay runs on one track (ω as logged)")
     if plant_model == "auto":
         fast = _fast(run, options, drives, source, notes)
         if fast is not None:
@@ -161,6 +165,27 @@ def _coupled(run: FieldRun, options: ReplayOptions, plant_model: str, notes: lis
     notes.append(f"coupled plant not possible ({why}): replayed on one track"
                  if plant_model == "coupled" else f"one-track plant: {why}")
     return None, None, None
+
+
+def with_sensor(plant: CoupledPlant, lag_fit: LagFit, dt: float, sensor: str,
+                notes: list[str]) -> tuple[CoupledPlant, LagFit]:
+    """The coupled plant on the sensor the log's ω came from (`ReplayOptions.sensor`). The
+    dead time calibrated on the log is the whole loop's; a period-mean sensor (encoder counts
+    differenced per period) is half a period of it, which the plant then leaves to the sensor:
+    its dead time and interval move down by dt/2 (not below 0)."""
+    half = dt / 2.0
+    mean = (lag_fit.status == "ok" and lag_fit.lag >= half) if sensor == "auto" else (
+        sensor == "mean")
+    if not mean:
+        return plant, lag_fit
+    lo, hi = lag_fit.interval
+    moved = replace(lag_fit, lag=max(lag_fit.lag - half, 0.0),
+                    interval=(max(lo - half, 0.0), max(hi - half, 0.0)))
+    why = "; the log's dead time is at least half a period" if sensor == "auto" else ""
+    notes.append(f"ω read as the mean over each period (encoder counts differenced{why}): the "
+                 f"replays' controllers see that mean, and the plant keeps "
+                 f"{moved.lag * 1e3:.2f} ms of the dead time")
+    return plant.with_(sensor="mean", lag=moved.lag), moved
 
 
 def _implausible(plant: CoupledPlant) -> str | None:

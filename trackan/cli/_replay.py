@@ -72,6 +72,11 @@ def replay_cmd(
                                   "--plant-model auto the coupled plant and the one-track "
                                   "fallback always take the exact residual."),
     plant_model: str = cc.PLANT_MODEL_OPTION,
+    sensor: str = typer.Option(
+        "auto", "--sensor",
+        help="What the log's ω is, for the coupled plant: mean (encoder counts differenced "
+             "per period), sample, or auto (the mean when the log's loop dead time is at least "
+             "half a period)."),
     as_json: bool = cc.JSON_OPTION,
     emit_params: tuple[str, str] | None = EMIT_OPTION,
     node_name: str = NODE_OPTION,
@@ -118,7 +123,7 @@ def replay_cmd(
                  plant_model=plant_model,
                  replay_options={"u_max": u_max, "window": parse_window(window),
                                  "noise": noise or None, "seed": seed, "rate_hz": rate_hz,
-                                 "disturbance": load})
+                                 "disturbance": load, "sensor": sensor})
     res = an.result
     if res is None:
         raise ConfigError(f"{run_path}: nothing to replay ({'; '.join(an.notes)})")

@@ -32,6 +32,19 @@ mapping gives ``left``, ``right`` (and ``R``, ``Mz``) arrays. A pair diverges as
 `trackan.engine.kernels._common`). With ``rate_hz`` the residuals are held on the finer clock
 and the identity holds only at the log's rate.
 
+A coupled plant whose ``sensor`` is ``"mean"`` reads each track's ω as encoder counts
+differenced per period do: the controllers see the mean over the period just ended, which the
+kernels take as the trapezoid of the plant's ω at the last two samples. The log's ω are then
+means, not samples: `mean_sensor_states` moves them onto the samples (y + Δy/2), the plant is
+inverted there (`trackan.model.plant.invert_mean`), and what the log's means hold beyond the
+trapezoid — noise, quantisation, the curve within a period — is the sensor's own residual
+(`mean_sensor_residual`), which every replayed controller sees as the logged one did; the
+logged controller still replays its log to the bit. To a loop a period mean is half a period
+of dead time, but it also averages: a chattering controller's alternation is seen at a fraction
+of its amplitude, which a dead time alone does not give (on the independent robot family of
+``benchmarks/bench_family.py`` it moves the cross-controller RMSE error from 10.5 % to 3.3 %,
+median).
+
 The logged references are kept as they are: a path follower that would have reacted to a
 different controller is out of scope. Every controller gets the reference's rate as the
 central difference of the logged reference (a log whose controller differentiated otherwise
@@ -73,7 +86,7 @@ from trackan.metrics import (
     window_slice,
 )
 from trackan.model.drive import DriveParams, invert_load, reconstruct_load
-from trackan.model.plant import DEFECT_TOL, N_PLANT, CoupledPlant, invert_exact
+from trackan.model.plant import DEFECT_TOL, N_PLANT, CoupledPlant, invert_exact, invert_mean
 from trackan.run import SIDES, FieldRun
 
 __all__ = [
@@ -113,7 +126,8 @@ class _Prepared:
     k0: int
     k1: int
     coupled: CoupledPlant | None = None
-    body: np.ndarray | None = None  # (8, N) coupled: d_L, d_R, R, Mz, rounding of the 4 states
+    # (10, N) coupled: d_L, d_R, R, Mz, the rounding of the 4 states, the means beyond the sensor
+    body: np.ndarray | None = None
     x0: np.ndarray | None = None  # (2,): v, yaw rate at the first sample
     shown: tuple[str, ...] = ()  # sides reported (the coupled plant runs both)
     notes: tuple[str, ...] = ()
@@ -450,10 +464,20 @@ def _prepare_coupled(
         raise ReplayError(f"cannot replay on this plant: {err}") from err
     notes: list[str] = []
     cols = run.data.columns
+    sensed = np.zeros((n_log, 2))
     if kind == "exact":
         X = _logged_states(run, state_filter)
         U = np.stack([run.side("left", "u"), run.side("right", "u")], axis=1)
-        D, defect, E = invert_exact(X, U, plant, dt_log)
+        if plant.sensor == "mean":
+            X, D, E, moved = invert_mean(mean_sensor_states(X), U, plant, dt_log)
+            sensed = mean_sensor_residual(run, X)
+            defect = 0.0 if np.isfinite(D).all() and np.isfinite(X).all() else math.inf
+            if moved:
+                notes.append(f"period-mean sensor: {moved} of {n_log} periods could not reach "
+                             f"the speed estimated at their end; it was moved to where they "
+                             f"lead (the sensor's residual keeps what the log measured)")
+        else:
+            D, defect, E = invert_exact(X, U, plant, dt_log)
         if not (defect < DEFECT_TOL):
             raise ReplayError(
                 f"{run.meta.source}: the coupled plant cannot reproduce the logged states "
@@ -493,6 +517,7 @@ def _prepare_coupled(
     if rate_hz is not None:
         D = D[hold]
         E = np.zeros((t.size, 4))  # the rounding of the log's clock means nothing on another
+        sensed = sensed[hold]
         if kind == "exact":
             notes.append(f"the residuals are the log's at {1 / dt_log:g} Hz, held on the "
                          f"{1 / dt:g} Hz clock: the logged controller replays as the log only "
@@ -508,10 +533,32 @@ def _prepare_coupled(
                      np.ascontiguousarray(np.stack(noises)),
                      np.asarray(x_start[:2], dtype=np.float64),
                      {"left": plant.left, "right": plant.right}, dt, sl.start, sl.stop,
-                     coupled=plant, body=np.ascontiguousarray(np.concatenate([D, E], 1).T),
+                     coupled=plant, body=np.ascontiguousarray(np.concatenate([D, E, sensed], 1).T),
                      x0=np.asarray(x_start[2:], dtype=np.float64), shown=tuple(sides),
                      notes=tuple(notes))
     return prep, kind
+
+
+def mean_sensor_states(X: np.ndarray) -> np.ndarray:
+    """The logged states with each track's ω moved from the period's mean (what encoder
+    counts differenced per period give) onto the sample: ω(t_k) ≈ y_k + (y_k − y_{k−1})/2, the
+    means being at the periods' middles."""
+    X = np.array(X, dtype=np.float64, copy=True)
+    y = X[:, :2].copy()
+    X[1:, :2] = y[1:] + 0.5 * (y[1:] - y[:-1])
+    return X
+
+
+def mean_sensor_residual(run: FieldRun, X: np.ndarray) -> np.ndarray:
+    """What is left of the log's means after the replay kernels' period-mean sensor (the
+    trapezoid of the last two samples of the states X) — the sensor's own residual (noise,
+    quantisation, curvature), which every replayed controller then sees as the logged one did:
+    ``y_k − (ω_{k−1} + ω_k)/2`` in the kernels' arithmetic, so that on the logged states the
+    sensor gives the log's y to the bit (where the difference is exact, Sterbenz)."""
+    y = np.stack([run.side("left", "omega"), run.side("right", "omega")], axis=1)
+    sensed = np.zeros_like(y)
+    sensed[1:] = y[1:] - 0.5 * (X[:-1, :2] + X[1:, :2])
+    return sensed
 
 
 # -- kernels --------------------------------------------------------------------------------------
@@ -555,7 +602,7 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
         body = np.ascontiguousarray(pr.body[None])
         x0 = pr.x0
     else:
-        C, body, x0 = np.zeros((1, N_PLANT)), np.zeros((1, 8, 1)), np.zeros(2)
+        C, body, x0 = np.zeros((1, N_PLANT)), np.zeros((1, 10, 1)), np.zeros(2)
     plant = kern.PlantInputs(P, np.ascontiguousarray(pr.dist[None]),
                              np.zeros(G.shape[0], dtype=np.int64), C, body,
                              np.asarray(x0, dtype=np.float64), pr.coupled is not None)

@@ -97,12 +97,15 @@ def replay_ref_coupled(
     *,
     quant: Sequence[float] = (0.0, 0.0),
     rounding: Sequence[Sequence[float]] | None = None,
+    sensed: Sequence[Sequence[float]] | None = None,
 ) -> tuple[list[Trace], list[int]]:
     """Replay one gain set on both sides of the coupled plant (module docstring). ``ref``,
     ``dref``, ``noise``: per side (left, right) per sample; ``res``: per sample (d_L, d_R, R,
     Mz); ``x0``: (ω_L, ω_R, v, r) at the first sample; ``rounding``: per sample, what
     `trackan.model.plant.invert_exact` left per state, added after each period (default none).
-    Returns per side (trace, diverged_k)."""
+    On a plant whose ``sensor`` is ``"mean"`` the controllers see, from the second sample on,
+    the mean of the plant's ω at this sample and the previous one plus ``sensed`` (per sample,
+    per side; default none), and the traces hold that. Returns per side (trace, diverged_k)."""
     sp = spec_of(g)
     P = plant.row(dt)
     period = coupled_period.py_func
@@ -116,16 +119,21 @@ def replay_ref_coupled(
     u_prev = [0.0, 0.0]
     for i in range(2):
         ctl[i].reset(see(w[i], noise[i][0], quant[i], iq[i]) - ref[i][0])
+    mean = plant.sensor == "mean"
+    w_before = list(w)
     for k in range(len(ref[0])):
-        out = [ctl[i].step(see(w[i], noise[i][k], quant[i], iq[i]), ref[i][k], dref[i][k])
+        ws = ([0.5 * (w_before[i] + w[i]) + (sensed[k][i] if sensed is not None else 0.0)
+               for i in range(2)] if mean and k > 0 else list(w))
+        w_before = list(w)
+        out = [ctl[i].step(see(ws[i], noise[i][k], quant[i], iq[i]), ref[i][k], dref[i][k])
                for i in range(2)]
         bad = [not math.isfinite(out[i][0]) for i in range(2)]
         for i in range(2):
             if bad[i]:
                 continue
-            tr[i]["omega"].append(w[i])
+            tr[i]["omega"].append(ws[i])
             tr[i]["u"].append(out[i][1])
-            tr[i]["e"].append(w[i] - ref[i][k])
+            tr[i]["e"].append(ws[i] - ref[i][k])
             for name, val in zip(extra, ctl[i].used, strict=True):
                 tr[i][name].append(val)
         if bad[0] or bad[1]:

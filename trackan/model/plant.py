@@ -45,8 +45,8 @@ from trackan._numba import njit
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, zoh
 
-__all__ = ["DEFECT_TOL", "N_PLANT", "CoupledPlant", "coupled_period", "invert", "invert_exact",
-           "simulate", "substep", "thrust"]
+__all__ = ["DEFECT_TOL", "N_PLANT", "SENSORS", "CoupledPlant", "coupled_period", "invert",
+           "invert_exact", "invert_mean", "simulate", "substep", "thrust"]
 
 #: parameters of a compiled plant row (`CoupledPlant.row`)
 #: Newton iterations per period of `invert` (a few to converge, the rest polish the last bits)
@@ -59,8 +59,11 @@ MAX_NEWTON = 40
 DEFECT_TOL = 1e-3
 
 (P_AL, P_BL, P_AR, P_BR, P_TMAX, P_KAPPA, P_M, P_I, P_HALF, P_RS, P_VEPS, P_H, P_LAG,
- P_NSUB) = range(14)
-N_PLANT = 14
+ P_NSUB, P_SENSE) = range(15)
+N_PLANT = 15
+#: what the log's ω is: ``"sample"`` (the speed at the sample) or ``"mean"`` (the mean over
+#: the period just ended, as encoder counts differenced per period give)
+SENSORS = ("sample", "mean")
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +79,10 @@ class CoupledPlant:
         lag: dead time of the command [s], 0 <= lag < dt.
         slip_eps: slip regularisation speed v_ε [m/s].
         substeps: integration steps per control period.
+        sensor: what the controller sees of ω (`SENSORS`): ``"sample"``, the speed at the
+            sample, or ``"mean"``, the mean over the period just ended, which encoder counts
+            differenced per period give (the replay kernels take the trapezoid of the last two
+            samples; `trackan.engine` inverts the log's means onto the sample times).
     """
 
     left: DriveParams
@@ -90,6 +97,7 @@ class CoupledPlant:
     slip_eps: float = 0.2
     substeps: int = 2
     notes: tuple[str, ...] = field(default=(), compare=False)
+    sensor: str = "sample"
 
     def __post_init__(self) -> None:
         for name in ("thrust_max", "slip_scale", "body_mass", "body_inertia", "sprocket_radius",
@@ -99,6 +107,9 @@ class CoupledPlant:
                 raise ModelError(f"CoupledPlant.{name} must be finite and > 0, got {v!r}")
         if not (math.isfinite(self.lag) and self.lag >= 0):
             raise ModelError(f"CoupledPlant.lag must be finite and >= 0, got {self.lag!r}")
+        if self.sensor not in SENSORS:
+            raise ModelError(f"CoupledPlant.sensor must be one of {', '.join(SENSORS)}, got "
+                             f"{self.sensor!r}")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 64):
             raise ModelError(f"CoupledPlant.substeps must be an integer in 1..64, got "
                              f"{self.substeps!r}")
@@ -135,6 +146,7 @@ class CoupledPlant:
         out[P_HALF], out[P_RS] = self.track_gauge / 2.0, self.sprocket_radius
         out[P_VEPS], out[P_H] = self.slip_eps, h
         out[P_LAG], out[P_NSUB] = self.lag / h, float(self.substeps)
+        out[P_SENSE] = 1.0 if self.sensor == "mean" else 0.0
         return out
 
 
@@ -229,11 +241,13 @@ def _miss(X: np.ndarray, U: np.ndarray, P: np.ndarray, k: int, upl: float,  # pr
 
 @njit(cache=True, error_model="numpy")
 def _invert(X: np.ndarray, U: np.ndarray, P: np.ndarray, D: np.ndarray,  # pragma: no cover
-            defect: np.ndarray, E: np.ndarray) -> None:
+            defect: np.ndarray, E: np.ndarray, anchor: bool) -> None:
     """Damped Newton per period, from the previous period's residuals, with a finite-difference
     Jacobian (the map is nearly affine in the residuals; the slip's regularisation has kinks,
     so a full step may overshoot: halve it until the miss shrinks). Once the miss is at
-    rounding the Jacobian is kept and steps are taken while they still help."""
+    rounding the Jacobian is kept and steps are taken while they still help. With ``anchor``
+    (states that are estimates, `invert_mean`) a period that cannot reach X[k+1] moves X[k+1]
+    to where its best residuals lead (defect[k] then holds the miss, E[k] is 0)."""
     n = X.shape[0]
     d = np.zeros(4)
     d_best = np.zeros(4)
@@ -290,6 +304,11 @@ def _invert(X: np.ndarray, U: np.ndarray, P: np.ndarray, D: np.ndarray,  # pragm
         # state's), or a stalled Newton's miss below DEFECT_TOL: the exact float difference to
         # the logged state (Sterbenz), so that period + E[k] gives the logged state to the bit
         _miss(X, U, P, k, upl, upr, d, f)
+        if anchor & (best >= DEFECT_TOL):
+            for q in range(4):
+                X[k + 1, q] += f[q]
+                E[k, q] = 0.0
+            continue
         for q in range(4):
             E[k, q] = -f[q] if best < DEFECT_TOL else 0.0
     D[n - 1] = D[n - 2] if n > 1 else d
@@ -321,8 +340,24 @@ def invert_exact(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, 
     D = np.zeros((X.shape[0], 4))
     E = np.zeros((X.shape[0], 4))
     defect = np.zeros(X.shape[0])
-    _invert(X, U, plant.row(dt), D, defect, E)
+    _invert(X, U, plant.row(dt), D, defect, E, False)
     return D, float(defect.max()) if defect.size else 0.0, E
+
+
+def invert_mean(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, dt: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """`invert_exact` for states that are estimates (a period-mean sensor's ω moved onto the
+    samples, `trackan.engine.core.mean_sensor_states`): a period the model cannot reach moves
+    the next state to where the period's best residuals lead (the controllers never see these
+    states, only the sensor's value, which the engine fits to the log afterwards). Returns the
+    states used, the residuals, the rounding per period and how many periods were moved."""
+    X = np.array(states, dtype=np.float64, copy=True, order="C")
+    U = np.ascontiguousarray(commands, dtype=np.float64)
+    D = np.zeros((X.shape[0], 4))
+    E = np.zeros((X.shape[0], 4))
+    defect = np.zeros(X.shape[0])
+    _invert(X, U, plant.row(dt), D, defect, E, True)
+    return X, D, E, int(np.count_nonzero(defect >= DEFECT_TOL))
 
 
 @njit(cache=True, error_model="numpy")

@@ -28,6 +28,8 @@ def coupled_draws(run: FieldRun, fit: Any, point: CoupledPlant, lag_fit: LagFit,
     notes: list[str] = []
     lo, hi = lag_fit.interval
     knots = _lag_of_share(run, fit, point, lag_fit) if _split_prior(fit) else None
+    if knots is not None and point.sensor == "mean":  # the sensor holds half a period of it
+        knots = [max(x - run.dt / 2.0, 0.0) for x in knots]
     sf = calibrate_slope(run, point, states=lag_fit.states)
     slo, shi = min(sf.interval[0], 0.0), max(sf.interval[1], 0.0)
     notes.append(f"residual load slope ∂d/∂ω {sf.slope:+.3g} V·s/rad "
@@ -90,7 +92,8 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
         off = float(rng.uniform(lag_range[0] - lag0, lag_range[1] - lag0))
         share = float(rng.uniform(0.1, 0.5)) if prior_split else None
         if share is None or eff is None:
-            p = d.with_(lag=lag0 + off, substeps=point.substeps, slip_eps=point.slip_eps)
+            p = d.with_(lag=lag0 + off, substeps=point.substeps, slip_eps=point.slip_eps,
+                        sensor=point.sensor)
         else:
             if not bool(np.all(eff[i] > 0)):
                 continue  # an inertia or a damping <= 0 is no drive: rejected, not clipped
@@ -100,7 +103,7 @@ def _draws(fit: Any, point: Any, n: int, lag_range: tuple[float, float],
                       else lag0)
             lag = min(max(centre + off, 0.0), top)
             p = split_plant(point, me, nn, share).with_(
-                thrust_max=d.thrust_max, slip_scale=d.slip_scale, lag=lag)
+                thrust_max=d.thrust_max, slip_scale=d.slip_scale, lag=lag, sensor=point.sensor)
         kap = float(rng.uniform(*slope_range)) if slope_range[1] > slope_range[0] else 0.0
         if kap:
             p = p.with_(left=DriveParams(p.left.m, max(p.left.n + kap, 1e-3 * p.left.n)),

@@ -78,7 +78,9 @@ class PlantInputs(NamedTuple):
     res: np.ndarray  #: (R, ns, N) residual load of each side [V]
     ridx: np.ndarray  #: (S,) int64: the residual row of each gain row
     C: np.ndarray  #: (S, N_PLANT) per-row coupled plant (`CoupledPlant.row`); S rows if coupled
-    body: np.ndarray  #: (R, 8, N) coupled residuals: d_L, d_R, R, Mz; rounding of ω_L, ω_R, v, r
+    #: (R, 10, N) coupled residuals: d_L, d_R, R, Mz; rounding of ω_L, ω_R, v, r; the log's
+    #: means beyond a period-mean sensor (`trackan.model.plant.CoupledPlant.sensor`)
+    body: np.ndarray
     x0: np.ndarray  #: (2,) body state at the first sample: v [m/s], yaw rate [rad/s]
     coupled: bool  #: run the coupled plant
 

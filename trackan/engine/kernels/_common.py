@@ -71,10 +71,14 @@ P_W, P_U, P_UP, P_A, P_B, P_BD = range(19, 25)
 # states are; per set (lane j of set j): the body's v, r and the plant row's scalars
 (X_OKU, X_OKC, X_V, X_R, X_TMAX, X_KAP, X_M, X_I, X_HALF, X_RS, X_VEPS, X_H,
  X_LAG) = range(25, 38)
-#: trace row: ω at step k (the plant's, before it advances)
+#: trace row: ω at step k as the sensor reports it (the plant's before it advances, or on a
+#: period-mean sensor the trapezoid of it and the previous sample's)
 T_W = 38
+#: the coupled plant's period-mean sensor: the plant's ω at the previous sample and at this
+#: one (while the laws see the sensor's value in row ``P_W``)
+W_PREV, W_TRUE = 39, 40
 #: first controller-specific row
-R0 = 39
+R0 = 41
 
 @njit(cache=True, inline="always", error_model="numpy")
 def sign(x):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled

@@ -143,10 +143,24 @@ def _coupled(st, bc, lo, rrow, C, x0, body, ref, dref, noise, quant, res, dt, u_
     `_common.coupled_step`, then the law's states of lanes that died reset."""
     cm.init_coupled(st, C, x0, lo)
     nsub = int(C[lo, mp.P_NSUB])
+    mean = C[lo, mp.P_SENSE] > 0.0
     w, oku, okc, alive = st[cm.P_W], st[cm.X_OKU], st[cm.X_OKC], st[cm.H_ALIVE]
+    wp, wt = st[cm.W_PREV], st[cm.W_TRUE]
     for k in range(ref.shape[1]):
         inwin = (k >= k0) & (k < k1)
         first = k == k0
+        if mean:
+            # a period-mean sensor: the laws see (in row P_W) the trapezoid of the last two
+            # samples plus what the log's means hold beyond it (``body`` rows 8, 9; the engine
+            # inverts the log's means onto the samples with the same arithmetic); the plant
+            # gets its own ω back before it advances
+            for sd in range(2):
+                eps = body[rrow, 8 + sd, k]
+                for j in range(BLOCK):
+                    ln = sd * BLOCK + j
+                    wt[ln] = w[ln]
+                    w[ln] = 0.5 * (wp[ln] + w[ln]) + eps if k > 0 else w[ln]
+                    wp[ln] = wt[ln]
         for sd in range(2):
             rk, drk, nk, qk, iq, _r = cm.side_at(ref, dref, noise, quant, res, rrow, sd, k)
             base = sd * BLOCK
@@ -157,6 +171,9 @@ def _coupled(st, bc, lo, rrow, C, x0, body, ref, dref, noise, quant, res, dt, u_
                                        rk, drk, dt, u_max, measured, hb, ha, hzi)
                 oku[ln] = 1.0 if ok_u else 0.0
                 okc[ln] = 1.0 if ok_c else 0.0
+        if mean:
+            for ln in range(cm.LANES):
+                w[ln] = wt[ln]
         cm.coupled_step(st, nsub, k, body, rrow, omega_bound)
         for ln in range(cm.LANES):
             reset(st, ln, alive[ln] > 0.0)

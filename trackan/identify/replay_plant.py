@@ -50,6 +50,12 @@ def replay_plant(fit: Any) -> tuple[CoupledPlant, tuple[str, ...]]:
     if split_determined(fit):
         return p, ()
     me = {s: float(fit.m_eff[s][0]) for s in SIDES}
+    bad = [f"{s} m_eff {me[s]:.3g} V·s²/rad" for s in SIDES if not me[s] > 0]
+    bad += [f"{s} n {p.drive(s).n:.3g} V·s/rad" for s in SIDES if not p.drive(s).n > 0]
+    if bad:  # no drive to split: the caller replays on one track, and says why
+        raise IdentificationError(
+            f"the coupled fit leaves no positive effective inertia or damping to replay on "
+            f"({', '.join(bad)}): the log does not determine them")
     small = [s for s in SIDES if 0 < fit.estimate.get(f"{s}.m", 0.0) < MIN_DRIVE_SHARE * me[s]]
     why = (f" ({', '.join(small)} drive m under {100 * MIN_DRIVE_SHARE:.0f} % of m_eff: the "
            "fit handed the drive's inertia to the body)" if small else "")

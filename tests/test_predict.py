@@ -15,7 +15,13 @@ from trackan.control import PIDGains, SMCGains
 from trackan.errors import IdentificationError, ReplayError
 from trackan.identify import identify_drive
 from trackan.metrics import compute_metrics
-from trackan.predict.intervals import INTERVAL_METRICS, drive_draws, drive_point, predict
+from trackan.predict.intervals import (
+    FAMILY_TERM,
+    INTERVAL_METRICS,
+    drive_draws,
+    drive_point,
+    predict,
+)
 
 SIDES = ("left", "right")
 GAINS = {"aitsm": BENCH_GAINS, "smc": SMCGains(), "pid": PIDGains(2.0, 20.0, 0.01)}
@@ -37,13 +43,22 @@ def quiet_log() -> ta.FieldRun:
 def test_identical_draws_collapse_to_the_point(quiet_log: ta.FieldRun) -> None:
     fit = _fit(quiet_log)
     point = drive_point(fit)
-    pr = predict(quiet_log, ("smc", "pid"), GAINS, [point] * 4, point_plant=point)
+    pr = predict(quiet_log, ("smc", "pid"), GAINS, [point] * 4, point_plant=point,
+                 family_term=None)
     for c in ("smc", "pid"):
         for s in SIDES:
             row = pr.metrics.loc[(c, s)]
             for m in INTERVAL_METRICS:
                 assert row[f"{m}_lo"] == row[m] == row[f"{m}_hi"], (c, s, m)
     assert any("no model-error term" in n for n in pr.notes)
+    # with the family-calibrated term (term 4) alone the interval is p·exp(±δ_f)
+    fam = predict(quiet_log, ("smc", "pid"), GAINS, [point] * 4, point_plant=point)
+    for c in ("smc", "pid"):
+        for s in SIDES:
+            row = fam.metrics.loc[(c, s)]
+            for m in INTERVAL_METRICS:
+                assert row[f"{m}_lo"] == pytest.approx(row[m] * math.exp(-FAMILY_TERM[m]))
+                assert row[f"{m}_hi"] == pytest.approx(row[m] * math.exp(FAMILY_TERM[m]))
     # the logged row passes through without an interval
     assert math.isnan(pr.metrics.loc[("logged", "left"), "rmse_lo"])
 

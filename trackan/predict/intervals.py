@@ -45,11 +45,23 @@ The rule, per controller, side and metric, in log space around the point value `
    the replay on the residual's slow part plus a fresh sensor noise against the replay on the
    exact residual (`trackan.predict.model_error`).
 
-The terms are independent and add in quadrature: ``half_lo = sqrt(d_lo² + (z·δ_m)² [+ δ_s²])``
-and ``half_hi`` alike (d: term 1); ``lo = p·exp(−half_lo)``, ``hi = p·exp(half_hi)``. No
-constant is tuned to a simulator: the level's quantiles, z and the measured spreads are all
-there is. `Prediction.terms` lists each term, and the notes say which one dominates and when the
-draws disagree about a verdict or divergence (then the metric's interval mixes two regimes).
+4. **Model error the log cannot show** (`FAMILY_TERM`, per metric, in log units) — what a
+   replay misses on robots it was not written for, beyond what the terms above measure on the
+   log: structure no log of one controller reveals (a wheel-ground compliance, a motor's
+   electrical lag that a dead time only approximates). It is calibrated, split-conformal, on
+   the robot families of ``benchmarks/bench_family.py`` (two physics trackan's replay does not
+   share: the plain-Python independent robot and the MuJoCo rigid-body robot): on the
+   calibration members (seed 1: 3 + 3 robots, 72 cross-controller predictions per metric) the
+   smallest term, in steps of 0.05, whose intervals cover 90 % of what the controllers really
+   did; tested on members it did not see (seed 2: 5 + 5 robots, 112 predictions per metric:
+   benchmarks/README.md). ``family_term=None`` leaves it out.
+
+The terms are independent and add in quadrature: ``half_lo = sqrt(d_lo² + (z·δ_m)² [+ δ_s²]
++ δ_f²)`` and ``half_hi`` alike (d: term 1); ``lo = p·exp(−half_lo)``, ``hi = p·exp(half_hi)``.
+The one constant is `FAMILY_TERM`, calibrated on robots other than trackan's own simulator;
+the rest are the level's quantiles, z and the spreads measured on the log. `Prediction.terms`
+lists each term, and the notes say which one dominates and when the draws disagree about a
+verdict or divergence (then the metric's interval mixes two regimes).
 
 What is not covered: a load that would change because the controller drives differently (the
 replay re-applies the logged load; the coupled plant addresses it), references a path follower
@@ -79,8 +91,8 @@ from trackan.metrics import maxe, rmse, tv_rate, window_slice
 from trackan.model.drive import DriveParams
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["DEFAULT_NOISE_DRAWS", "INTERVAL_METRICS", "RUNAWAY_FACTOR", "Prediction", "drive_draws",
-           "drive_point", "predict"]
+__all__ = ["DEFAULT_NOISE_DRAWS", "FAMILY_TERM", "INTERVAL_METRICS", "RUNAWAY_FACTOR",
+           "Prediction", "drive_draws", "drive_point", "predict"]
 
 #: the metrics that get an interval
 INTERVAL_METRICS: tuple[str, ...] = ("rmse", "maxe", "tv_rate")
@@ -239,6 +251,12 @@ def _log(x: np.ndarray | float) -> np.ndarray:
     return np.log(np.maximum(np.asarray(x, dtype=np.float64), _TINY))
 
 
+#: term 4 of the module docstring: the model error the log cannot show, per metric, in log
+#: units (a relative half-width), calibrated split-conformal on benchmarks/bench_family.py's
+#: seed-1 members (cross-controller coverage there: RMSE 93 %, MAXE 93 %, tv_rate 86 %)
+FAMILY_TERM: Mapping[str, float] = {"rmse": 0.15, "maxe": 0.10, "tv_rate": 0.20}
+_Z90 = NormalDist().inv_cdf(0.95)
+
 #: a draw whose RMSE is this many times the point's (or that diverges) has left the point's
 #: regime: an order of magnitude is a different behaviour, not a spread around it
 RUNAWAY_FACTOR = 10.0
@@ -272,6 +290,7 @@ def predict(
     model_disturbance: str | None = None,
     model_term: Mapping[Any, Mapping[str, float]] | None = None,
     seed: int = 0,
+    family_term: Mapping[str, float] | None = FAMILY_TERM,
     **replay_kwargs: Any,
 ) -> Prediction:
     """Replay ``controllers`` on ``point_plant`` and on each of ``plant_draws``, and return the
@@ -287,6 +306,8 @@ def predict(
         noise_draws: K, the draws replayed again on the log with its noise doubled for term 2
             (with ``noise``; at most N), at least 2.
         logged: (controller, gains) that made the log, for the model-error term.
+        family_term: metric → the model error the log cannot show (term 4, calibrated for a
+            90 % level and scaled by the level's normal quantile), None for none.
         model_disturbance: the load of the self-replay (default: the replay's own unless that
             is ``"exact"``, then ``"reconstructed"``).
         model_term: δ_m measured by the caller, (controller, side) or side → metric → δ
@@ -375,6 +396,7 @@ def predict(
                 term_rows.append({"controller": c, "side": s, "metric": m, "point": p,
                                   "draws_lo": math.nan, "draws_hi": math.nan,
                                   "sensor_shift": math.nan, "model": math.nan,
+                                  "family": math.nan,
                                   "lo": math.nan, "hi": math.nan})
                 continue
             xs = np.array([d[(c, s)][m] for d in stable])
@@ -384,13 +406,15 @@ def predict(
                      if not r and not _runaway(a[(c, s)], v)]
             shift = (float(np.mean([_log(a) - _log(b) for a, b in pairs])) if pairs else 0.0)
             mod = model.get((c, s), model.get(s, {})).get(m, 0.0)
-            half_lo = math.sqrt(d_lo**2 + (z * mod)**2 + max(shift, 0.0)**2)
-            half_hi = math.sqrt(d_hi**2 + (z * mod)**2 + max(-shift, 0.0)**2)
+            fam = (float(family_term.get(m, 0.0)) * z / _Z90 if family_term is not None
+                   else 0.0)
+            half_lo = math.sqrt(d_lo**2 + (z * mod)**2 + max(shift, 0.0)**2 + fam**2)
+            half_hi = math.sqrt(d_hi**2 + (z * mod)**2 + max(-shift, 0.0)**2 + fam**2)
             lo, hi = p * math.exp(-half_lo), p * math.exp(half_hi)
             rec[f"{m}_lo"], rec[f"{m}_hi"] = lo, hi
             term_rows.append({"controller": c, "side": s, "metric": m, "point": p,
                               "draws_lo": d_lo, "draws_hi": d_hi, "sensor_shift": shift,
-                              "model": z * mod,
+                              "model": z * mod, "family": fam,
                               "lo": lo, "hi": hi})
         verdicts = [d[(c, s)]["verdict"] for d in stable]
         other = sum(x != v["verdict"] for x in verdicts)

@@ -190,7 +190,9 @@ def test_sweep_section_names_metrics_flags_ties_and_keeps_reference_rows_apart(
     from trackan.analysis.sweep import Axis, Space, sweep
 
     run = ta.FieldRun.read_parquet(SAMPLES / "field_L_sandy_loam_aitsm.parquet")
-    res = sweep(run, "aitsm", Space("aitsm", (Axis("k1", values=(0.5, 0.5, 2.0)),
+    # k1 = 2 repeated: the best gain set (k1 = 2, k2 = 1, by 0.03 % of MAXE over k1 = 0.5 on
+    # the regenerated sample) comes twice, so the best is tied
+    res = sweep(run, "aitsm", Space("aitsm", (Axis("k1", values=(2.0, 2.0, 0.5)),
                                               Axis("k2", values=(1.0, 8.0)))),
                 objective="maxe", chatter="hf_share", progress=False)
     path = res.to_parquet(tmp_path / "sweep.parquet")

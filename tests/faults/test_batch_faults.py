@@ -140,6 +140,14 @@ def test_killed_worker_and_raising_step_then_rerun(logs: list[Path], tmp_path: P
     assert _failures(out) == {}
 
 
+#: Bound [s] of the interrupted batch and its re-run: each starts a cluster whose worker
+#: analyses one field sample (coupled plant, intervals). Warm, the whole test takes 30 s; with
+#: the worker compiling the kernels (a fresh install) one batch took 134 s on a 2-core machine,
+#: and on a busy one two did not fit the faults' default 180 s
+INTERRUPTED_BATCH_S = 600
+
+
+@pytest.mark.timeout(INTERRUPTED_BATCH_S)
 def test_interrupted_batch_keeps_what_finished(logs: list[Path], tmp_path: Path) -> None:
     out = tmp_path / "out"
     good = [p for p in logs if "KILL" not in p.name and "RAISE" not in p.name]

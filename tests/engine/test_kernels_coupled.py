@@ -200,7 +200,7 @@ def test_a_side_with_a_bad_command_ends_at_k_and_its_partner_at_k_plus_1(name: s
     cfg = kern.AccConfig(dt, 24.0, DEFAULT_OMEGA_BOUND, 0, n, hb, ha, hzi, False)
     tr = np.full((2, len(sp.trace), n), np.nan)
     out = np.zeros((kern.BLOCK, 2, kern.N_ACC))
-    kern.kernel_of(sp.kernel)(G, drive, pin, cfg, True, tr, out)
+    kern.kernel_of(sp.kernel, coupled=True)(G, drive, pin, cfg, True, tr, out)
     ref_tr, dks = replay_ref_coupled(g, [r.tolist() for r in refs],
                                      [np.gradient(r, dt).tolist() for r in refs],
                                      res.tolist(), noise.tolist(), plant, dt, 24.0, x0.tolist(),

@@ -612,9 +612,10 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
     # the recorded set must sit in row 0: with a single set it does (padding copies it)
     tr = np.full((ns, len(sp.trace), n), np.nan) if record else np.zeros((ns, 1, 1))
     out = np.zeros((G.shape[0], ns, kern.N_ACC))
-    run = kern.kernel_of(sp.kernel)
+    run, parallel = kern.choose_kernel(sp.kernel, pr.coupled is not None,
+                                       float(G.shape[0]) * ns * n)
     announce_compile(run)
-    run(G, drive, plant, cfg, record, tr, out)
+    kern.run_blocks(run, parallel, G, drive, plant, cfg, record, tr, out)
     res = np.empty((len(gains), ns, kern.N_ACC))
     keep = idx >= 0
     res[idx[keep]] = out[keep]

@@ -2,7 +2,9 @@
 
 This module imports nothing of its package: the driver loops (`_drive`), the shared pieces
 (`_common`) and the controllers' laws (``aitsm.py``, ``smc.py``, ``pid.py``, …) import it.
-Every law module exports a compiled ``run`` with the same signature::
+Every law module exports four compiled entry points with the same signature (``run``,
+``run_coupled``, ``prun``, ``prun_coupled``: `_drive`; `choose_kernel` picks one and
+`run_blocks` runs it)::
 
     run(G, drive: DriveInputs, plant: PlantInputs, cfg: AccConfig, record, tr, out)
 
@@ -29,14 +31,36 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 __all__ = [
-    "ACC_DIV", "ACC_HF", "ACC_MAXE", "ACC_N", "ACC_PROJ", "ACC_REV", "ACC_S1", "ACC_S2",
-    "ACC_SAE", "ACC_SAT", "ACC_SE2", "ACC_SU2", "ACC_TV", "BLOCK", "N_ACC", "PLANT_FIELDS",
-    "AccConfig", "DriveInputs", "PlantInputs", "kernel_of",
+    "ACC_DIV",
+    "ACC_HF",
+    "ACC_MAXE",
+    "ACC_N",
+    "ACC_PROJ",
+    "ACC_REV",
+    "ACC_S1",
+    "ACC_S2",
+    "ACC_SAE",
+    "ACC_SAT",
+    "ACC_SE2",
+    "ACC_SU2",
+    "ACC_TV",
+    "BLOCK",
+    "N_ACC",
+    "PARALLEL_STEPS",
+    "PLANT_FIELDS",
+    "AccConfig",
+    "DriveInputs",
+    "PlantInputs",
+    "choose_kernel",
+    "kernel_of",
+    "run_blocks",
+    "threads",
 ]
 
 
@@ -101,7 +125,73 @@ class AccConfig(NamedTuple):
 
 Kernel = Callable[..., None]
 
+#: controller-steps (sets × sides × samples) from which a replay compiles the parallel entry
+#: point although it is not cached yet: about a minute of compiling, once per install, repaid
+#: within the call (the serial one on threads runs at about half its speed)
+PARALLEL_STEPS = 1e9
 
-def kernel_of(module: str) -> Any:
-    """The compiled ``run`` of a kernel module (a spec's ``kernel``), imported on first use."""
-    return importlib.import_module(module).run
+
+def kernel_of(module: str, coupled: bool = False, parallel: bool = False) -> Any:
+    """The compiled entry point of a kernel module (a spec's ``kernel``), imported on first
+    use: ``run``/``run_coupled`` (serial, releases the GIL) or ``prun``/``prun_coupled``
+    (``parallel=True``), for the one-track or the coupled plant (`_drive`)."""
+    name = ("prun" if parallel else "run") + ("_coupled" if coupled else "")
+    return getattr(importlib.import_module(module), name)
+
+
+def _cached(kernel: Any) -> bool:
+    """Whether a compiled entry point is compiled in this process or in numba's file cache."""
+    if kernel.signatures:
+        return True
+    try:
+        return Path(kernel._cache._cache_file._index_path).exists()
+    except AttributeError:  # a numba without the file cache layout
+        return False
+
+
+def choose_kernel(module: str, coupled: bool, steps: float) -> tuple[Any, bool]:
+    """The entry point a replay of ``steps`` controller-steps runs, and whether it is the
+    parallel one: that one when it is already compiled or cached, or the job is large
+    (`PARALLEL_STEPS`); else the serial one, which compiles in seconds."""
+    par = kernel_of(module, coupled, parallel=True)
+    if _cached(par) or steps >= PARALLEL_STEPS:
+        return par, True
+    return kernel_of(module, coupled), False
+
+
+def threads() -> int:
+    """How many threads the serial entry points run on: numba's thread count (the cores, or
+    ``NUMBA_NUM_THREADS``)."""
+    import numba  # lazy: numba is configured by trackan._numba, which the kernels import
+
+    return max(1, int(numba.get_num_threads()))
+
+
+def run_blocks(kernel: Any, parallel: bool, G: np.ndarray, drive: DriveInputs,
+               plant: PlantInputs, cfg: AccConfig, record: bool, tr: np.ndarray,
+               out: np.ndarray) -> None:
+    """Run ``kernel`` over the gain sets of G: the parallel entry point in one call; a serial
+    one over contiguous runs of blocks on `threads` threads (the rows of G, of the plant's
+    per-row arrays and of ``out`` sliced alike; only the first run records)."""
+    nblk = G.shape[0] // BLOCK
+    nth = min(threads(), nblk)
+    if parallel or nth <= 1:
+        kernel(G, drive, plant, cfg, record, tr, out)
+        return
+    from concurrent.futures import ThreadPoolExecutor  # lazy: only for threaded replays
+
+    S = G.shape[0]
+    cuts = [BLOCK * (nblk * i // nth) for i in range(nth + 1)]
+
+    def rows(a: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        return a[lo:hi] if a.shape[0] == S else a
+
+    def part(i: int) -> None:
+        lo, hi = cuts[i], cuts[i + 1]
+        pl = plant._replace(P=rows(plant.P, lo, hi), ridx=rows(plant.ridx, lo, hi),
+                            C=rows(plant.C, lo, hi))
+        kernel(G[lo:hi], drive, pl, cfg, record and i == 0, tr, out[lo:hi])
+
+    with ThreadPoolExecutor(max_workers=nth) as pool:
+        for f in [pool.submit(part, i) for i in range(nth)]:
+            f.result()

@@ -2,11 +2,17 @@
 one-track plant and on the coupled plant, around any controller's law.
 
 A law module (``aitsm.py``, ``pid.py``, …) defines its law as a few ``inline="always"``
-compiled functions and its ``run`` as one call of `replay` with them::
+compiled functions and four entry points, each one call of `replay_track` (one-track plant)
+or `replay_coupled` (coupled plant) with them: ``run``, ``run_coupled`` (serial, ``nogil``:
+the engine runs blocks of sets on threads; they compile in seconds) and ``prun``,
+``prun_coupled`` (the same body compiled ``parallel=True``: the blocks in one ``prange``,
+about twice as fast per core, and four times slower to compile, so the engine takes them for
+large batches or once cached; `trackan.engine.kernels.kernel_of`)::
 
-    @njit(cache=True, parallel=True, error_model="numpy")
+    @njit(cache=True, nogil=True, error_model="numpy")
     def run(G, drive, plant, cfg, record, tr, out):
-        replay(G, drive, plant, cfg, record, tr, out, ROWS, init, side, step, reset, trace)
+        replay_track(G, drive, plant, cfg, record, tr, out, ROWS, init, side, step, reset,
+                     trace)
 
 * ``ROWS``: the rows of a block's state matrix (the law's from `_common.R0` on);
 * ``init(st, G, lo, ns, ref, noise, quant, omega0, dt, u_max) -> bc``: the law's states at the
@@ -24,9 +30,10 @@ compiled functions and its ``run`` as one call of `replay` with them::
 
 numba resolves the functions passed down to a constant per ``run`` and inlines them, so the
 law and the loops compile into one function with no calls in the lane loops: inlined into
-``run``'s prange body, numba marks the arrays no-alias and the lane loops vectorise (a block
-as a separate function ran 4× slower, measured). Each law's ``run`` is a function of its own
-module, so numba caches it there.
+``prun``'s prange body, numba marks the arrays no-alias and the lane loops vectorise (a block
+as a separate function ran 4× slower, measured; the serial ``run`` runs at about half
+``prun``'s speed per core). Each entry point is a function of its law's module, so numba
+caches it there; only the ones a replay uses are compiled.
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ from trackan.engine.kernels import ACC_PROJ, BLOCK
 from trackan.engine.kernels import _common as cm
 from trackan.model import plant as mp
 
-__all__ = ["copy_trace", "keep_or_zero", "no_reset", "no_side", "no_trace", "replay"]
+__all__ = ["copy_trace", "keep_or_zero", "no_reset", "no_side", "no_trace", "replay_coupled",
+           "replay_track"]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -182,26 +190,44 @@ def _coupled(st, bc, lo, rrow, C, x0, body, ref, dref, noise, quant, res, dt, u_
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def replay(G, drive, plant, cfg, record, tr, out, rows, init, side, step, reset, trace):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """The body of a law's ``run`` (module docstring): the blocks of G in parallel, each on the
-    plant ``plant.coupled`` chooses."""
-    # the typed inputs, unpacked once: NamedTuple field access inside the loops defeats LLVM's
-    # vectorisation (measured: 3× slower)
-    ref, dref, noise, quant, omega0 = drive
-    P, res, ridx, C, body, x0, coupled = plant
-    dt, u_max, omega_bound, k0, k1, hb, ha, hzi, measured = cfg
+def _start(st, G, lo, drive, plant, cfg, init):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """A block's states at the start: the plant rows, the gains, the law's (`init`); returns
+    the block's residual row and what the law shares in it."""
+    ref, _dref, noise, quant, omega0 = drive
     ns = ref.shape[0]
+    cm.init_block(st, G, cm.R0, plant.P, omega0, lo, ns)
+    return plant.ridx[lo], init(st, G, lo, ns, ref, noise, quant, omega0, cfg.dt, cfg.u_max)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def replay_track(G, drive, plant, cfg, record, tr, out, rows, init, side, step, reset, trace):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The body of a law's one-track ``run`` (module docstring): the blocks of G, in parallel
+    when the law's function is compiled ``parallel=True``, else one after another."""
+    # the typed inputs, unpacked once: NamedTuple field access inside the loops defeats
+    # LLVM's vectorisation (measured: 3× slower)
+    ref, dref, noise, quant, _omega0 = drive
+    res = plant.res
+    dt, u_max, omega_bound, k0, k1, hb, ha, hzi, measured = cfg
     for blk in prange(G.shape[0] // BLOCK):
         lo = blk * BLOCK
         st = np.zeros((rows, cm.LANES))
-        cm.init_block(st, G, cm.R0, P, omega0, lo, ns)
-        rrow = ridx[lo]
-        bc = init(st, G, lo, ns, ref, noise, quant, omega0, dt, u_max)
-        if coupled:
-            _coupled(st, bc, lo, rrow, C, x0, body, ref, dref, noise, quant, res, dt, u_max,
-                     omega_bound, k0, k1, hb, ha, hzi, measured, record, tr, side, step, reset,
-                     trace)
-        else:
-            _one_track(st, bc, lo, rrow, ref, dref, noise, quant, res, dt, u_max, omega_bound,
-                       k0, k1, hb, ha, hzi, measured, record, tr, side, step, reset, trace)
-        cm.store_out(st, out, lo, ns)
+        rrow, bc = _start(st, G, lo, drive, plant, cfg, init)
+        _one_track(st, bc, lo, rrow, ref, dref, noise, quant, res, dt, u_max, omega_bound,
+                   k0, k1, hb, ha, hzi, measured, record, tr, side, step, reset, trace)
+        cm.store_out(st, out, lo, ref.shape[0])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def replay_coupled(G, drive, plant, cfg, record, tr, out, rows, init, side, step, reset, trace):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The body of a law's ``run_coupled``: as `replay_track`, on the coupled plant."""
+    ref, dref, noise, quant, _omega0 = drive
+    res, C, body, x0 = plant.res, plant.C, plant.body, plant.x0
+    dt, u_max, omega_bound, k0, k1, hb, ha, hzi, measured = cfg
+    for blk in prange(G.shape[0] // BLOCK):
+        lo = blk * BLOCK
+        st = np.zeros((rows, cm.LANES))
+        rrow, bc = _start(st, G, lo, drive, plant, cfg, init)
+        _coupled(st, bc, lo, rrow, C, x0, body, ref, dref, noise, quant, res, dt, u_max,
+                 omega_bound, k0, k1, hb, ha, hzi, measured, record, tr, side, step, reset,
+                 trace)
+        cm.store_out(st, out, lo, 2)

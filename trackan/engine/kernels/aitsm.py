@@ -16,9 +16,9 @@ from trackan.control._pow import pow_cheap, pow_general, pow_mode
 from trackan.control.aitsm import AITSMGains
 from trackan.engine.kernels import BLOCK
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import copy_trace, keep_or_zero, replay
+from trackan.engine.kernels._drive import copy_trace, keep_or_zero, replay_coupled, replay_track
 
-__all__ = ["run"]
+__all__ = ["prun", "prun_coupled", "run", "run_coupled"]
 
 _F = AITSMGains.column
 (_K1, _K2, _LAM0, _ETA0, _ETA1, _ETA2, _MU1, _MU2, _MU3, _XI1, _XI2, _EPS1, _EPS2, _M0, _N0,
@@ -131,7 +131,30 @@ def _trace(st, tr, sd, k, ln):  # type: ignore[no-untyped-def]  # pragma: no cov
     copy_trace(st, tr, sd, k, ln, _T_S)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """AITSM over the gain sets in the rows of G (columns as AITSMGains.KERNEL_FIELDS)."""
-    replay(G, drive, plant, cfg, record, tr, out, _ROWS, _init, _side, _step, _reset, _trace)
+    """AITSM over the gain sets in the rows of G (columns as AITSMGains.KERNEL_FIELDS), on the
+    one-track plant, block after block (`trackan.engine.kernels._drive`)."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, _side, _step, _reset, _trace)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, on the coupled plant."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, _side, _step, _reset, _trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, the blocks in parallel."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, _side, _step, _reset, _trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run_coupled`, the blocks in parallel."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, _side, _step, _reset, _trace)

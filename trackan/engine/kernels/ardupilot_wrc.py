@@ -14,9 +14,15 @@ from trackan._numba import njit
 from trackan.control.ardupilot_wrc import ArduPilotWRCGains
 from trackan.engine.kernels import BLOCK
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import copy_trace, keep_or_zero, no_side, replay
+from trackan.engine.kernels._drive import (
+    copy_trace,
+    keep_or_zero,
+    no_side,
+    replay_coupled,
+    replay_track,
+)
 
-__all__ = ["run"]
+__all__ = ["prun", "prun_coupled", "run", "run_coupled"]
 
 _F = ArduPilotWRCGains.column
 _FF, _KP, _KI, _IMAX, _KD = (_F("WRC_RATE_FF"), _F("WRC_RATE_P"), _F("WRC_RATE_I"),
@@ -95,8 +101,31 @@ def _trace(st, tr, sd, k, ln):  # type: ignore[no-untyped-def]  # pragma: no cov
     copy_trace(st, tr, sd, k, ln, _T_FF)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """The wheel-rate controller over the gain sets in the rows of G (columns as
-    ArduPilotWRCGains.KERNEL_FIELDS)."""
-    replay(G, drive, plant, cfg, record, tr, out, _ROWS, _init, no_side, _step, _reset, _trace)
+    ArduPilotWRCGains.KERNEL_FIELDS), on the one-track plant, block after block
+    (`trackan.engine.kernels._drive`)."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, _reset, _trace)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, on the coupled plant."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, _reset, _trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, the blocks in parallel."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, _reset, _trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run_coupled`, the blocks in parallel."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, _reset, _trace)

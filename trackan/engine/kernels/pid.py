@@ -10,9 +10,9 @@ from trackan._numba import njit
 from trackan.control.pid import PIDGains
 from trackan.engine.kernels import BLOCK
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import no_side, no_trace, replay
+from trackan.engine.kernels._drive import no_side, no_trace, replay_coupled, replay_track
 
-__all__ = ["run"]
+__all__ = ["prun", "prun_coupled", "run", "run_coupled"]
 
 _F = PIDGains.column
 _KP, _KI, _KD, _AW, _TAU = _F("kp"), _F("ki"), _F("kd"), _F("anti_windup"), _F("d_filter_tau")
@@ -56,8 +56,30 @@ def _reset(st, ln, still):  # type: ignore[no-untyped-def]  # pragma: no cover -
     st[_EP, ln] = st[_EP, ln] if still else 0.0
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """PID over the gain sets in the rows of G (columns as PIDGains.KERNEL_FIELDS)."""
-    replay(G, drive, plant, cfg, record, tr, out, _ROWS, _init, no_side, _step, _reset,
-           no_trace)
+    """PID over the gain sets in the rows of G (columns as PIDGains.KERNEL_FIELDS), on the
+    one-track plant, block after block (`trackan.engine.kernels._drive`)."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, _reset, no_trace)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, on the coupled plant."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, _reset, no_trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, the blocks in parallel."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, _reset, no_trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run_coupled`, the blocks in parallel."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, _reset, no_trace)

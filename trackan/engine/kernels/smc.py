@@ -10,9 +10,9 @@ from __future__ import annotations
 from trackan._numba import njit
 from trackan.control.smc import SMCGains
 from trackan.engine.kernels import _common as cm
-from trackan.engine.kernels._drive import no_reset, no_side, no_trace, replay
+from trackan.engine.kernels._drive import no_reset, no_side, no_trace, replay_coupled, replay_track
 
-__all__ = ["run"]
+__all__ = ["prun", "prun_coupled", "run", "run_coupled"]
 
 _F = SMCGains.column
 _K, _ETA, _VAR, _PHI, _M0, _N0 = (_F("k"), _F("eta"), _F("variant"), _F("boundary"), _F("m0"),
@@ -39,8 +39,30 @@ def _step(st, paper, ln, k, wj, wm, rk, drk, dt, u_max):  # type: ignore[no-unty
     return ff - st[_G + _K, ln] * s - st[_G + _ETA, ln] * sw, u_max, False, True
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """SMC over the gain sets in the rows of G (columns as SMCGains.KERNEL_FIELDS)."""
-    replay(G, drive, plant, cfg, record, tr, out, _ROWS, _init, no_side, _step, no_reset,
-           no_trace)
+    """SMC over the gain sets in the rows of G (columns as SMCGains.KERNEL_FIELDS), on the
+    one-track plant, block after block (`trackan.engine.kernels._drive`)."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, no_reset, no_trace)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, on the coupled plant."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, no_reset, no_trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run`, the blocks in parallel."""
+    replay_track(G, drive, plant, cfg, record, tr, out, _ROWS,
+                 _init, no_side, _step, no_reset, no_trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def prun_coupled(G, drive, plant, cfg, record, tr, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """As `run_coupled`, the blocks in parallel."""
+    replay_coupled(G, drive, plant, cfg, record, tr, out, _ROWS,
+                   _init, no_side, _step, no_reset, no_trace)

@@ -64,7 +64,7 @@ def test_batch_cli_good_and_bad_files_then_resume(dataset: Path, tmp_path: Path)
     # a second run skips the three done files and retries the two failures
     r2 = CliRunner().invoke(app, ["batch", str(dataset), "-o", str(out), "--json"])
     assert r2.exit_code == 1
-    doc = json.loads(r2.output)
+    doc = json.loads(r2.stdout)
     assert len(doc["skipped"]) == 3 and doc["processed"] == [] and len(doc["failed"]) == 2
     assert len(pd.read_parquet(out / "results.parquet")) == 24  # 3 files × 2 sides × (logged + 3)
     # a changed file is redone

@@ -29,7 +29,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "trackan"
 
 #: the data model and the shared helpers at the bottom: every part may import them
-BASE = frozenset({"errors", "_version", "_toml", "_text", "_atomic", "_numba", "run", "metrics"})
+BASE = frozenset({"errors", "_version", "_toml", "_text", "_atomic", "_numba", "_progress", "run",
+                  "metrics"})
 
 #: part → the parts it may import (besides `BASE` and itself), in the order of the flow
 ALLOWED: dict[str, frozenset[str]] = {

@@ -20,8 +20,8 @@ ta.replay(run, controllers=["pid"], disturbance="none", sides="left")
 """
 
 
-def _run_child(cache: Path, tty: bool) -> str:
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+def _run_child(cache: Path, tty: bool, env: dict[str, str] | None = None) -> str:
+    env = {**(env or os.environ), "NUMBA_CACHE_DIR": str(cache)}
     if not tty:
         r = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True,
                            text=True, timeout=300, check=True)
@@ -29,7 +29,7 @@ def _run_child(cache: Path, tty: bool) -> str:
     master, slave = os.openpty()
     try:
         proc = subprocess.Popen([sys.executable, "-c", _CHILD], env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=slave)
+                                stdout=subprocess.DEVNULL, stderr=slave, cwd=cache.parent)
         os.close(slave)
         chunks = []
         while True:
@@ -55,6 +55,23 @@ def test_cache_lives_outside_the_package_and_is_keyed_by_the_sources() -> None:
 
 def test_first_compile_is_announced_on_a_terminal_once(tmp_path: Path) -> None:
     first = _run_child(tmp_path, tty=True)
-    assert "compiling replay kernels (once)" in first
+    assert "compiling the pid replay kernel (one-track plant) (once per install)" in first
     assert "compiling" not in _run_child(tmp_path, tty=True)  # loaded from the cache
     assert "compiling" not in _run_child(tmp_path / "other", tty=False)  # not a terminal
+
+
+def test_a_copy_of_the_package_elsewhere_loads_the_cache(tmp_path: Path) -> None:
+    """The cache is keyed by the package's folders, not their absolute paths: the same
+    sources installed at another path (another environment, a reinstall) load what was
+    compiled, with nothing said, instead of compiling again."""
+    import shutil
+
+    cache = tmp_path / "cache"
+    for where in ("a", "b"):
+        shutil.copytree(PKG, tmp_path / where / "trackan",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "a")}
+    first = _run_child(cache, tty=True, env=env)
+    assert "compiling the pid replay kernel" in first
+    env["PYTHONPATH"] = str(tmp_path / "b")
+    assert "compiling" not in _run_child(cache, tty=True, env=env)

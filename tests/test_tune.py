@@ -122,7 +122,7 @@ def test_sweep_cli_json_and_emitted_gains(tmp_path: Path) -> None:
                                  "--grid", "lambda0=1,5", "--constraint", "tv_rate<=40",
                                  "-o", str(out), "--emit-gains", str(gains), "--json"])
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.output)
+    doc = json.loads(r.stdout)
     # 18 grid sets + the Table 1 row + the unswept gains' own row (designed for the plant)
     assert doc["n"] == 20 and doc["table"] == str(out) and doc["pareto"]
     assert set(doc["best"]["metrics"]) == {"left", "right"}
@@ -132,7 +132,7 @@ def test_sweep_cli_json_and_emitted_gains(tmp_path: Path) -> None:
     rep = CliRunner().invoke(app, ["replay", str(SAMPLE), "--gains", str(gains),
                                    "--controllers", "aitsm", "--json"])
     assert rep.exit_code == 0, rep.output
-    rm = {m["side"]: m for m in json.loads(rep.output)["metrics"]}
+    rm = {m["side"]: m for m in json.loads(rep.stdout)["metrics"]}
     assert rm["left"]["rmse"] == pytest.approx(doc["best"]["metrics"]["left"]["rmse"])
     bad = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--grid", "k1=1:2:3",
                                    "--constraint", "exec('x')"])

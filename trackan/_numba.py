@@ -5,11 +5,12 @@ Import ``njit`` and ``prange`` from here (not from numba) so that the cache loca
 before the first compiled function is defined. The directory is under ``$NUMBA_CACHE_DIR`` when the
 user set one, else ``$XDG_CACHE_HOME/trackan/numba`` (``~/.cache/trackan/numba``), else a
 folder in the system's temporary directory when the home cache is not writable; inside it, one
-folder per version of the compiled sources. numba checks a cached function against its own
-source file only, not against the helpers it inlines or the constants it reads (the kernels'
-gain columns, the coupled plant of model/plant.py), so the folder is named after a hash of
-every file the kernels are built from: an edit or an upgrade compiles afresh instead of
-loading stale code.
+folder per version of the compiled sources, and in that one a folder per package folder
+(`_package_locator`: not per absolute path, so the cache survives a reinstall elsewhere).
+numba checks a cached function against its own source file only, not against the helpers it
+inlines or the constants it reads (the kernels' gain columns, the coupled plant of
+model/plant.py), so the folder is named after a hash of every file the kernels are built
+from: an edit or an upgrade compiles afresh instead of loading stale code.
 """
 
 from __future__ import annotations
@@ -61,23 +62,67 @@ os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
 import numba  # noqa: E402  (after the cache location is set)
 from numba import njit, prange  # noqa: E402
 
+from trackan._progress import listening, stage  # noqa: E402
+
 if getattr(numba.config, "CACHE_DIR", None) != CACHE_DIR:  # numba was imported before trackan
     setattr(numba.config, "CACHE_DIR", CACHE_DIR)  # noqa: B010 - numba's config is a module
 
-_announced = False
+
+def _package_locator() -> type | None:
+    """numba's cache locator for trackan's own modules: the cache subfolder is named after the
+    module's folder inside the package (``engine/kernels``), not after its absolute path as
+    numba's own locator does, so a reinstall elsewhere (another virtual environment, an
+    editable install, a wheel) finds the code compiled before; the folder above is keyed by the
+    sources' hash (`_sources_tag`), and numba checks each file's own hash. None when numba's
+    cache machinery is not the one this was written against (its locator is then used)."""
+    try:
+        from numba.core import caching  # lazy: numba's internals, checked here
+    except ImportError:  # pragma: no cover - numba without its caching module
+        return None
+    # the names of numba 0.61 and later, else those of 0.60
+    base = getattr(caching, "UserProvidedCacheLocator",
+                   getattr(caching, "_UserProvidedCacheLocator", None))
+    impl: Any = getattr(caching, "CacheImpl", getattr(caching, "_CacheImpl", None))
+    if base is None or not isinstance(getattr(impl, "_locator_classes", None), list):
+        return None  # pragma: no cover - a numba with another cache layout
+
+    class PackageLocator(base):  # type: ignore[misc, valid-type]
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            super().__init__(py_func, py_file)
+            rel = Path(py_file).resolve().parent.relative_to(_PKG)
+            self._cache_path = str(Path(CACHE_DIR, "trackan", *rel.parts))
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            try:
+                Path(py_file).resolve().relative_to(_PKG)
+            except (ValueError, OSError):
+                return None
+            return super().from_function(py_func, py_file)
+
+    impl._locator_classes.insert(0, PackageLocator)
+    return PackageLocator
+
+
+_LOCATOR = _package_locator()
+
 
 
 def announce_compile(kernel: Any, what: str = "replay kernels") -> None:
-    """Say once per process, on a terminal, that compiled code is being built (the first run
-    after an install compiles for a while; later runs load the cache)."""
-    global _announced  # noqa: PLW0603 - once per process
-    if _announced or kernel.signatures:
+    """Say that compiled code is being built when ``kernel`` is neither compiled in this
+    process nor in the cache (the first run after an install compiles it, for seconds; later
+    runs load it): as a stage to the CLI's listener (`trackan._progress`), else, on a
+    terminal, as a line on stderr."""
+    if kernel.signatures:
         return
     try:
         cached = Path(kernel._cache._cache_file._index_path).exists()
     except AttributeError:  # a numba without the file cache layout: say nothing
         return
-    if not cached and sys.stderr.isatty():
-        sys.stderr.write(f"trackan: compiling {what} (once)…\n")
+    if cached:
+        return
+    if listening():
+        stage(f"compiling {what} (once per install)")
+    elif sys.stderr.isatty():  # a script or a notebook's console: one line of its own
+        sys.stderr.write(f"trackan: compiling {what} (once per install)…\n")
         sys.stderr.flush()
-        _announced = True

@@ -69,7 +69,7 @@ def test_sweep_cli_gains_file_alias_and_ties(tmp_path: Path) -> None:
                                  str(gains), "--grid", "k1=0.8,0.8", "--json",
                                  "--plant-model", "one-track"])
     assert j.exit_code == 0, j.output
-    doc = json.loads(j.output)
+    doc = json.loads(j.stdout)
     assert doc["best"]["row"] == 2 and doc["ties"] == [3]
     assert doc["best"]["gains"]["eta2"] == 7.0
     bad = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "smc", "--gains",
@@ -88,7 +88,7 @@ def test_sweep_cli_runs_the_coupled_plant_replay_uses(tmp_path: Path) -> None:
     j = CliRunner().invoke(app, ["sweep", str(SAMPLE), "--controller", "aitsm", "--gains",
                                  str(gains), "--grid", "k1=0.8,1.6", "--json"])
     assert j.exit_code == 0, j.output
-    doc = json.loads(j.output)
+    doc = json.loads(j.stdout)
     assert doc["plant_model"] == "coupled" and doc["coupled_plant"]["lag_s"] >= 0
     assert any("dead time" in n for n in doc["notes"])
     an = analyse(SAMPLE, controllers=("aitsm",),
@@ -102,4 +102,4 @@ def test_sweep_cli_runs_the_coupled_plant_replay_uses(tmp_path: Path) -> None:
                                    str(gains), "--grid", "k1=0.8,1.6", "--json",
                                    "--plant-model", "one-track"])
     assert one.exit_code == 0, one.output
-    assert json.loads(one.output)["plant_model"] == "one-track"
+    assert json.loads(one.stdout)["plant_model"] == "one-track"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import resource
 import signal
 import stat
@@ -114,7 +115,10 @@ def test_a_failed_write_keeps_the_old_file(tmp_path: Path, short_log: Path, cmd:
     r = subprocess.run([sys.executable, "-m", "trackan", *args], capture_output=True, text=True,
                        timeout=120, preexec_fn=_full_disk, check=False)
     err = r.stderr.strip()
-    assert r.returncode == 2 and len(err.splitlines()) == 1, err
+    # the work ran before the write failed, so its stages may have been said first (one line
+    # per stage off a terminal, `trackan._progress`); the error is still one line
+    lines = [ln for ln in err.splitlines() if not re.match(r"trackan: \[ *[0-9.]+ s\] ", ln)]
+    assert r.returncode == 2 and len(lines) == 1, err
     assert "Traceback" not in err and str(target) in err and "unchanged" in err
     assert target.read_text() == "the old result\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.out"]  # no temporary left

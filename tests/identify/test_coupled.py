@@ -183,7 +183,7 @@ def test_cli_model_choice(tmp_path: object) -> None:
     res = CliRunner().invoke(app, ["identify", str(p)])  # auto: the log has v and yaw_rate
     assert res.exit_code == 0, res.output
     assert "coupled plant" in res.output and "left.m_eff" in res.output
-    js = json.loads(CliRunner().invoke(app, ["identify", str(p), "--json"]).output)
+    js = json.loads(CliRunner().invoke(app, ["identify", str(p), "--json"]).stdout)
     assert js["model"] == "coupled" and js["params"]["left.n"]["status"] == "ok"
     assert all(v is None or math.isfinite(v) for q in js["params"].values()
                for v in (q["estimate"], *q["ci90"]))

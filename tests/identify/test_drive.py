@@ -93,7 +93,7 @@ def test_constant_speed_is_not_excited_and_prints_no_confident_m(tmp_path: Path)
     res = CliRunner().invoke(app, ["identify", str(p)])
     assert res.exit_code == 0, res.output
     assert "m = not determined" in res.output and "not-excited" in res.output
-    js = json.loads(CliRunner().invoke(app, ["identify", str(p), "--json"]).output)
+    js = json.loads(CliRunner().invoke(app, ["identify", str(p), "--json"]).stdout)
     assert js["left"]["m"] is None and js["left"]["m_ci"] is None
     assert js["left"]["verdict"] == "not-excited"
 
@@ -143,7 +143,7 @@ def test_bench_sample_recovers_the_simulators_plant(tmp_path: Path) -> None:
     rep = CliRunner().invoke(app, ["replay", str(SAMPLES / "bench_mixed_aitsm.parquet"),
                                    "--params", str(out), "--controllers", "pid", "--json"])
     assert rep.exit_code == 0, rep.output
-    plant = json.loads(rep.output)["plant"]
+    plant = json.loads(rep.stdout)["plant"]
     assert plant["left"]["m"] == pytest.approx(fit["left"].m)
     assert plant["right"]["n"] == pytest.approx(fit["right"].n)
 

@@ -69,7 +69,7 @@ def test_soil_from_a_driving_log_lists_what_it_cannot_determine() -> None:
     res = CliRunner().invoke(app, ["identify", str(SAMPLES / "field_L_sandy_loam_aitsm.parquet"),
                                    "--soil", "--json"])
     assert res.exit_code == 0, res.output
-    soil = json.loads(res.output)["soil"]
+    soil = json.loads(res.stdout)["soil"]
     assert {"c", "phi", "compaction"} <= set(soil["undetermined"])
     assert any("F_max = A·c + W·tanφ" in n for n in soil["notes"])
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from trackan._progress import stage
 from trackan.analysis.options import (
     DEFAULT_CONTROLLERS,
     GAINS_CHOICES,
@@ -41,6 +42,7 @@ from trackan.analysis.sweep import Space, SweepResult
 from trackan.analysis.sweep import sweep as run_sweep
 from trackan.control import coerce_gains, design_gains, spec
 from trackan.engine import ReplayResult, replay
+from trackan.engine.core import check_window
 from trackan.errors import ConfigError, IdentificationError, ReplayError
 from trackan.identify import identify_drive
 from trackan.io import open_run
@@ -196,10 +198,15 @@ def analyse(
         raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
                           f"{plant_model!r}")
     opts = ReplayOptions.of(replay_options)
+    if not isinstance(source, FieldRun):
+        stage(f"reading {Path(source).name}")
     run = source if isinstance(source, FieldRun) else open_run(
         Path(source), preset=preset, signal_map=signal_map, vehicle=vehicle)
+    if opts.window is not None:  # a window the run cannot fill fails before any work
+        check_window(run.t, opts.window)
     out = Analysis(run)
     if identify:
+        stage("identifying the drives (m, n, load)")
         try:
             out.fit = identify_drive(run, load_model=load_model)
         except IdentificationError as err:
@@ -216,6 +223,8 @@ def analyse(
     out.plant, out.plant_source = choose_drives(plant, out.fit)
     if not (replays or sweep is not None):
         return out
+    stage("choosing the plant (the coupled plant and the loop's dead time, when the log has "
+          "the body's signals)")
     choice = choose_plant(run, out.fit, opts, given=plant, plant_model=plant_model,
                           identify=identify)
     out.chose(choice)
@@ -248,6 +257,7 @@ def _replay(out: Analysis, choice: PlantChoice, controllers: tuple[str, ...],
     and the forecast on the exact residual."""
     run = out.run
     if not choice.exact:
+        stage(f"replaying {', '.join(controllers)} on the log")
         out.result = replay(run, controllers=controllers, gains=dict(used), plant=choice.drives,
                             **opts.replay_kwargs())
         return
@@ -255,17 +265,22 @@ def _replay(out: Analysis, choice: PlantChoice, controllers: tuple[str, ...],
     if choice.coupled is not None and choice.lag_fit is not None:
         if logged is None and run.meta.logged_controller is not None:
             logged = (run.meta.logged_controller.name, dict(run.meta.logged_controller.gains))
+        stage("finding which controller made the log")
         out.logged_controller, notes = find_logged(run, controllers, used, choice.coupled,
                                                    u_max=opts.u_max, logged=logged)
         out.notes.extend(notes)
         if draws >= 2:
+            stage(f"drawing {draws} plants for the intervals")
             plants, out.slope_fit, notes = coupled_draws(run, choice.coupled_fit,
                                                          choice.coupled, choice.lag_fit, draws)
             out.notes.extend(notes)
     elif choice.fast is not None and draws >= 2:
         plants = choice.fast.draws(draws)
+    stage("estimating the sensors' noise")
     sensors = sensors_of(run)
     out.sensor = sensors.estimate
+    stage(f"replaying {', '.join(controllers)} on the log"
+          + (f" and {len(plants)} plant draws" if plants else ""))
     fc = forecast(run, controllers, used, choice.replay_plant,
                   opts.replay_kwargs(plant_fixed=True), plants, sensors)
     out.result, out.prediction = fc.result, fc.prediction

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from trackan.cli import _common as cc
 from trackan.cli._common import check_count, cli_errors, echo, print_json
 
 __all__ = ["batch_cmd"]
@@ -28,6 +29,7 @@ def batch_cmd(
     force: bool = typer.Option(False, "--force", help="Redo files already done."),
     lock_wait: float = typer.Option(10.0, "--lock-wait", help="Seconds to wait for another batch on OUT."),  # noqa: E501
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.
 

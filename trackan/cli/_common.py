@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
+from trackan._progress import reporting, stage
 from trackan._text import clean, cut
 from trackan.errors import ConfigError, OutputError, TrackanError
 
@@ -28,6 +29,7 @@ __all__ = [
     "MAX_RATE_HZ",
     "PLANT_MODEL_OPTION",
     "PRESET_OPTION",
+    "QUIET_OPTION",
     "VEHICLE_OPTION",
     "check_count",
     "check_output",
@@ -50,6 +52,10 @@ PRESET_OPTION = typer.Option(None, "--preset", help="Signal-map preset for raw l
 MAP_OPTION = typer.Option(None, "--map", help="Signal-map TOML for raw logs.")
 VEHICLE_OPTION = typer.Option(None, "--vehicle", help="Vehicle TOML.")
 JSON_OPTION = typer.Option(False, "--json", help="Print JSON on stdout.")
+QUIET_OPTION = typer.Option(
+    False, "--quiet", "-q",
+    help="No progress on stderr (by default: a line per stage once the work takes a while, "
+         "or one live line on a terminal).")
 PLANT_MODEL_OPTION = typer.Option(
     "auto", "--plant-model",
     help="auto (default: coupled when the log allows, else one-track, and the notes say why), "
@@ -77,12 +83,14 @@ def cli_errors(fn: F) -> F:
     """Turn trackan's errors, and the system's refusal to write or read a file (a full
     disk, a read-only folder), into one line on stderr and exit code 2 (never a traceback).
     The line is cleaned (`trackan._text.clean`): a log's text in a message cannot reach the
-    terminal raw."""
+    terminal raw. While the command runs, the library's stages are shown on stderr
+    (`trackan._progress.reporting`; none with a ``quiet`` option set)."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
-            return fn(*args, **kwargs)
+            with reporting(quiet=bool(kwargs.get("quiet", False))):
+                return fn(*args, **kwargs)
         except TrackanError as err:
             raise _fail(str(err)) from None
         except OSError as err:  # the system said no: a disk, a folder, a permission
@@ -159,6 +167,7 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
     from trackan.io import open_run  # lazy: the command loads the library when it runs (start-up)
 
     check_rate(rate_hz)
+    stage(f"reading {path.name}")
     return open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
                     rate_hz=rate_hz)
 

@@ -69,6 +69,7 @@ def compare_cmd(
     vehicle: Path | None = cc.VEHICLE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout (schema trackan.analysis.compare/1)."),  # noqa: E501
     html: Path | None = typer.Option(None, "--html", metavar="OUT.html", help="Write the comparison as a self-contained HTML page."),  # noqa: B008, E501
+    quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Compare field runs: each run's logged controller and measured RMSE, MAXE and chattering
     side by side with improvements over a baseline run (the paper's Table 2 across runs); and

@@ -79,6 +79,7 @@ def identify_cmd(
     out: Path | None = typer.Option(None, "-o", "--output",  # noqa: B008
                                     help="Write params TOML for `trackan replay --params`."),
     as_json: bool = cc.JSON_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     model: str = typer.Option("auto", "--model",
                               help="coupled (drives + thrust on slip + body, needs v and "
                                    "yaw_rate), one-track (per side, the body absorbed into m), "

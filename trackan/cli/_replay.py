@@ -78,6 +78,7 @@ def replay_cmd(
              "per period), sample, or auto (the mean when the log's loop dead time is at least "
              "half a period)."),
     as_json: bool = cc.JSON_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     emit_params: tuple[str, str] | None = EMIT_OPTION,
     node_name: str = NODE_OPTION,
 ) -> None:

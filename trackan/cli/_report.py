@@ -38,6 +38,7 @@ def report_cmd(
     map_path: Path | None = cc.MAP_OPTION,
     vehicle: Path | None = cc.VEHICLE_OPTION,
     workers: int | None = typer.Option(None, "--workers", help="Processes rendering a batch OUT folder's reports (default: the CPU count; 1: one at a time)."),  # noqa: E501
+    quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Write one HTML file: first how the logged run went (plant and gains used, its metrics and
     traces), then the replays of each side against it, the Table 2 comparison, spectra,

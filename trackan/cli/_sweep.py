@@ -42,6 +42,7 @@ def sweep_cmd(
     vehicle: Path | None = cc.VEHICLE_OPTION,
     plant_model: str = cc.PLANT_MODEL_OPTION,
     as_json: bool = cc.JSON_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     emit_params: tuple[str, str] | None = EMIT_OPTION,
     node_name: str = NODE_OPTION,
 ) -> None:

@@ -92,6 +92,7 @@ from trackan.run import SIDES, FieldRun
 __all__ = [
     "DEFAULT_OMEGA_BOUND",
     "ReplayResult",
+    "check_window",
     "replay",
     "replay_batch",
 ]
@@ -267,6 +268,22 @@ def _gap_free(run: FieldRun, sides: Sequence[str], disturbance: str | Mapping[st
     return run.window(float(t[a]), float(t[b - 1])), note
 
 
+def check_window(t: np.ndarray, window: tuple[float, float] | None) -> slice:
+    """The metric window's slice of the times ``t``; a `ReplayError` when it is reversed or
+    holds no sample (checked before any work: `trackan.analysis.analyse` asks first)."""
+    if window is not None:
+        t0, t1 = window
+        if not t0 < t1:
+            raise ReplayError(f"window must satisfy t0 < t1, got {t0}:{t1}")
+    sl = window_slice(t, window)
+    if sl.stop - sl.start == 0:
+        raise ReplayError(
+            f"window {window[0]}:{window[1]} s holds no sample of the run "  # type: ignore[index]
+            f"({t[0]:.6g} to {t[-1]:.6g} s)"
+        )
+    return sl
+
+
 def _clock(run: FieldRun, rate_hz: float | None, window: tuple[float, float] | None
            ) -> tuple[float, np.ndarray, slice, np.ndarray]:
     """The replay clock: period, times, the metric window's slice and, per replay sample, the
@@ -281,16 +298,7 @@ def _clock(run: FieldRun, rate_hz: float | None, window: tuple[float, float] | N
         dt = 1.0 / rate_hz
         m = math.floor((t_log[-1] - t_log[0]) / dt + 1e-9) + 1
         t = t_log[0] + dt * np.arange(m)
-    if window is not None:
-        t0, t1 = window
-        if not t0 < t1:
-            raise ReplayError(f"window must satisfy t0 < t1, got {t0}:{t1}")
-    sl = window_slice(t, window)
-    if sl.stop - sl.start == 0:
-        raise ReplayError(
-            f"window {window[0]}:{window[1]} s holds no sample of the run "  # type: ignore[index]
-            f"({t[0]:.6g} to {t[-1]:.6g} s)"
-        )
+    sl = check_window(t, window)
     hold = np.clip(np.floor((t - t_log[0]) / dt_log + 1e-9).astype(np.int64), 0, t_log.size - 1)
     return dt, t, sl, hold
 
@@ -614,7 +622,8 @@ def _run_kernel(sp: ControllerSpec, mat: np.ndarray, gains: Sequence[Any], pr: _
     out = np.zeros((G.shape[0], ns, kern.N_ACC))
     run, parallel = kern.choose_kernel(sp.kernel, pr.coupled is not None,
                                        float(G.shape[0]) * ns * n)
-    announce_compile(run)
+    announce_compile(run, f"the {sp.name} replay kernel ({'coupled' if pr.coupled else 'one-track'}"
+                          f" plant{', parallel' if parallel else ''})")
     kern.run_blocks(run, parallel, G, drive, plant, cfg, record, tr, out)
     res = np.empty((len(gains), ns, kern.N_ACC))
     keep = idx >= 0

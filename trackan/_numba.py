@@ -19,10 +19,11 @@ import hashlib
 import os
 import sys
 import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
-__all__ = ["CACHE_DIR", "announce_compile", "njit", "prange"]
+__all__ = ["CACHE_DIR", "announce_compile", "njit", "prange", "side_by_side", "threads"]
 
 
 _PKG = Path(__file__).resolve().parent
@@ -126,3 +127,27 @@ def announce_compile(kernel: Any, what: str = "replay kernels") -> None:
     elif sys.stderr.isatty():  # a script or a notebook's console: one line of its own
         sys.stderr.write(f"trackan: compiling {what} (once per install)…\n")
         sys.stderr.flush()
+
+
+def threads() -> int:
+    """How many threads trackan runs compiled work on side by side: numba's thread count (the
+    cores, or ``NUMBA_NUM_THREADS``)."""
+    return max(1, int(numba.get_num_threads()))
+
+
+T = TypeVar("T")
+
+
+def side_by_side(fn: Callable[..., T], items: Sequence[tuple[Any, ...]]) -> list[T]:
+    """``[fn(*item) for item in items]``, in that order, on up to `threads` threads: for work
+    whose time is in compiled functions that release the GIL (``nogil=True``: the coupled
+    plant's inversion, the serial replay kernels), so that it runs on every core. The first
+    error, in the items' order, is raised."""
+    nth = min(threads(), len(items))
+    if nth <= 1:
+        return [fn(*it) for it in items]
+    from concurrent.futures import ThreadPoolExecutor  # lazy: only for several items
+
+    with ThreadPoolExecutor(max_workers=nth) as pool:
+        futures = [pool.submit(fn, *it) for it in items]
+        return [f.result() for f in futures]

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import trackan as ta
+import trackan._numba as tn
 import trackan.engine.kernels as kern
 from trackan.control import CONTROLLERS
 from trackan.model.plant import N_PLANT, CoupledPlant
@@ -57,7 +58,7 @@ def _go(kernel: object, parallel: bool, threads: int | None, coupled: bool,
     tr = np.full((2, 3, drive.ref.shape[1]), np.nan)
     out = np.zeros((G.shape[0], 2, kern.N_ACC))
     if threads is not None:
-        monkeypatch.setattr(kern, "threads", lambda: threads)
+        monkeypatch.setattr(tn, "threads", lambda: threads)
     kern.run_blocks(kernel, parallel, G, drive, pin, cfg, True, tr, out)
     return out, tr
 
@@ -99,3 +100,39 @@ def test_choose_kernel_takes_serial_when_cold_and_small() -> None:
     assert k is (par if is_par else kern.kernel_of(mod, True))
     k, is_par = kern.choose_kernel(mod, True, kern.PARALLEL_STEPS)
     assert is_par and k is par
+
+
+def test_side_by_side_keeps_order_and_raises_the_first_error(monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
+    """`side_by_side` returns in the items' order on any thread count, and raises the error of
+    the first failing item; the inversions run through it equal the one-by-one ones."""
+    from trackan.model.plant import invert, invert_many
+
+    for nth in (1, 2, 3):
+        monkeypatch.setattr(tn, "threads", lambda n=nth: n)
+        assert tn.side_by_side(lambda a, b: a * b, [(i, 2) for i in range(7)]) == [
+            2 * i for i in range(7)]
+
+        def bad(i: int) -> int:
+            if i in (3, 5):
+                raise ValueError(f"item {i}")
+            return i
+
+        with pytest.raises(ValueError, match="item 3"):
+            tn.side_by_side(bad, [(i,) for i in range(7)])
+    rng = np.random.default_rng(5)
+    n, dt = 300, 0.01
+    X = np.cumsum(0.01 * rng.standard_normal((n, 4)), axis=0) + np.array([2.0, 1.8, 0.4, 0.05])
+    U = 6.0 + 0.3 * rng.standard_normal((n, 2))
+    base = CoupledPlant(ta.DriveParams.nominal(), ta.DriveParams(0.05, 0.9), 1.8, 20.0, 0.4,
+                        0.02, lag=0.002)
+    plants = [base, None, base.with_(lag=0.004), base.with_(lag=0.0)]
+    monkeypatch.setattr(tn, "threads", lambda: 2)
+    many = invert_many(X, U, plants, dt)
+    assert many[1] is None
+    for p, got in zip(plants, many, strict=True):
+        if p is not None:
+            assert got is not None
+            D, defect = invert(X, U, p, dt)
+            np.testing.assert_array_equal(got[0], D)
+            assert got[1] == defect

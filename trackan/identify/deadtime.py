@@ -40,7 +40,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from trackan.identify._states import logged_states
-from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert
+from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert_many
 from trackan.run import FieldRun
 
 __all__ = ["LagFit", "calibrate_lag", "prior"]
@@ -119,10 +119,10 @@ def _moment_grid(X: np.ndarray, U: np.ndarray, plants: Sequence[CoupledPlant | N
     or whose model cannot reproduce the states."""
     bounds = np.linspace(0, X.shape[0], segments + 1).astype(int)
     g = np.full((len(plants), segments, 2 * len(IV_LAGS)), np.nan)
-    for i, p in enumerate(plants):
-        if p is None:
+    for i, inv in enumerate(invert_many(X, U, plants, dt)):
+        if inv is None:
             continue
-        D, defect = invert(X, U, p, dt)
+        D, defect = inv
         if not defect < DEFECT_TOL:
             continue
         for q in range(segments):

@@ -37,16 +37,29 @@ replay kernels; their ``py_func`` is the plain-Python oracle.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from trackan._numba import njit
+from trackan._numba import njit, side_by_side
 from trackan.errors import ModelError
 from trackan.model.drive import DriveParams, zoh
 
-__all__ = ["DEFECT_TOL", "N_PLANT", "SENSORS", "CoupledPlant", "coupled_period", "invert",
-           "invert_exact", "invert_mean", "simulate", "substep", "thrust"]
+__all__ = [
+    "DEFECT_TOL",
+    "N_PLANT",
+    "SENSORS",
+    "CoupledPlant",
+    "coupled_period",
+    "invert",
+    "invert_exact",
+    "invert_many",
+    "invert_mean",
+    "simulate",
+    "substep",
+    "thrust",
+]
 
 #: parameters of a compiled plant row (`CoupledPlant.row`)
 #: Newton iterations per period of `invert` (a few to converge, the rest polish the last bits)
@@ -239,7 +252,7 @@ def _miss(X: np.ndarray, U: np.ndarray, P: np.ndarray, k: int, upl: float,  # pr
     return worst if not math.isnan(worst) else math.inf
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _invert(X: np.ndarray, U: np.ndarray, P: np.ndarray, D: np.ndarray,  # pragma: no cover
             defect: np.ndarray, E: np.ndarray, anchor: bool) -> None:
     """Damped Newton per period, from the previous period's residuals, with a finite-difference
@@ -324,6 +337,21 @@ def invert(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, dt: fl
     all, e.g. a non-finite state)."""
     D, defect, _ = invert_exact(states, commands, plant, dt)
     return D, defect
+
+
+def invert_many(states: np.ndarray, commands: np.ndarray,
+                plants: Sequence[CoupledPlant | None], dt: float
+                ) -> list[tuple[np.ndarray, float] | None]:
+    """`invert` of the same states and commands on each of ``plants`` (None for a None plant),
+    in order: the inversions run side by side on threads (numba's thread count; the compiled
+    inversion releases the GIL), each one exactly as `invert` alone."""
+    X = np.ascontiguousarray(states, dtype=np.float64)
+    U = np.ascontiguousarray(commands, dtype=np.float64)
+
+    def one(p: CoupledPlant | None) -> tuple[np.ndarray, float] | None:
+        return None if p is None else invert(X, U, p, dt)
+
+    return side_by_side(one, [(p,) for p in plants])
 
 
 def invert_exact(states: np.ndarray, commands: np.ndarray, plant: CoupledPlant, dt: float

@@ -13,7 +13,7 @@ from trackan.identify.deadtime import LagFit, calibrate_lag
 from trackan.identify.replay_plant import split_determined, split_plant
 from trackan.identify.slope import SlopeFit, calibrate_slope
 from trackan.model.drive import DriveParams
-from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert
+from trackan.model.plant import DEFECT_TOL, CoupledPlant, invert_many
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["SHARE_KNOTS", "coupled_draws"]
@@ -116,9 +116,6 @@ def _reproducible(run: FieldRun, plants: list[Any]) -> tuple[list[Any], int]:
     """The plants whose discrete model can reproduce the logged states (the inversion the
     coupled replay needs), and how many could not."""
     X, U = logged_states(run)
-    keep = []
-    for p in plants:
-        _, defect = invert(X, U, p, run.dt)
-        if defect < DEFECT_TOL:
-            keep.append(p)
+    keep = [p for p, inv in zip(plants, invert_many(X, U, plants, run.dt), strict=True)
+            if inv is not None and inv[1] < DEFECT_TOL]
     return keep, len(plants) - len(keep)

@@ -84,6 +84,7 @@ from typing import Any, cast
 import numpy as np
 import pandas as pd
 
+from trackan._numba import side_by_side
 from trackan.control import CONTROLLERS, coerce_gains
 from trackan.engine import ReplayResult, replay
 from trackan.errors import IdentificationError, ReplayError
@@ -352,8 +353,12 @@ def predict(
 
     point = replay(run, controllers, gains, plant=point_plant, noise=noise_k(0), **kw)
     pv = _values(point, controllers, sides)
-    draws = [_values(replay(run, controllers, gains, plant=p, noise=noise_k(i), logged=False,
-                            **kw), controllers, sides) for i, p in enumerate(plant_draws, 1)]
+
+    def one(i: int, p: Any) -> dict[tuple[str, str], dict[str, Any]]:
+        return _values(replay(run, controllers, gains, plant=p, noise=noise_k(i), logged=False,
+                              **kw), controllers, sides)
+
+    draws = side_by_side(one, list(enumerate(plant_draws, 1)))
     nd = min(noise_draws, len(plant_draws)) if sigma > 0 else 0
     from_log = isinstance(disturbance, str) and disturbance != "none"
     shifted: list[dict[tuple[str, str], dict[str, Any]]] = []

@@ -60,7 +60,6 @@ __all__ = [
     "choose_kernel",
     "kernel_of",
     "run_blocks",
-    "threads",
 ]
 
 
@@ -159,20 +158,14 @@ def choose_kernel(module: str, coupled: bool, steps: float) -> tuple[Any, bool]:
     return kernel_of(module, coupled), False
 
 
-def threads() -> int:
-    """How many threads the serial entry points run on: numba's thread count (the cores, or
-    ``NUMBA_NUM_THREADS``)."""
-    import numba  # lazy: numba is configured by trackan._numba, which the kernels import
-
-    return max(1, int(numba.get_num_threads()))
-
-
 def run_blocks(kernel: Any, parallel: bool, G: np.ndarray, drive: DriveInputs,
                plant: PlantInputs, cfg: AccConfig, record: bool, tr: np.ndarray,
                out: np.ndarray) -> None:
     """Run ``kernel`` over the gain sets of G: the parallel entry point in one call; a serial
     one over contiguous runs of blocks on `threads` threads (the rows of G, of the plant's
     per-row arrays and of ``out`` sliced alike; only the first run records)."""
+    from trackan._numba import threads  # lazy: this module imports nothing compiled
+
     nblk = G.shape[0] // BLOCK
     nth = min(threads(), nblk)
     if parallel or nth <= 1:

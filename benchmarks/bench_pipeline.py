@@ -74,7 +74,7 @@ def _cli(args: list[str], env: dict[str, str]) -> dict[str, Any]:
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(args)} failed ({r.returncode}):\n{r.stderr[-2000:]}")
     inner = [t for t, _ in stages]
-    ends = [*inner[1:], wall]
+    ends = [*inner[1:], wall] if inner else []
     durations: dict[str, float] = {}
     for (t, name), end in zip(stages, ends, strict=True):
         key = re.sub(r"[0-9]+ plant draws", "N plant draws", name.split(" (")[0])
@@ -128,6 +128,7 @@ def main() -> None:
                 print(f"  growth {m0:g} → {m:g} min: time ×{walls[m] / walls[m0]:.2f} for "
                       f"length ×{m / m0:.2f}")
         if a.cold:
+            _cli(["replay", str(README_LOG), "--json", "-q"], env)  # its kernels, warm too
             print("cold (empty kernel cache, as after a fresh install):")
             for label, log, dur in (("README main command", README_LOG, None),
                                     (f"{lengths[0]:g}-minute log", logs[lengths[0]],

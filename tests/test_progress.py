@@ -70,3 +70,25 @@ def test_replay_json_keeps_stdout_clean_and_quiet_silences_stderr(sample_path: P
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["metrics"]
     assert all(LINE.match(ln) for ln in r.stderr.splitlines()), r.stderr
+
+
+def test_batch_says_how_many_files_are_done_and_which_failed(tmp_path: Path,
+                                                             sample_path: Path) -> None:
+    """A batch's stages: how many files it analyses, then after each file how many of them
+    are done, and a failure by name as it happens."""
+    import trackan as ta
+    from trackan.batch.campaign import run_batch
+
+    short = ta.FieldRun.read_parquet(sample_path).window(0.0, 3.0).to_parquet(
+        tmp_path / "short.parquet")
+    broken = tmp_path / "broken.parquet"
+    broken.write_bytes(b"PAR1" + b"\x00" * 64)
+    buf = _Pipe()
+    with pg.reporting(stream=buf, after=0):
+        res = run_batch([short, broken], tmp_path / "out", steps=("import", "identify"),
+                        workers=1)
+    assert len(res.processed) == 1 and len(res.failures) == 1
+    said = [m.group(1) for m in map(LINE.match, buf.getvalue().splitlines()) if m]
+    assert said[0] == "analysing 2 files on 1 worker"
+    assert said[-1].startswith("2 of 2 files done, 1 failed")
+    assert any("broken.parquet failed:" in s for s in said), said

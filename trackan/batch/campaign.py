@@ -64,6 +64,7 @@ from typing import Any, cast
 import pandas as pd
 
 from trackan._atomic import atomic_write
+from trackan._progress import stage
 from trackan._toml import file_kind
 from trackan.analysis.files import BatchLayout, Slot
 from trackan.errors import ConfigError, OutputError
@@ -845,9 +846,19 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
     else:
         client = _connect(scheduler, connect_timeout)
     watch = _Watch(client)
+    tally = {"done": 0, "failed": 0}
+    on = (f"{workers} worker{'s' if workers != 1 else ''}" if scheduler is None
+          else "the scheduler's workers")
+    stage(f"analysing {len(todo)} file{'s' if len(todo) != 1 else ''} on {on}")
 
     def ended(p: Path, slot: Path, key: str, out: Any, msg: str) -> None:
-        """Record one file's end: its rows (``out`` a list), else the failure ``msg``."""
+        """Record one file's end: its rows (``out`` a list), else the failure ``msg``; say how
+        many of the files are done (`trackan._progress.stage`)."""
+        tally["done" if isinstance(out, list) else "failed"] += 1
+        n = tally["done"] + tally["failed"]
+        stage(f"{n} of {len(todo)} files done"
+              + (f", {tally['failed']} failed" if tally["failed"] else "")
+              + ("" if isinstance(out, list) else f" ({p.name} failed: {msg})"))
         if isinstance(out, list):
             results[str(p)] = out
             failures.pop(str(p), None)

@@ -23,7 +23,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ["CACHE_DIR", "announce_compile", "njit", "prange", "side_by_side", "threads"]
+__all__ = ["CACHE_DIR", "announce_compile", "is_compiled", "njit", "prange", "side_by_side",
+           "threads"]
 
 
 _PKG = Path(__file__).resolve().parent
@@ -109,18 +110,23 @@ _LOCATOR = _package_locator()
 
 
 
+def is_compiled(kernel: Any) -> bool | None:
+    """Whether a compiled function is compiled in this process or in numba's file cache; None
+    when this numba's cache layout is not the one this reads."""
+    if kernel.signatures:
+        return True
+    try:
+        return bool(Path(kernel._cache._cache_file._index_path).exists())
+    except AttributeError:  # a numba without the file cache layout
+        return None
+
+
 def announce_compile(kernel: Any, what: str = "replay kernels") -> None:
     """Say that compiled code is being built when ``kernel`` is neither compiled in this
     process nor in the cache (the first run after an install compiles it, for seconds; later
     runs load it): as a stage to the CLI's listener (`trackan._progress`), else, on a
     terminal, as a line on stderr."""
-    if kernel.signatures:
-        return
-    try:
-        cached = Path(kernel._cache._cache_file._index_path).exists()
-    except AttributeError:  # a numba without the file cache layout: say nothing
-        return
-    if cached:
+    if is_compiled(kernel) is not False:  # compiled, cached, or not known: say nothing
         return
     if listening():
         stage(f"compiling {what} (once per install)")

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -139,13 +138,11 @@ def kernel_of(module: str, coupled: bool = False, parallel: bool = False) -> Any
 
 
 def _cached(kernel: Any) -> bool:
-    """Whether a compiled entry point is compiled in this process or in numba's file cache."""
-    if kernel.signatures:
-        return True
-    try:
-        return Path(kernel._cache._cache_file._index_path).exists()
-    except AttributeError:  # a numba without the file cache layout
-        return False
+    """Whether a compiled entry point is compiled in this process or in numba's file cache
+    (`trackan._numba.is_compiled`; not known counts as not)."""
+    from trackan._numba import is_compiled  # lazy: this module imports nothing compiled
+
+    return is_compiled(kernel) is True
 
 
 def choose_kernel(module: str, coupled: bool, steps: float) -> tuple[Any, bool]:

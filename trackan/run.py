@@ -40,6 +40,7 @@ from trackan.errors import FieldRunError, LogReadError, ModelError
 __all__ = [
     "ABSURD",
     "ABSURD_DEFAULT",
+    "ALIGN_MAX_STEP",
     "DRIVE_SIGNALS",
     "OPTIONAL_SIGNALS",
     "SIDES",
@@ -82,6 +83,12 @@ OPTIONAL_SIGNALS: tuple[str, ...] = tuple(
 
 #: Uniform-time tolerance: every step of the time index lies within this fraction of ``dt``.
 TIME_RTOL = 1e-3
+#: A run read with time that jitters about its tick is aligned onto the tick (`FieldRun.on_tick`)
+#: when every step is shorter than this many ``dt``; a longer step is a gap, refused.
+ALIGN_MAX_STEP = 1.5
+#: Commands (held by the actuator between ticks): aligned by the nearest sample, not
+#: interpolated.
+_HELD = frozenset(f"{s}.{g}" for s in SIDES for g in ("omega_ref", "u"))
 
 _META_KEY = b"trackan.meta"
 _SCHEMA_VERSION = 1
@@ -140,6 +147,14 @@ class ImportReport:
     derived: tuple[str, ...] = ()
     missing: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    #: canonical signal → the median interval [s] between the samples of the source it was made
+    #: from (before the alignment resampled it onto the control clock); a signal made of two
+    #: sources (a body speed with a yaw rate) has the longer of the two
+    source_intervals: tuple[tuple[str, float], ...] = ()
+
+    def source_interval(self, signal: str) -> float | None:
+        """The median source interval [s] of ``signal``, when the import recorded it."""
+        return next((v for k, v in self.source_intervals if k == signal), None)
 
 
 #: the logged controller's gain values: numbers, words and switches, a bounded number of them
@@ -305,6 +320,8 @@ class RunMeta:
                                                                  "missing")),
                 warnings=tuple(_text(x, "warnings") for x in _list(rep.get("warnings", ()),
                                                                    "warnings")),
+                source_intervals=tuple(_interval(p) for p in _pairs(
+                    rep.get("source_intervals", ()), "source_intervals")),
             ),
             logged_controller=(LoggedController.from_dict(lc)
                                if (lc := d.get("logged_controller")) is not None else
@@ -349,6 +366,13 @@ def _gap(g: object) -> tuple[str, float, float]:
     return _text(g[0], "gaps"), float(_num(g[1], "gaps") or 0.0), float(_num(g[2], "gaps") or 0.0)
 
 
+def _interval(p: tuple[object, object]) -> tuple[str, float]:
+    v = _num(p[1], "source_intervals")
+    if v is None or not (math.isfinite(v) and v > 0):
+        raise ValueError(f"source_intervals: expected a positive number of seconds, got {v!r}")
+    return _text(p[0], "source_intervals"), float(v)
+
+
 def _source(s: object) -> SourceReport:
     if not isinstance(s, dict):
         raise ValueError("sources: expected objects")
@@ -371,6 +395,16 @@ def _source(s: object) -> SourceReport:
 
 def _fmt_t(t: float) -> str:
     return f"t = {t:.6g} s"
+
+
+def _check_increasing(src: str, t: np.ndarray, steps: np.ndarray, why: str = "") -> None:
+    """Raise `FieldRunError` at the first step of ``t`` that does not increase."""
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise FieldRunError(
+            f"{src}: time is not strictly increasing at {_fmt_t(t[k + 1])} "
+            f"(previous sample {_fmt_t(t[k])}); {bad.size} such step(s){why}")
 
 
 class FieldRun:
@@ -497,13 +531,7 @@ class FieldRun:
             k = int(np.flatnonzero(~np.isfinite(t))[0])
             raise FieldRunError(f"{src}: time index is not finite at sample {k}")
         steps = np.diff(t)
-        bad = np.flatnonzero(steps <= 0)
-        if bad.size:
-            k = int(bad[0])
-            raise FieldRunError(
-                f"{src}: time is not strictly increasing at {_fmt_t(t[k + 1])} "
-                f"(previous sample {_fmt_t(t[k])}); {bad.size} such step(s)"
-            )
+        _check_increasing(src, t, steps)
         dt = self.meta.dt
         off = np.flatnonzero(np.abs(steps - dt) > TIME_RTOL * dt)
         if off.size:
@@ -541,6 +569,60 @@ class FieldRun:
                 )
         return self
 
+    def on_tick(self) -> FieldRun:
+        """The run on its uniform control grid ``t0 + k·dt``: itself when its time is uniform
+        already (every step within ``TIME_RTOL``·dt), else a copy aligned onto the grid.
+
+        Timestamps that jitter about a tick are what a real logger writes. ``t0`` is the first
+        sample's time, ``dt`` the run's period (`RunMeta.dt`: the stored one, or the median
+        step), and the grid ends at the last sample. Continuous signals are interpolated
+        linearly onto it; commands (``omega_ref``, ``u``: held between ticks) take the nearest
+        sample. The jitter (max and rms distance of the samples from the tick [ms], the share
+        of steps off it) is said in a warning of the import report. What cannot be aligned is
+        refused with a `FieldRunError`: time that does not increase, or a step longer than
+        `ALIGN_MAX_STEP`·dt (a gap: the data inside it are not in the run).
+        """
+        src = self.meta.source
+        t = self.t
+        dt = self.meta.dt
+        if len(t) < 2 or not np.all(np.isfinite(t)):
+            return self  # validate says what is wrong
+        steps = np.diff(t)
+        off = np.abs(steps - dt) > TIME_RTOL * dt
+        if not off.any():
+            return self
+        _check_increasing(src, t, steps, " — a run is aligned onto its tick only when its time "
+                          "increases")
+        gap = np.flatnonzero(steps > ALIGN_MAX_STEP * dt)
+        if gap.size:
+            k = int(gap[0])
+            raise FieldRunError(
+                f"{src}: time is not uniform at {_fmt_t(t[k + 1])}: step {steps[k]:.6g} s "
+                f"vs dt = {dt:.6g} s, more than {ALIGN_MAX_STEP:g}·dt; {gap.size} such step(s)"
+                f" — jitter shorter than that is aligned onto the tick, gaps must be split "
+                "first")
+        n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+        grid = t[0] + dt * np.arange(n)
+        near = np.clip(np.searchsorted(t, grid), 1, len(t) - 1)
+        near -= ((grid - t[near - 1]) < (t[near] - grid)).astype(near.dtype)  # the nearer one
+        cols = {}
+        for c in self.data.columns:
+            v = self.data[c].to_numpy(dtype=np.float64)
+            cols[c] = v[near] if c in _HELD else np.interp(grid, t, v)
+        frame = pd.DataFrame(cols, index=pd.Index(grid, name="t"), columns=self.data.columns)
+        dev = t - t[0] - dt * np.round((t - t[0]) / dt)
+        dev -= np.median(dev)
+        rep = self.meta.import_report
+        line = (f"time jitters about its {dt * 1e3:.4g} ms tick (max {np.abs(dev).max() * 1e3:.3g}"
+                f" ms, rms {float(np.sqrt(np.mean(dev**2))) * 1e3:.3g} ms from it; "
+                f"{off.mean():.0%} of {steps.size} steps off it by more than "
+                f"{TIME_RTOL:g}·dt): aligned onto t0 + k·{dt * 1e3:.4g} ms ({len(t)} samples → "
+                f"{n}), continuous signals interpolated linearly, commands (references, "
+                "voltages) from the nearest sample")
+        meta = dataclasses.replace(self.meta, import_report=dataclasses.replace(
+            rep, warnings=(*rep.warnings, line)))
+        return FieldRun(frame, meta)
+
     # -- Parquet ------------------------------------------------------------------------------
 
     def to_parquet(self, path: str | Path) -> Path:
@@ -564,7 +646,9 @@ class FieldRun:
         ``max_memory`` [bytes] is refused before anything is read. A datetime index (or ``t``
         column) becomes seconds from its first row (its start the run's start time), and an
         index out of order is sorted; both are said in the import report's warnings. Raises
-        `LogReadError` naming the file when it is missing, not Parquet, or malformed.
+        `LogReadError` naming the file when it is missing, not Parquet, or malformed. Time that
+        jitters about the run's tick is aligned onto it (`on_tick`, said in a warning); a gap
+        longer than `ALIGN_MAX_STEP`·dt or time that does not increase is refused.
         """
 
         import pyarrow as pa  # lazy: pyarrow only for Parquet
@@ -638,7 +722,7 @@ class FieldRun:
             meta = dataclasses.replace(base, import_report=rep)
         try:
             return cls.from_frame(df, dt=meta.dt if meta and raw is not None else None,
-                                  source=str(p), meta=meta)
+                                  source=str(p), meta=meta, _owned=True).on_tick()
         except FieldRunError as err:
             raise LogReadError(p, str(err).removeprefix(f"{p}: ")) from err
 

@@ -4,7 +4,9 @@ signals, warnings)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
 
 from trackan.io._collect import Collected
 from trackan.io._limits import clean_text
@@ -12,7 +14,41 @@ from trackan.io.align import Aligned
 from trackan.io.mapping import SignalMap, SignalSpec
 from trackan.run import ImportReport
 
-__all__ = ["import_report", "missing_why"]
+__all__ = ["SLOW_PERIODS", "import_report", "median_interval", "missing_why", "slow_warnings"]
+
+#: A signal whose source's median interval is longer than this many control periods is said to
+#: be resampled from a much slower source (its fast changes are not in the data).
+SLOW_PERIODS = 5.0
+
+
+def median_interval(t: np.ndarray) -> float:
+    """The median interval [s] between the increasing, finite sample times of ``t`` (0 when
+    there are fewer than two)."""
+    t = t[np.isfinite(t)]
+    steps = np.diff(t)
+    steps = steps[steps > 0]
+    return float(np.median(steps)) if steps.size else 0.0
+
+
+def slow_warnings(intervals: Mapping[str, float], used: Mapping[str, SignalSpec],
+                  columns: Iterable[str], rate_hz: float) -> list[str]:
+    """One warning per aligned signal whose source is `SLOW_PERIODS` times slower than the
+    control clock, naming the source, its rate and what that hides."""
+    out = []
+    dt = 1.0 / rate_hz
+    for sig in columns:
+        iv = intervals.get(sig)
+        if iv is None or iv <= SLOW_PERIODS * dt:
+            continue
+        spec = used[sig]
+        src = str(spec.source.source) + (f" and {spec.with_.source}" if spec.with_ is not None
+                                         and spec.with_.source != spec.source.source else "")
+        out.append(clean_text(
+            f"{sig} from {src} at {1.0 / iv:.3g} Hz (median interval {iv * 1e3:.4g} ms), "
+            f"resampled to {rate_hz:g} Hz: what changes within {iv * 1e3:.4g} ms is not in "
+            "the data, only an interpolation of it; a drive's time constant shorter than about "
+            f"{2 * iv * 1e3:.4g} ms cannot be identified from it", 1000))
+    return out
 
 
 def missing_why(sig: str, top: SignalSpec, col: Collected, battery: float | None) -> str:

@@ -16,9 +16,10 @@ from trackan._text import cut
 from trackan.errors import ConfigError, FieldRunError, LogReadError
 from trackan.io._collect import COLLECT
 from trackan.io._derive import local_xy, pwm_volts
+from trackan.io._geometry import with_vehicle
 from trackan.io._liberrors import library_errors
 from trackan.io._limits import MAX_MEMORY, Budget, cut_error
-from trackan.io._report import import_report, missing_why
+from trackan.io._report import import_report, median_interval, missing_why, slow_warnings
 from trackan.io.align import GAP_PERIODS, Series, align
 from trackan.io.ardupilot import read_params
 from trackan.io.detect import DRIVE, choose, hint, no_drive_message
@@ -85,7 +86,11 @@ def open_run(
 
     The format is sniffed from the content. ``signal_map`` (a TOML path or `SignalMap`) or
     ``preset`` (default ``"trackan"``) says which sources become which signals; ``vehicle`` is
-    a TOML file with the geometry used by derivations. ``max_memory`` [bytes] bounds the
+    a TOML file with the geometry used by derivations (on a trackan Parquet run it overrides
+    the stored geometry, and signals the import derived from it are derived again:
+    `trackan.io._geometry.with_vehicle`). Each signal's source interval is recorded
+    (`ImportReport.source_intervals`), with a warning for a source much slower than the
+    control clock (`trackan.io._report.SLOW_PERIODS`). ``max_memory`` [bytes] bounds the
     decoded data in flight (`trackan.io._limits`): a chunk or file that would inflate beyond it,
     or like a decompression bomb, stops the import with one line. Raises `LogReadError` naming
     the file and the problem; damage that leaves data is reported in ``meta.import_report``.
@@ -94,7 +99,8 @@ def open_run(
     budget = Budget(max_memory)
     fmt = sniff_format(p)
     if fmt == "parquet":
-        return FieldRun.read_parquet(p, max_memory=max_memory)
+        run = FieldRun.read_parquet(p, max_memory=max_memory)
+        return with_vehicle(run, Path(vehicle)) if vehicle is not None else run
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
     inv = None
@@ -118,6 +124,7 @@ def open_run(
     geo = smap.vehicle
     default_geo = geo == VehicleGeometry()
     twist: list[str] = []  # signals derived from a body twist with the default geometry
+    intervals: dict[str, float] = {}  # signal → median interval of its source's samples [s]
     for sig, top in smap.signals.items():
         spec: SignalSpec | None = top
         level = 0
@@ -183,6 +190,11 @@ def open_run(
         if level > 0:
             derived.append(f"{sig}: primary source had no data; used alternative "
                            f"{spec.describe()}")
+        iv = median_interval(tt)
+        if spec.derive in ("skid_left", "skid_right"):  # as slow as the slower of the two
+            iv = max(iv, median_interval(np.asarray(tw, dtype=np.float64)))
+        if iv > 0:
+            intervals[sig] = iv
         series[sig] = Series(tt, vv, spec.kind)
     if not series:
         listed = {s.name: s.seen for s in col.sources if s.seen}
@@ -211,9 +223,13 @@ def open_run(
                                               for s in DRIVE if s in smap.signals)
                                   + "); write a starter signal map with `trackan map LOG -o "
                                     "map.toml`, edit it and pass it with --map", 1500))
+    slow = slow_warnings(intervals, used, al.frame.columns, rate_hz)
     t_abs = col.base + al.t0
     start = datetime.fromtimestamp(t_abs, tz=UTC) if col.absolute and t_abs > 1e8 else None
     report = import_report(smap, col, al, derived, missing, why, drive_missing)
+    report = dataclasses.replace(report, warnings=report.warnings + tuple(slow),
+                                 source_intervals=tuple((k, v) for k, v in intervals.items()
+                                                        if k in al.frame.columns))
     applied = tuple((k, f"{smap.name}: {v.describe()}") for k, v in used.items())
     meta = RunMeta(source=str(p), format=fmt, start_time=start, dt=1.0 / rate_hz, vehicle=geo,
                    signal_map=applied, import_report=report)

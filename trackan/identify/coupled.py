@@ -69,6 +69,8 @@ from scipy.signal import butter, filtfilt, lfilter
 
 from trackan.errors import IdentificationError
 from trackan.identify._intervals import Z95, fixed_b_critical, hac_covariance, iv_hac_covariance
+from trackan.identify._rates import VERDICT as SLOW_VERDICT
+from trackan.identify._rates import slow_source
 from trackan.model.drive import DriveParams
 from trackan.model.plant import CoupledPlant
 from trackan.run import SIDES, FieldRun
@@ -114,7 +116,9 @@ class CoupledFit:
             body_inertia [V·s²·m], rolling [V], turning [V·m], thrust_max [V], slip_scale [–].
         ci: name → 90 % interval. status: name → ``"ok"`` | ``"not determined"``.
         verdict: ``"ok"`` (m, n of both sides determined), ``"not-excited"`` (some are not:
-            see m_eff), ``"saturated"``.
+            see m_eff), ``"slow-source"`` (they would be, but ω or u of a side comes from a
+            source too slow for its time constant: its m and m_eff are not determined,
+            `trackan.identify._rates`), ``"saturated"``.
         names, corr: the linear stage's names and correlation matrix.
         m_eff: side → (m + M·r_s/2, its 90 % interval).
     """
@@ -594,7 +598,15 @@ def identify_coupled(
         notes.append(f"fitted with the loop's dead time {dead_time * 1e3:.3g} ms (the period's "
                      "mean command)")
     m_n = ("left.m", "right.m", "left.n", "right.n")
+    excited = all(status[x] == "ok" for x in m_n)
+    slow_side = False
+    for s in SIDES:  # a slow source hides m and m_eff (trackan.identify._rates)
+        why = slow_source(run, [s], est[f"{s}.m_eff"], est[f"{s}.n"])
+        if why is not None:
+            status[f"{s}.m"] = status[f"{s}.m_eff"] = "not determined"
+            notes.append(f"{s}: {why.replace('the inertia m', 'the inertia m (nor m_eff)')}")
+            slow_side = True
     verdict = "saturated" if saturated else (
-        "ok" if all(status[x] == "ok" for x in m_n) else "not-excited")
+        "ok" if excited and not slow_side else SLOW_VERDICT if excited else "not-excited")
     return CoupledFit(plant, est, ci, status, verdict, names, corr, m_eff, tuple(notes), k, dt,
                       filter_hz, window, cov, tcov, z90 / Z90)

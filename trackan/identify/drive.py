@@ -66,6 +66,15 @@ What the data cannot determine is said, not returned as a number:
 * a command at its limit most of the time: ``"saturated"``;
 * ω that never changes sign: ``sgn(ω)`` is a constant, so ``dc`` cannot be told from ``d0``
   (they are fitted as one ``d0``), and ``|ω| = ±ω`` so ``d1`` cannot be told from ``n``;
+* ω or u of a side resampled from a source too slow to show the drive's dynamics (the
+  import's `ImportReport.source_intervals`; the rule is `trackan.identify._rates`): a median
+  source interval longer than `SLOW_SOURCE_SHARE` of the drive's time constant m/n (the fit's
+  own estimate), i.e. fewer than two source samples per time constant: what the log holds
+  between them is the alignment's interpolation (or hold), not the drive's response, and the
+  fit's m follows the interpolation (a bench drive of 75 ms sampled at 10 Hz gave m 14 % off
+  with a verdict ok). ``"slow-source"``: m is None (listed in ``unknown``, with a note naming
+  the signal, its source rate and the time constant); n and the load rest on the steady
+  state and keep their own verdicts;
 * m or n whose 95 % interval is wider than ±`REL_CI_MAX` of the value, m or n nearly
   collinear with a load term (|correlation| > 0.999, e.g. n·ω and d0 at constant speed), or a
   fit whose simulated speed explains less than `R2_MIN` of the logged speed's variation (the
@@ -92,10 +101,13 @@ from trackan.identify._intervals import (
     intervals,
     jacobian_covariance,
 )
+from trackan.identify._rates import SLOW_SOURCE_SHARE, slow_source
+from trackan.identify._rates import VERDICT as SLOW_VERDICT
 from trackan.model.drive import DriveParams, from_zoh, sg_window_samples, zoh
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["LOAD_MODELS", "MIN_SAMPLES", "REL_CI_MAX", "DriveFit", "SideFit", "identify_drive"]
+__all__ = ["LOAD_MODELS", "MIN_SAMPLES", "REL_CI_MAX", "SLOW_SOURCE_SHARE", "DriveFit", "SideFit",
+           "identify_drive"]
 
 #: load model → its basis terms.
 LOAD_MODELS: Mapping[str, tuple[str, ...]] = {
@@ -788,4 +800,18 @@ def identify_drive(
         pooled_fit = _fit([chans[s] for s in sides], dt, method, loss, bootstrap, block_s,
                           seed, [f"{s}: {x}" for s in sides for x in side_notes[s]], "pooled",
                           any(sat.values()), interval)
+        pooled_fit = _slow_source(run, pooled_fit, sides)
+    fits = {s: _slow_source(run, f, [s]) for s, f in fits.items()}
     return DriveFit(fits, dt, load_model, window, pooled_fit)
+
+
+def _slow_source(run: FieldRun, fit: SideFit, sides: Sequence[str]) -> SideFit:
+    """``fit`` with m not determined when ω or u of one of ``sides`` was resampled from a
+    source too slow for the time constant m/n (`trackan.identify._rates`)."""
+    note = slow_source(run, sides, fit.estimate.get("m", math.nan),
+                       fit.estimate.get("n", math.nan))
+    if note is None:
+        return fit
+    unknown = (*fit.unknown, "m") if "m" not in fit.unknown else fit.unknown
+    verdict = SLOW_VERDICT if fit.verdict == "ok" else fit.verdict
+    return replace(fit, m=None, unknown=unknown, verdict=verdict, notes=(*fit.notes, note))

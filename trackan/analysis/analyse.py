@@ -25,6 +25,7 @@ schedulers. The options are one `trackan.analysis.options.ReplayOptions`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,7 @@ from trackan.analysis.sweep import Space, SweepResult
 from trackan.analysis.sweep import sweep as run_sweep
 from trackan.control import coerce_gains, design_gains, spec
 from trackan.engine import ReplayResult, replay
-from trackan.engine.core import check_window
+from trackan.engine.core import LOGGED, check_window
 from trackan.errors import ConfigError, IdentificationError, ReplayError
 from trackan.identify import identify_drive
 from trackan.io import open_run
@@ -53,8 +54,19 @@ from trackan.predict.logged import find_logged
 from trackan.predict.sensors import sensors_of
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["GAINS_CHOICES", "PLANT_MODELS", "Analysis", "ReplayOptions", "SweepRequest",
-           "analyse", "choose_drives", "choose_gains", "coupled_plant"]
+#: trackan's nominal drive (the paper's TR400: m0, n0), named in the marks' lines.
+NOMINAL = DriveParams.nominal()
+
+__all__ = ["GAINS_CHOICES", "NOMINAL_MARK", "PLANT_MODELS", "UNDETERMINED_MARK", "Analysis",
+           "ReplayOptions", "SweepRequest", "analyse", "choose_drives", "choose_gains",
+           "coupled_plant", "mark_verdicts", "not_from_log_of"]
+
+#: The verdict of a replayed row on trackan's nominal TR400 drive: the log could not be
+#: identified at all (no voltage, say), so the row's metrics rest on an assumption.
+NOMINAL_MARK = "nominal plant"
+#: The verdict of a replayed row on a plant the identification ran on but did not determine
+#: (a side's m or n with too wide an interval): the nominal drive stands in for it.
+UNDETERMINED_MARK = "plant not determined"
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,11 @@ class Analysis:
         prediction: the intervals (`trackan.predict.intervals.Prediction`), when formed.
         sensor: channel → `trackan.identify.sensor.SensorEstimate` (the log's measurement
             noise and quantisation), when the replays on the exact residual estimated it.
+        not_from_log: what the replayed results rest on that the log did not determine (one
+            line each; `not_from_log_of`); empty when every replayed row rests on the log or on
+            a plant the caller gave. The replayed rows' verdicts then carry `mark` instead of
+            ``ok`` (`mark_verdicts`).
+        mark: the mark of those rows (`NOMINAL_MARK` or `UNDETERMINED_MARK`), else None.
     """
 
     run: FieldRun
@@ -114,6 +131,14 @@ class Analysis:
     slope_fit: Any = None
     prediction: Any = None
     fast_fit: Any = None
+    not_from_log: list[str] = field(default_factory=list)
+    mark: str | None = None
+
+    @property
+    def determined(self) -> bool:
+        """Whether the replayed results rest on what the log determines (or on a plant the
+        caller gave): nothing in `not_from_log`."""
+        return not self.not_from_log
 
     @property
     def proposed(self) -> str | None:
@@ -240,6 +265,10 @@ def analyse(
             out.chose(choice)
             used, out.gains_source = choose_gains(controllers, gains, choice.design, dt)
             _replay(out, choice, tuple(controllers), used, opts, interval_draws, None)
+    if out.result is not None:
+        out.not_from_log, out.mark = not_from_log_of(out)
+        if out.mark is not None:
+            out.result = mark_verdicts(out.result, out.mark)
     if sweep is not None:
         out.sweep = run_sweep(run, sweep.controller,
                               Space.from_mapping(sweep.controller, sweep.space),
@@ -285,6 +314,49 @@ def _replay(out: Analysis, choice: PlantChoice, controllers: tuple[str, ...],
                   opts.replay_kwargs(plant_fixed=True), plants, sensors)
     out.result, out.prediction = fc.result, fc.prediction
     out.notes.extend(fc.notes)
+
+
+def not_from_log_of(an: Analysis) -> tuple[list[str], str | None]:
+    """What the replayed rows of ``an`` rest on that its log did not determine, one line each,
+    and the mark their verdicts carry (None when nothing).
+
+    The rule: the replays ran on the nominal TR400 drive (`choose_drives`' ``"nominal"``) —
+    because the log could not be identified (`NOMINAL_MARK`) or because the identification
+    did not determine both sides (`UNDETERMINED_MARK`); and the load, when the replays ran
+    without the log's (the log lacks ω or u). A plant the caller gave is theirs, not an
+    assumption of trackan's. The log's own row (`trackan.engine.core.LOGGED`) is measured and
+    never marked."""
+    if an.plant_source != "nominal":
+        return [], None
+    lines: list[str] = []
+    if an.fit is None:
+        why = an.identify_error or "identification was not run"
+        lines.append(f"plant: trackan's nominal TR400 drive (m = {NOMINAL.m:g} V·s²/rad, "
+                     f"n = {NOMINAL.n:g} V·s/rad), not this robot's: {why}")
+        mark = NOMINAL_MARK
+    else:
+        bad = [f"{s} ({f.verdict})" for s, f in sorted(an.fit.sides.items())
+               if f.verdict != "ok"] or ["a side"]
+        lines.append(f"plant: the log did not determine the drive of {', '.join(bad)}; the "
+                     f"replays ran on trackan's nominal TR400 drive (m = {NOMINAL.m:g} "
+                     f"V·s²/rad, n = {NOMINAL.n:g} V·s/rad) instead")
+        mark = UNDETERMINED_MARK
+    res = an.result
+    if res is not None and res.disturbance == "none":
+        lines.append("load: none — the log lacks ω or u of a side, so its load is not known "
+                     "and the replays ran without one")
+    return lines, mark
+
+
+def mark_verdicts(result: ReplayResult, mark: str) -> ReplayResult:
+    """``result`` with every replayed row's verdict carrying ``mark``: ``ok`` becomes the mark,
+    any other verdict ``<verdict>, <mark>``; the log's own rows are left as measured."""
+    met = result.metrics.copy()
+    ctl = met.index.get_level_values(0)
+    rows = ctl != LOGGED
+    met.loc[rows, "verdict"] = [mark if v == "ok" else f"{v}, {mark}"
+                                for v in met.loc[rows, "verdict"]]
+    return dataclasses.replace(result, metrics=met)
 
 
 def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,

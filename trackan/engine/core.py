@@ -103,6 +103,9 @@ DEFAULT_OMEGA_BOUND = 1e3
 _FROM_LOG = ("reconstructed", "exact")
 #: The controller name of the log's own metrics.
 LOGGED = "logged"
+#: The metrics of the command u (NaN in the log's own rows when the log has no u).
+U_METRICS: tuple[str, ...] = ("energy", "tv_rate", "hf_share", "reversal_rate",
+                              "saturated_share")
 #: Body residuals a disturbance mapping may give on the coupled plant (besides the sides').
 _BODY = ("R", "Mz")
 #: The run's body signals the coupled plant needs (FieldRun vehicle columns).
@@ -704,20 +707,29 @@ def _logged_rows(run: FieldRun, sides: Sequence[str], u_max: float,
                  window: tuple[float, float] | None, cutoff_hz: float, th: VerdictThresholds
                  ) -> list[dict[str, Any]]:
     """The log's own metrics per side (controller `LOGGED`), on the log's clock; none when a
-    side lacks a finite ω or u."""
+    side lacks a finite ω or ω_ref. A log without a finite u of every side (no voltage
+    logged) still has its tracking measured — rmse, maxe, iae and the verdict's ``off-track``
+    test — and the metrics of u (`U_METRICS`) are NaN: not known, never 0."""
     cols = run.data.columns
-    if not all(f"{s}.{g}" in cols for s in sides for g in ("omega", "u", "omega_ref")):
+    if not all(f"{s}.{g}" in cols for s in sides for g in ("omega", "omega_ref")):
         return []
+    refs = {s: (run.side(s, "omega_ref"), run.side(s, "omega")) for s in sides}
+    if not all(np.isfinite(r).all() and np.isfinite(w).all() for r, w in refs.values()):
+        return []
+    us = {s: run.side(s, "u") if f"{s}.u" in cols else None for s in sides}
+    has_u = all(u is not None and np.isfinite(u).all() for u in us.values())
     rows = []
     for side in sides:
-        ref, w, u = (run.side(side, g) for g in ("omega_ref", "omega", "u"))
-        if not (np.isfinite(ref).all() and np.isfinite(w).all() and np.isfinite(u).all()):
-            return []
+        ref, w = refs[side]
+        u_side = us[side]
+        u = u_side if has_u and u_side is not None else np.zeros_like(w)
         m = compute_metrics(run.t, ref - w, u, dt=run.dt, u_max=u_max, window=window,
                             cutoff_hz=cutoff_hz, thresholds=th, ref=ref)
         rec: dict[str, Any] = {"controller": LOGGED, "side": side}
         rec.update({k: getattr(m, k) for k in METRIC_COLUMNS})
         rec["diverged_at"] = None
+        if not has_u:  # the verdict of u = 0 is the tracking's alone: ok or off-track
+            rec.update(dict.fromkeys(U_METRICS, math.nan))
         rows.append(rec)
     return rows
 

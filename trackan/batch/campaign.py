@@ -14,6 +14,10 @@ bad file.
     replay metrics (the log's own as controller ``logged``, and the swept best, controller
     ``<name>:swept``), for every file finished into ``out``: a later batch into the same folder
     adds its files to the earlier ones' rows (their ``done.json``) instead of replacing them;
+    the column ``not_from_log`` says what a file's results rest on that its log does not
+    determine (a nominal plant, an identification not possible): such a file is listed as
+    *not analysable* (`BatchResult.not_analysable`) and its replayed rows' verdicts are marked
+    (`trackan.analysis.analyse.mark_verdicts`), never ``ok``;
   - ``failures.csv``: ``file,error`` for every file that failed, with the error;
   - ``files/<name>-<hash>/``: per file, ``run.parquet``, ``params.toml``, ``sweep.parquet``,
     ``report.html`` and ``done.json``; with the report step, ``index.html`` links the reports
@@ -69,8 +73,8 @@ from trackan._toml import file_kind
 from trackan.analysis.files import BatchLayout, Slot
 from trackan.errors import ConfigError, OutputError
 
-__all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "parse_scheduler",
-           "run_batch"]
+__all__ = ["LOCK_NAME", "STEPS", "BatchResult", "batch_lock", "discover", "not_analysable_of",
+           "not_analysable_reason", "parse_scheduler", "run_batch"]
 
 STEPS = ("import", "identify", "replay", "sweep", "report")
 #: Suffixes that mark a file in a searched folder as meant to be a log even when its content is
@@ -102,6 +106,30 @@ class BatchResult:
     @property
     def ok(self) -> bool:
         return not self.failures
+
+    @property
+    def not_analysable(self) -> list[tuple[str, str]]:
+        """(file, why) of the files analysed but not as asked: their results rest on what the
+        log does not determine (a nominal plant, no identification: the rows' column
+        ``not_from_log``, `not_analysable_reason`). Their rows are in the table, marked."""
+        return not_analysable_of(self.results)
+
+
+def not_analysable_reason(rows: Sequence[Mapping[Any, Any]]) -> str | None:
+    """Why one file's rows are not an analysis as asked (their ``not_from_log``), or None."""
+    return next((str(r["not_from_log"]) for r in rows if r.get("not_from_log")), None)
+
+
+def not_analysable_of(results: pd.DataFrame) -> list[tuple[str, str]]:
+    """(file, why) for every file of a results table whose rows carry ``not_from_log``."""
+    if results.empty or "not_from_log" not in results.columns:
+        return []
+    out = []
+    for f, grp in results.groupby("file", sort=True):
+        why = not_analysable_reason(grp.to_dict("records"))
+        if why is not None:
+            out.append((str(f), why))
+    return out
 
 
 def _not_regular(path: Path) -> str | None:
@@ -507,6 +535,11 @@ def _process(path: str, slot: str, opts: Mapping[str, Any]) -> list[dict[str, An
     # a log that cannot be identified (no voltage, say) is still processed: what could not
     # be done is in each row's notes, and the CLI's line for the file
     base["notes"] = "; ".join(an.notes)
+    # what the results rest on that the log does not determine: the file is "not analysable"
+    why = list(an.not_from_log)
+    if not why and "identify" in steps and an.identify_error is not None:
+        why = [f"identification not possible: {an.identify_error}"]
+    base["not_from_log"] = "; ".join(why)
     rows: list[dict[str, Any]] = []
 
     def row(side: str, controller: str, metrics: Mapping[str, Any]) -> dict[str, Any]:
@@ -846,7 +879,7 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
     else:
         client = _connect(scheduler, connect_timeout)
     watch = _Watch(client)
-    tally = {"done": 0, "failed": 0}
+    tally = {"done": 0, "failed": 0, "not analysable": 0}
     on = (f"{workers} worker{'s' if workers != 1 else ''}" if scheduler is None
           else "the scheduler's workers")
     stage(f"analysing {len(todo)} file{'s' if len(todo) != 1 else ''} on {on}")
@@ -855,10 +888,15 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
         """Record one file's end: its rows (``out`` a list), else the failure ``msg``; say how
         many of the files are done (`trackan._progress.stage`)."""
         tally["done" if isinstance(out, list) else "failed"] += 1
+        why = not_analysable_reason(out) if isinstance(out, list) else None
+        tally["not analysable"] += why is not None
         n = tally["done"] + tally["failed"]
         stage(f"{n} of {len(todo)} files done"
               + (f", {tally['failed']} failed" if tally["failed"] else "")
-              + ("" if isinstance(out, list) else f" ({p.name} failed: {msg})"))
+              + (f", {tally['not analysable']} not analysable" if tally["not analysable"]
+                 else "")
+              + ("" if isinstance(out, list) else f" ({p.name} failed: {msg})")
+              + ("" if why is None else f" ({p.name} not analysable: {why})"))
         if isinstance(out, list):
             results[str(p)] = out
             failures.pop(str(p), None)
@@ -891,7 +929,9 @@ def _run_tasks(todo: list[tuple[Path, Path, str]], opts: Mapping[str, Any],
             out, err = None, e
         if isinstance(out, list):
             said = out[0].get("notes") if out and isinstance(out[0], dict) else None
-            msg = f"ok ({said})" if said else "ok"
+            why = not_analysable_reason(out)
+            msg = (f"not analysable ({why})" if why is not None
+                   else f"ok ({said})" if said else "ok")
         elif isinstance(out, dict):
             msg = out["error"]
         else:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from trackan.errors import ConfigError
+from trackan.io._frames import fix_frames, frame_leaves, is_frame_key
 from trackan.io._limits import Budget, clean_text
 from trackan.io._rosbulk import RosSink
 from trackan.io._rosread import read_ros
@@ -60,12 +61,13 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> Colle
         if sp.where is not None:
             raise ConfigError(f"{sp}: row filters [FIELD=VALUE] apply to MAVLink and DataFlash "
                               "sources; ROS sources pick array elements by index or name")
+    wanted.update(frame_leaves(wanted))  # the pose an odometry's twist frame is told by
     sink = RosSink(wanted, smap.time == "header")
     read_ros(fmt, path, sink, budget)
     series, per_topic, base_ns = sink.finish()
     warnings = list(sink.warnings)
     for key, f in sink.missing.items():
-        if not len(series[key][0]):
+        if not len(series[key][0]) and not is_frame_key(key):
             warnings.append(f"{key.split('@')[0]}: messages on {wanted[key].source} have no "
                             f"field {f!r} ({wanted[key]})")
     sources = []
@@ -79,7 +81,9 @@ def _collect_ros(path: Path, fmt: str, smap: SignalMap, budget: Budget) -> Colle
         sources.append(SourceReport(tp, clean_text(types.get(tp) or "not in the file", 120),
                                     exp if exp is not None else seen, seen - failed, failed,
                                     f0, f1, rate))
-    return Collected(dict(series), sources, warnings, absolute=True, base=base_ns * 1e-9)
+    out = dict(series)
+    warnings += fix_frames(out, wanted)
+    return Collected(out, sources, warnings, absolute=True, base=base_ns * 1e-9)
 
 
 _OPS: dict[str, Callable[[Any, float], Any]] = {

@@ -7,6 +7,9 @@ Any ``nav_msgs/Odometry`` is a body-twist and pose source, any ``geometry_msgs/T
 first), a ``Float64MultiArray`` or ``Float32MultiArray`` with ``volt`` in its topic a voltage
 pair. Names only rank the candidates of one role; the next ones become alternatives used when
 the first has no data. Used by `trackan.io.mapping.preset_map` and `trackan.io.detect`.
+An odometry's twist is taken as the body's only after its frame is checked against its own
+pose on import (`trackan.io._frames`: a world-frame twist is converted, a known world-frame
+topic without a pose refused).
 """
 
 from __future__ import annotations

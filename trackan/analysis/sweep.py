@@ -20,7 +20,11 @@ the chattering index. The controller's default gains (for AITSM and SMC, the pap
 are included as row 0 unless ``include_defaults=False``, so a sweep's table says how they fare.
 With ``base`` (a gains file's set), the gains the space leaves alone come from it rather than
 from the defaults, and it is replayed as a reference row too. Ties for the best are flagged
-(`SweepResult.ties`, `tied_rows`). With a coupled plant (`trackan.model.plant.CoupledPlant`,
+(`SweepResult.ties`, `tied_rows`). `default_space` is the space of a sweep given none: each gain
+that tunes the controller (`TUNED_GAINS`) ×0.25 … ×4 of its unswept value, log-spaced. When the
+best set lies on an edge of the space in any gain, `SweepResult.warnings` says which and how to
+widen it (`edge_warnings`); what the replays noted (a gap skipped) is in `SweepResult.notes`.
+With a coupled plant (`trackan.model.plant.CoupledPlant`,
 what `trackan.analysis.analyse` identifies from a log with the body's speed and yaw rate) both sides
 run together on it in every gain set, as the replay does; the stability is predicted on each
 side's drive alone.
@@ -34,6 +38,7 @@ import numbers
 import re
 import sys
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +59,8 @@ from trackan.model.drive import DriveParams
 from trackan.model.plant import CoupledPlant
 from trackan.run import SIDES, FieldRun
 
-__all__ = ["METHODS", "Axis", "Space", "SweepResult", "parse_constraint", "parse_grid", "sweep",
+__all__ = ["DEFAULT_SPAN", "METHODS", "TUNED_GAINS", "Axis", "Space", "SweepResult",
+           "default_space", "edge_warnings", "parse_constraint", "parse_grid", "sweep",
            "tied_rows"]
 
 METHODS = ("grid", "random", "lhs", "optuna")
@@ -74,6 +80,21 @@ MAX_SETS = 200_000
 #: Most optuna trials: the study keeps every trial in memory and its sampler looks at all
 #: of them for each new one.
 MAX_TRIALS = 50_000
+#: The gains a default space (`default_space`) sweeps, per controller: those its design rule
+#: and the paper tune; exponents, model terms (m0, n0), bounds, filters and limits keep their
+#: values. A controller not listed has no default space (a space must then be given).
+TUNED_GAINS: Mapping[str, tuple[str, ...]] = {
+    "aitsm": ("k1", "k2", "lambda0", "eta2"),
+    "smc": ("k", "eta"),
+    "pid": ("kp", "ki", "kd"),
+    "ardupilot-wrc": ("WRC_RATE_FF", "WRC_RATE_P", "WRC_RATE_I", "WRC_RATE_D"),
+}
+#: A default axis spans its gain's unswept value times these factors, log-spaced (the grid's
+#: 5 points are ×0.25, ×0.5, ×1, ×2, ×4).
+DEFAULT_SPAN = (0.25, 4.0)
+#: On a sampled axis (random, lhs, optuna) the best counts as on an edge when it lies within
+#: this share of the axis (on its scale) from the end; on a grid or a list, at the end itself.
+EDGE_SHARE = 0.05
 
 
 def _controller_cls(controller: str) -> Any:
@@ -295,6 +316,10 @@ class SweepResult:
     gain_names: tuple[str, ...]
     best: int | None
     steps_per_s: float = math.nan
+    #: what the replays said about the run (a gap skipped), once each
+    notes: tuple[str, ...] = ()
+    #: where the best set lies on an edge of the space (`edge_warnings`)
+    warnings: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -352,7 +377,8 @@ class SweepResult:
                 "chatter": self.chatter,
                 "constraints": [f"{m}{o}{b:g}" for m, o, b in self.constraints],
                 "best": best, "ties": self.ties, "pareto": pareto, "table": table_path,
-                "steps_per_s": self.steps_per_s}
+                "steps_per_s": self.steps_per_s, "notes": list(self.notes),
+                "warnings": list(self.warnings)}
 
 
 #: Relative difference under which two sets' objectives (and chattering indices) count as tied.
@@ -374,6 +400,95 @@ def tied_rows(table: pd.DataFrame) -> tuple[int | None, list[int]]:
         chat, chat[b], rtol=TIE_RTOL, atol=0.0)
     labels = list(table.index)
     return int(labels[b]), [int(labels[i]) for i in np.flatnonzero(same) if i != b]
+
+
+def default_space(controller: str, base: Any) -> tuple[Space, str]:
+    """The space of a sweep given none: each of the controller's `TUNED_GAINS` from ×0.25 to
+    ×4 (`DEFAULT_SPAN`) of its value in ``base`` (the unswept gains: designed or given),
+    log-spaced; a gain at 0 stays 0 (no factor moves it). Returns the space and a line that
+    says what it is. A `ConfigError` when the controller has no tuned gains listed or all of
+    them are 0."""
+    names = TUNED_GAINS.get(controller)
+    if names is None:
+        raise ConfigError(f"{controller}: no default gain space; give --space SPACE.toml or "
+                          "--grid NAME=LO:HI:COUNT")
+    vals = base.to_dict()
+    lo_f, hi_f = DEFAULT_SPAN
+    axes = tuple(Axis(k, lo_f * float(vals[k]), hi_f * float(vals[k]), "log")
+                 for k in names if k in vals and float(vals[k]) > 0)
+    if not axes:
+        raise ConfigError(f"{controller}: every gain a default space sweeps "
+                          f"({', '.join(names)}) is 0 in the unswept gains; give --space or "
+                          "--grid")
+    zero = [k for k in names if k in vals and not float(vals[k]) > 0]
+    line = (f"default space: {', '.join(f'{a.name} {a.lo:.4g}–{a.hi:.4g}' for a in axes)} "
+            f"(×{lo_f:g} to ×{hi_f:g} of the unswept gains, log-spaced)"
+            + (f"; {', '.join(zero)} = 0 not swept" if zero else ""))
+    return Space(controller, axes), line
+
+
+def _axis_place(ax: Axis, v: float) -> tuple[float, float, float]:
+    """(lo, hi, where v lies between them on the axis' scale, 0 … 1)."""
+    if ax.values is not None:
+        lo, hi = min(ax.values), max(ax.values)
+        scale = "linear"
+    else:
+        lo, hi, scale = ax.lo, ax.hi, ax.scale
+    if not hi > lo:
+        return lo, hi, 0.5
+    if scale == "log":
+        return lo, hi, math.log(v / lo) / math.log(hi / lo) if v > 0 else 0.0
+    return lo, hi, (v - lo) / (hi - lo)
+
+
+def edge_warnings(space: Space, table: pd.DataFrame, best: int | None, method: str
+                  ) -> list[str]:
+    """One line per gain in which the best set (a drawn one, not a reference row) lies on an
+    edge of the searched space: the gain, its value, the edge and how to widen it. On a grid
+    or a list of values the edge is the axis' end; on a sampled axis, within `EDGE_SHARE` of
+    it. An edge at 0 of a linear axis is the gain's own bound and not warned about. When the
+    best is a reference row (the defaults, the unswept gains), one line says no drawn set
+    beat it."""
+    if best is None:
+        return []
+    origin = str(table.loc[best, "origin"])
+    if origin != "sweep":
+        return [f"the best set is row {best}, the {origin} replayed as a reference, not a set "
+                "of the space: no set of the searched space beats it; move or widen the space "
+                "around it"]
+    share = 1e-9 if method == "grid" else EDGE_SHARE
+    out = []
+    for ax in space.axes:
+        v = float(np.asarray(table.loc[best, ax.name], dtype=np.float64))
+        lo, hi, u = _axis_place(ax, v)
+        if not hi > lo or share < u < 1 - share:
+            continue
+        low = u <= share
+        edge = lo if low else hi
+        if low and edge == 0:
+            continue
+        how = ""
+        if ax.values is None:
+            wider = ((lo / 4 if low else hi * 4) if ax.scale == "log"
+                     else (lo - (hi - lo) if low else hi + (hi - lo)))
+            how = f" (e.g. {'down' if low else 'up'} to {wider:.4g})"
+        out.append(f"the best set's {ax.name} = {v:.4g} sits on the "
+                   f"{'lower' if low else 'upper'} edge of the searched {lo:.4g}–{hi:.4g}: "
+                   f"the best may lie beyond it; widen {ax.name} {'below' if low else 'above'} "
+                   f"{edge:.4g}{how}")
+    return out
+
+
+def _caught(caught: Sequence[warnings.WarningMessage], notes: list[str]) -> None:
+    """The replays' own warnings (UserWarning: a gap skipped, …) become ``notes``, once
+    each; any other warning is raised again as it was."""
+    for w in caught:
+        if issubclass(w.category, UserWarning):
+            text = str(w.message)
+            if text not in notes:
+                notes.append(text)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _py(v: Any) -> Any:
@@ -462,8 +577,16 @@ def sweep(
 
     kw: dict[str, Any] = {"side": side, "plant": plant, "u_max": u_max, "window": window,
                           "disturbance": disturbance}
+    notes: list[str] = []
 
     def evaluate(table: pd.DataFrame, bar: Any = None) -> pd.DataFrame:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            out = _evaluate(table, bar)
+        _caught(caught, notes)
+        return out
+
+    def _evaluate(table: pd.DataFrame, bar: Any = None) -> pd.DataFrame:
         starts = list(range(0, len(table), chunk))
         chunks = [table.iloc[a:a + chunk].reset_index(drop=True) for a in starts]
         if client is not None:  # chunks as Dask tasks; the run is shipped once
@@ -543,7 +666,8 @@ def sweep(
         cand = np.flatnonzero(feasible)
         best = int(cand[np.lexsort((chat[cand], obj[cand]))[0]])
     return SweepResult(wide, controller, objective, chatter, cons, sides, gain_names, best,
-                       n_sets * len(sides) * n_steps / elapsed if elapsed > 0 else math.nan)
+                       n_sets * len(sides) * n_steps / elapsed if elapsed > 0 else math.nan,
+                       tuple(notes), tuple(edge_warnings(space, wide, best, method)))
 
 
 def _reference_rows(cls: Any, include_defaults: bool, base_vals: Mapping[str, Any]

@@ -11,7 +11,7 @@ import typer
 
 from trackan._version import __version__
 from trackan.cli import _batch, _compare, _identify, _io, _replay, _report, _sweep
-from trackan.cli._common import check_output, outputs_checked
+from trackan.cli._common import CONTEXT_SETTINGS, check_output, outputs_checked
 
 __all__ = ["app", "main"]
 
@@ -23,6 +23,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     # plain help text: rich markup would eat bracketed content such as [s] or [aitsm]
     rich_markup_mode=None,
+    context_settings=CONTEXT_SETTINGS,
 )
 
 

@@ -23,8 +23,8 @@ EMIT_HELP = ("FORMAT PATH: the gains back to the robot — ardupilot (Mission Pl
              "WRC_RATE_* and WRC2_RATE_*) or ros2 (a ROS 2 parameters YAML).")
 NODE_HELP = "Node name of --emit-params ros2."
 # the options every gain-producing command takes, declared once
-EMIT_OPTION = typer.Option(None, "--emit-params", help=EMIT_HELP)
-NODE_OPTION = typer.Option("trackan_controller", "--node-name", help=NODE_HELP)
+EMIT_OPTION = typer.Option(None, "--emit-params", metavar="FORMAT PATH", help=EMIT_HELP)
+NODE_OPTION = typer.Option("trackan_controller", "--node-name", metavar="NAME", help=NODE_HELP)
 
 
 def check_emit(emit: tuple[str, str] | None, controllers: list[str]

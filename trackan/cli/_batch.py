@@ -15,20 +15,21 @@ __all__ = ["batch_cmd"]
 @cli_errors
 def batch_cmd(
     inputs: list[str] = typer.Argument(..., metavar="INPUT...", help="Files, folders or globs."),  # noqa: B008
-    out: Path = typer.Option(..., "-o", "--output", help="Output folder."),  # noqa: B008
-    scheduler: str | None = typer.Option(None, "--scheduler", help="tcp://HOST:PORT of a Dask scheduler."),  # noqa: E501
-    workers: int = typer.Option(2, "--workers", help="Worker processes of the local cluster."),
-    steps: str = typer.Option("import,identify,replay", "--steps", help="Comma list of import, identify, replay, sweep, report."),  # noqa: E501
-    preset: str | None = typer.Option(None, "--preset", help="Signal-map preset."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal map TOML."),  # noqa: B008
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML."),  # noqa: B008
-    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Replayed controllers."),
-    load_model: str = typer.Option("auto", "--load-model", help="Load model of identify (auto: coulomb unless another explains the log much better)."),  # noqa: E501
-    space_path: Path | None = typer.Option(None, "--space", help="Space TOML for the sweep step."),  # noqa: B008
-    samples: int = typer.Option(256, "--samples", help="Gain sets per file for the sweep step."),
+    out: Path = typer.Option(..., "-o", "--output", metavar="OUT_DIR", help="Output folder."),  # noqa: B008
+    scheduler: str | None = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT", help="tcp://HOST:PORT of a Dask scheduler."),  # noqa: E501
+    workers: int = typer.Option(2, "--workers", metavar="N", help="Worker processes of the local cluster."),  # noqa: E501
+    steps: str = typer.Option("import,identify,replay", "--steps", metavar="STEP[,STEP...]", help="Comma list of import, identify, replay, sweep, report."),  # noqa: E501
+    preset: str | None = cc.PRESET_OPTION,
+    map_path: Path | None = cc.MAP_OPTION,
+    vehicle: Path | None = cc.VEHICLE_OPTION,
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", metavar="NAME[,NAME...]", help="Replayed controllers."),  # noqa: E501
+    load_model: str = typer.Option("auto", "--load-model", metavar="MODEL", help="Load model of identify (auto: coulomb unless another explains the log much better)."),  # noqa: E501
+    space_path: Path | None = typer.Option(None, "--space", metavar="SPACE.toml", help="Space TOML for the sweep step."),  # noqa: B008, E501
+    samples: int = typer.Option(256, "--samples", metavar="N", help="Gain sets per file for the sweep step."),  # noqa: E501
     force: bool = typer.Option(False, "--force", help="Redo files already done."),
-    lock_wait: float = typer.Option(10.0, "--lock-wait", help="Seconds to wait for another batch on OUT."),  # noqa: E501
+    lock_wait: float = typer.Option(10.0, "--lock-wait", metavar="SECONDS", help="Seconds to wait for another batch on OUT."),  # noqa: E501
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.

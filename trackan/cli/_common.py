@@ -8,21 +8,26 @@ import math
 import os
 import stat
 import sys
-from collections.abc import Callable, Mapping
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
-from trackan._progress import reporting, stage
+from trackan._progress import QUIET_START_S, reporting, stage
 from trackan._text import clean, cut
 from trackan.errors import ConfigError, OutputError, TrackanError
 
 if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --help)
+    from rich.console import Console
+    from rich.table import Table
+
     from trackan.model.drive import DriveParams
     from trackan.run import FieldRun
 
 __all__ = [
+    "CONTEXT_SETTINGS",
     "EXIT_BAD_INPUT",
     "JSON_OPTION",
     "MAP_OPTION",
@@ -31,10 +36,13 @@ __all__ = [
     "PRESET_OPTION",
     "QUIET_OPTION",
     "VEHICLE_OPTION",
+    "VERBOSE_OPTION",
     "check_count",
     "check_output",
     "check_rate",
     "cli_errors",
+    "console",
+    "default_output",
     "echo",
     "load_run",
     "outputs_checked",
@@ -44,20 +52,28 @@ __all__ = [
     "print_json",
     "read_gains_file",
     "read_params_file",
+    "table",
 ]
 
 EXIT_BAD_INPUT = 2
+#: The app's and every command's context: ``-h`` as well as ``--help``.
+CONTEXT_SETTINGS: dict[str, Any] = {"help_option_names": ["-h", "--help"]}
 # the options the commands that read a log share, declared once
-PRESET_OPTION = typer.Option(None, "--preset", help="Signal-map preset for raw logs.")
-MAP_OPTION = typer.Option(None, "--map", help="Signal-map TOML for raw logs.")
-VEHICLE_OPTION = typer.Option(None, "--vehicle", help="Vehicle TOML.")
+PRESET_OPTION = typer.Option(None, "--preset", metavar="NAME",
+                             help="Signal-map preset for raw logs.")
+MAP_OPTION = typer.Option(None, "--map", metavar="MAP.toml", help="Signal-map TOML for raw logs.")
+VEHICLE_OPTION = typer.Option(None, "--vehicle", metavar="VEHICLE.toml", help="Vehicle TOML.")
 JSON_OPTION = typer.Option(False, "--json", help="Print JSON on stdout.")
 QUIET_OPTION = typer.Option(
     False, "--quiet", "-q",
     help="No progress on stderr (by default: a line per stage once the work takes a while, "
-         "or one live line on a terminal).")
+         "or one live line on a terminal); warnings and errors still show.")
+VERBOSE_OPTION = typer.Option(
+    False, "--verbose", "-v",
+    help="More detail on stderr: every stage as a line from the start, with its time; where "
+         "each warning comes from; on a log that cannot be read, the reader's full text.")
 PLANT_MODEL_OPTION = typer.Option(
-    "auto", "--plant-model",
+    "auto", "--plant-model", metavar="auto|coupled|one-track",
     help="auto (default: coupled when the log allows, else one-track, and the notes say why), "
          "coupled (both drives, thrust on slip and the body, identified from the log; needs "
          "both sides' ω, u and v, yaw_rate) or one-track (each drive alone under the logged "
@@ -79,19 +95,66 @@ def _fail(text: str) -> typer.Exit:
     return typer.Exit(EXIT_BAD_INPUT)
 
 
+class _Lines:
+    """A stream seen as no terminal: with ``--verbose`` the stages stay on stderr as lines
+    (`trackan._progress.reporting` shows one live line on a terminal)."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        return int(self._stream.write(text) or 0)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
+def _warning_lines(verbose: bool) -> Callable[..., None]:
+    """A `warnings.showwarning` that says each Python warning once, as one cleaned line
+    ``trackan: warning: …`` on stderr (with ``verbose``, its category and origin too)."""
+    said: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        text = " ".join(str(message).split())
+        if text in said:
+            return
+        said.add(text)
+        where = f" ({category.__name__}, {Path(filename).name}:{lineno})" if verbose else ""
+        typer.echo(f"trackan: warning: {clean(text)}{where}", err=True)
+
+    return show
+
+
 def cli_errors(fn: F) -> F:
     """Turn trackan's errors, and the system's refusal to write or read a file (a full
     disk, a read-only folder), into one line on stderr and exit code 2 (never a traceback).
     The line is cleaned (`trackan._text.clean`): a log's text in a message cannot reach the
     terminal raw. While the command runs, the library's stages are shown on stderr
-    (`trackan._progress.reporting`; none with a ``quiet`` option set)."""
+    (`trackan._progress.reporting`; none with a ``quiet`` option set, every one as a line with
+    ``verbose``), and Python warnings become one line each (`_warning_lines`). With
+    ``verbose``, an error that keeps a longer text (``detail``) prints it first."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        quiet, verbose = bool(kwargs.get("quiet", False)), bool(kwargs.get("verbose", False))
         try:
-            with reporting(quiet=bool(kwargs.get("quiet", False))):
-                return fn(*args, **kwargs)
+            if quiet and verbose:
+                raise ConfigError("give --verbose or --quiet, not both")
+            with warnings.catch_warnings():
+                warnings.showwarning = _warning_lines(verbose)
+                stream = _Lines(sys.stderr) if verbose else None
+                with reporting(quiet=quiet, stream=stream, after=0.0 if verbose else
+                               QUIET_START_S):
+                    return fn(*args, **kwargs)
         except TrackanError as err:
+            detail = getattr(err, "detail", None)
+            if verbose and detail:
+                for line in str(detail).splitlines():
+                    typer.echo(clean(line, 4000), err=True)
             raise _fail(str(err)) from None
         except OSError as err:  # the system said no: a disk, a folder, a permission
             where = f"{err.filename}: " if err.filename else ""
@@ -146,6 +209,51 @@ def check_output(path: Path | None, option: str, *, folder: bool = False) -> Non
         raise OutputError(f"{option} {path}: the folder {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"{option} {path}: the folder {parent} is not writable")
+
+
+def default_output(source: Path, suffix: str, option: str = "-o") -> Path:
+    """The output a command writes when ``option`` is not given: ``source``'s name with
+    ``suffix`` in the current folder (``run.bag`` → ``./run.parquet``, a bag folder
+    ``drive/`` → ``./drive.parquet``). It is never ``source`` itself: that is an
+    `OutputError` asking for ``option``."""
+    name = Path(source.name).stem if source.suffix else source.name
+    out = Path(f"{name or 'trackan'}{suffix}")
+    try:
+        same = out.exists() and source.exists() and out.samefile(source)
+    except OSError:
+        same = False
+    if same:
+        raise OutputError(f"{source}: the default output {out} is the input itself; give "
+                          f"{option} FILE")
+    return out
+
+
+#: Width of the tables and lines off a terminal (a pipe, a file, CI) when COLUMNS is not
+#: set: wide enough that nothing is folded at 80 columns.
+PIPE_WIDTH = 10_000
+
+
+def console() -> Console:
+    """A rich console on stdout for tables and lines: a terminal's own width (or COLUMNS);
+    off a terminal, COLUMNS when set, else `PIPE_WIDTH` (no 80-column limit)."""
+    from rich.console import Console  # lazy: rich only when a table is printed (start-up)
+
+    con = Console(highlight=False)
+    if not con.is_terminal and not os.environ.get("COLUMNS", "").isdigit():
+        con = Console(highlight=False, width=PIPE_WIDTH)
+    return con
+
+
+def table(title: str | None, heads: Sequence[tuple[str, str]]) -> Table:
+    """A rich table with the columns ``(header, justify)``, each folded onto more lines when
+    the console is too narrow (never cut: no number is printed truncated). Title and headers
+    are printed as given (escape markup in them first)."""
+    from rich.table import Table  # lazy: rich only when a table is printed (start-up)
+
+    t = Table(title=title)
+    for head, justify in heads:
+        t.add_column(head, justify=justify, overflow="fold")  # type: ignore[arg-type]
+    return t
 
 
 def outputs_checked(fn: F, check: Callable[[Mapping[str, Any]], None]) -> F:

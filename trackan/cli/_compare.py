@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -58,17 +57,19 @@ def compare_cmd(
     logs: list[Path] = typer.Argument(..., metavar="LOG [LOG ...]", help="Field logs (any format), one per driven run."),  # noqa: B008, E501
     gains_for: list[str] = typer.Option([], "--gains-for", metavar="LOG=G.toml", help="The logged controller of LOG and its gains: a gains TOML with one table (repeat per log). Without it, what the log says made it; else 'controller unknown'."),  # noqa: B008, E501
     baseline: str | None = typer.Option(None, "--baseline", metavar="LOG", help="The run the improvements are relative to (default the first)."),  # noqa: E501
-    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides, for every replay (default: identified on each log, else nominal)."),  # noqa: E501
-    params: Path | None = typer.Option(None, "--params", help="Params TOML ([left]/[right] m, n) for every replay."),  # noqa: B008, E501
-    u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
-    window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
-    ref_tol: float = typer.Option(0.02, "--ref-tol", help="References agree when their RMS difference is at most this share of the reference's RMS."),  # noqa: E501
+    plant: str | None = typer.Option(None, "--plant", metavar="M,N", help="M,N for both sides, for every replay (default: identified on each log, else nominal)."),  # noqa: E501
+    params: Path | None = typer.Option(None, "--params", metavar="PARAMS.toml", help="Params TOML ([left]/[right] m, n) for every replay."),  # noqa: B008, E501
+    u_max: float = typer.Option(24.0, "--u-max", metavar="VOLTS", help="Command limit [V]."),
+    window: str | None = typer.Option(None, "--window", metavar="T0:T1", help="Metrics window T0:T1 [s]."),  # noqa: E501
+    ref_tol: float = typer.Option(0.02, "--ref-tol", metavar="SHARE", help="References agree when their RMS difference is at most this share of the reference's RMS."),  # noqa: E501
     plant_model: str = cc.PLANT_MODEL_OPTION,
     preset: str | None = cc.PRESET_OPTION,
     map_path: Path | None = cc.MAP_OPTION,
     vehicle: Path | None = cc.VEHICLE_OPTION,
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout (schema trackan.analysis.compare/1)."),  # noqa: E501
-    html: Path | None = typer.Option(None, "--html", metavar="OUT.html", help="Write the comparison as a self-contained HTML page."),  # noqa: B008, E501
+    out: Path | None = typer.Option(None, "-o", "--output", metavar="COMPARE.html", help="Write the comparison as a self-contained HTML page."),  # noqa: B008, E501
+    html: Path | None = typer.Option(None, "--html", metavar="COMPARE.html", hidden=True, help="Deprecated: -o/--output."),  # noqa: B008, E501
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Compare field runs: each run's logged controller and measured RMSE, MAXE and chattering
@@ -80,7 +81,10 @@ def compare_cmd(
     # lazy: the command loads the library when it runs (start-up)
     from trackan.analysis.compare import compare_runs
 
-    check_output(html, "--html")
+    if html is not None and out is not None:
+        raise ConfigError("give -o/--output (or the deprecated --html), not both")
+    page, page_opt = (out, "-o") if html is None else (html, "--html")
+    check_output(page, page_opt)
     missing = [p for p in logs if not p.exists()]
     if missing:
         raise ConfigError(f"{missing[0]}: no such file")
@@ -104,12 +108,14 @@ def compare_cmd(
         raise ConfigError("no log could be read: " + "; ".join(
             f"{r.name}: {r.error}" for r in cmp.runs))
     wrote = None
-    if html is not None:
+    if page is not None:
         # lazy: the command loads the library when it runs (start-up)
         from trackan.report.compare import build_compare_report
 
-        build_compare_report(cmp, html)
-        wrote = f"wrote {html}"
+        build_compare_report(cmp, page)
+        if html is not None:  # said once the work is done: an error stays one line
+            typer.echo("trackan: warning: --html is deprecated; use -o/--output", err=True)
+        wrote = f"wrote {page}"
     if as_json:
         doc = cmp.to_dict()
         if wrote:
@@ -131,27 +137,15 @@ def _fmt(v: Any, pct: bool = False) -> str:
     return str(v)
 
 
-def _console() -> Any:
-    from rich.console import Console  # lazy: rich only when a terminal shows progress
-
-    con = Console(highlight=False)
-    if not con.is_terminal:  # a pipe or a file: COLUMNS when set, else wide
-        cols_env = os.environ.get("COLUMNS", "")
-        con = Console(highlight=False, width=int(cols_env) if cols_env.isdigit() else 200)
-    return con
-
-
 def _print(cmp: Any) -> None:
-    from rich.markup import escape  # lazy: rich only when a terminal shows progress
-    from rich.table import Table  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a table is printed (start-up)
 
-    con = _console()
+    con = cc.console()
 
     def table(title: str, heads: list[str], rows: list[list[Any]]) -> None:
-        t = Table(title=escape(clean(title)))
-        for h in heads:
-            t.add_column(escape(clean(h)), justify="right" if h.endswith(("]", "%", "err"))
-                         or h.startswith(("Δ", "err")) else "left")
+        t = cc.table(escape(clean(title)), [
+            (escape(clean(h)), "right" if h.endswith(("]", "%", "err"))
+             or h.startswith(("Δ", "err")) else "left") for h in heads])
         for r in rows:
             t.add_row(*(escape(clean(x)) for x in r))
         con.print(t)

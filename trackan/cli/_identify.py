@@ -53,21 +53,24 @@ def _pm(v: float | None, ci: tuple[float, float] | list[float] | None, unit: str
 @cli_errors
 def identify_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
-    side: str = typer.Option("both", "--side", help="left, right or both."),
-    window: str | None = typer.Option(None, "--window", help="T0:T1 [s] of the run to use."),
-    load_model: str = typer.Option("auto", "--load-model",
+    side: str = typer.Option("both", "--side", metavar="left|right|both",
+                             help="left, right or both."),
+    window: str | None = typer.Option(None, "--window", metavar="T0:T1",
+                                      help="T0:T1 [s] of the run to use."),
+    load_model: str = typer.Option("auto", "--load-model", metavar="MODEL",
                                    help="constant, coulomb, paper, coulomb+paper, traction, "
                                         "drift, or auto (coulomb unless another model cuts "
                                         "the residual by 30 % or more)."),
-    method: str = typer.Option("ls+oe", "--method", help="ls or ls+oe."),
+    method: str = typer.Option("ls+oe", "--method", metavar="ls|ls+oe", help="ls or ls+oe."),
     moving_only: bool = typer.Option(False, "--moving-only",
                                      help="Use only samples where both tracks move."),
     pooled: bool = typer.Option(False, "--pooled", help="Also fit one m, n for both sides."),
-    loss: str = typer.Option("linear", "--loss", help="Output-error loss (soft_l1, huber…)."),
-    bootstrap: int = typer.Option(0, "--bootstrap",
+    loss: str = typer.Option("linear", "--loss", metavar="LOSS",
+                             help="Output-error loss (soft_l1, huber…)."),
+    bootstrap: int = typer.Option(0, "--bootstrap", metavar="N",
                                   help="Moving-block bootstrap refits for the CIs (blocks of "
                                        "the HAC lag) instead of the HAC sandwich."),
-    interval: str = typer.Option("hac", "--intervals",
+    interval: str = typer.Option("hac", "--intervals", metavar="hac|jacobian",
                                  help="hac (Newey–West, the default) or jacobian (white "
                                       "residuals only)."),
     hint: bool = typer.Option(True, "--hint/--no-hint",
@@ -76,11 +79,12 @@ def identify_cmd(
     vehicle: Path | None = cc.VEHICLE_OPTION,
     preset: str | None = cc.PRESET_OPTION,
     map_path: Path | None = cc.MAP_OPTION,
-    out: Path | None = typer.Option(None, "-o", "--output",  # noqa: B008
+    out: Path | None = typer.Option(None, "-o", "--output", metavar="PARAMS.toml",  # noqa: B008
                                     help="Write params TOML for `trackan replay --params`."),
     as_json: bool = cc.JSON_OPTION,
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
-    model: str = typer.Option("auto", "--model",
+    model: str = typer.Option("auto", "--model", metavar="auto|coupled|one-track",
                               help="coupled (drives + thrust on slip + body, needs v and "
                                    "yaw_rate), one-track (per side, the body absorbed into m), "
                                    "or auto (coupled when the log has v and yaw_rate)."),

@@ -7,8 +7,9 @@ from typing import Any
 
 import typer
 
+from trackan.cli import _common as cc
 from trackan.cli._common import check_rate, cli_errors, echo, print_json
-from trackan.errors import ConfigError, LogReadError
+from trackan.errors import ConfigError
 
 __all__ = ["import_cmd", "info_cmd", "map_cmd", "simulate_cmd"]
 
@@ -37,39 +38,29 @@ def parse_bytes(text: str | None) -> int:
     return int(val * _UNITS[unit])
 
 
-def _verbose(err: LogReadError, verbose: bool) -> None:
-    if verbose and err.detail:
-        typer.echo(err.detail, err=True)
-
-
-_VERBOSE = typer.Option(False, "--verbose", help="On an error, print the library's full text.")
-_MAXMEM = typer.Option(None, "--max-memory",
+_MAXMEM = typer.Option(None, "--max-memory", metavar="SIZE",
                        help="Reading budget: decoded bytes in flight (e.g. 512M, 2G; default 1G).")
+_LOG = typer.Argument(..., metavar="LOG", help="Log file or ROS2 bag folder.")
 
 
 @cli_errors
 def info_cmd(
-    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
+    log: Path = _LOG,
     as_json: bool = typer.Option(False, "--json", help="Print JSON on stdout."),
-    verbose: bool = _VERBOSE,
+    verbose: bool = cc.VERBOSE_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     max_memory: str | None = _MAXMEM,
 ) -> None:
     """List a log's topics or message types with counts and rates, and what each preset finds."""
     from trackan.io import log_info  # lazy: the command loads the library when it runs (start-up)
 
-    try:
-        doc = log_info(log, max_memory=parse_bytes(max_memory))
-    except LogReadError as err:
-        _verbose(err, verbose)
-        raise
+    doc = log_info(log, max_memory=parse_bytes(max_memory))
     if as_json:
         print_json(doc)
         return
-    from rich.console import Console  # lazy: rich only when a terminal shows progress
-    from rich.markup import escape  # lazy: rich only when a terminal shows progress
-    from rich.table import Table  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a table is printed (start-up)
 
-    con = Console(highlight=False, width=140)
+    con = cc.console()
     # lazy: the command loads the library when it runs (start-up)
     from trackan.io._limits import clean_text
 
@@ -77,9 +68,8 @@ def info_cmd(
     con.print(clean_text(f"{log}: {doc['format']}, " + (f"{dur:.3f} s" if dur is not None else
                                                          "duration unknown"), 400),
               markup=False, soft_wrap=True)
-    t = Table()
-    for h in ("source", "type", "count", "rate_hz"):
-        t.add_column(h, no_wrap=True, overflow="ellipsis")
+    t = cc.table(None, [("source", "left"), ("type", "left"), ("count", "right"),
+                        ("rate [Hz]", "right")])
     for s in doc["sources"]:
         t.add_row(escape(clean_text(str(s["name"]))),
                   escape(clean_text(str(s["type"])) + (" (skipped)" if s.get("skipped")
@@ -143,18 +133,25 @@ def _report_lines(run: Any) -> list[str]:
 
 @cli_errors
 def import_cmd(
-    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
-    out: Path = typer.Option(..., "-o", "--output", help="FieldRun Parquet to write."),  # noqa: B008
+    log: Path = _LOG,
+    out: Path | None = typer.Option(  # noqa: B008
+        None, "-o", "--output", metavar="RUN.parquet",
+        help="FieldRun Parquet to write (default: LOG's name with .parquet in the current "
+             "folder, e.g. run.bag → ./run.parquet; an existing one is replaced, as every "
+             "output is, and a note says so)."),
     preset: str | None = typer.Option(
-        None, "--preset", help="Signal-map preset: trackan, ros-diff-drive, ardupilot-rover or "
-                               "auto (the default: the one that finds the most drive signals)."),
-    map_path: Path | None = typer.Option(None, "--map", help="Signal-map TOML (wins over "  # noqa: B008
-                                                             "the automatic preset)."),
-    vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML (geometry, "  # noqa: B008
-                                                                "battery_v)."),
-    rate_hz: float = typer.Option(100.0, "--rate-hz", help="Control clock in Hz."),
+        None, "--preset", metavar="NAME",
+        help="Signal-map preset: trackan, ros-diff-drive, ardupilot-rover or auto (the "
+             "default: the one that finds the most drive signals)."),
+    map_path: Path | None = typer.Option(None, "--map", metavar="MAP.toml",  # noqa: B008
+                                         help="Signal-map TOML (wins over the automatic "
+                                              "preset)."),
+    vehicle: Path | None = typer.Option(None, "--vehicle", metavar="VEHICLE.toml",  # noqa: B008
+                                        help="Vehicle TOML (geometry, battery_v)."),
+    rate_hz: float = typer.Option(100.0, "--rate-hz", metavar="HZ", help="Control clock [Hz]."),
     as_json: bool = typer.Option(False, "--json", help="Print the import report as JSON."),
-    verbose: bool = _VERBOSE,
+    verbose: bool = cc.VERBOSE_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     max_memory: str | None = _MAXMEM,
 ) -> None:
     """Read LOG into a FieldRun (Parquet) and print the import report."""
@@ -163,13 +160,16 @@ def import_cmd(
     from trackan.io import open_run  # lazy: the command loads the library when it runs (start-up)
 
     check_rate(rate_hz)
-    try:
-        run = open_run(log, preset=preset, signal_map=map_path, vehicle=vehicle,
-                       rate_hz=rate_hz, max_memory=parse_bytes(max_memory))
-    except LogReadError as err:
-        _verbose(err, verbose)
-        raise
+    replaced = False
+    if out is None:  # the default, unlike a named -o, is not the user's choice: say it
+        out = cc.default_output(log, ".parquet")
+        cc.check_output(out, "-o")
+        replaced = out.is_file()
+    run = open_run(log, preset=preset, signal_map=map_path, vehicle=vehicle, rate_hz=rate_hz,
+                   max_memory=parse_bytes(max_memory))
     run.to_parquet(out)
+    if replaced:
+        echo(f"trackan: note: replaced the existing {out}", err=True)
     if as_json:
         print_json({"output": str(out), "samples": len(run.data), "duration_s": run.duration,
                     "columns": list(run.data.columns),
@@ -182,9 +182,11 @@ def import_cmd(
 
 @cli_errors
 def map_cmd(
-    log: Path = typer.Argument(..., help="Log file or ROS2 bag folder."),  # noqa: B008
-    out: Path = typer.Option(..., "-o", "--output", help="Signal-map TOML to write."),  # noqa: B008
-    verbose: bool = _VERBOSE,
+    log: Path = _LOG,
+    out: Path = typer.Option(..., "-o", "--output", metavar="MAP.toml",  # noqa: B008
+                             help="Signal-map TOML to write."),
+    verbose: bool = cc.VERBOSE_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
     max_memory: str | None = _MAXMEM,
 ) -> None:
     """Write a starter signal map for LOG: what the best preset finds, and every source of the
@@ -195,11 +197,7 @@ def map_cmd(
     # lazy: the command loads the library when it runs (start-up)
     from trackan.io import starter_map
 
-    try:
-        text, mapped = starter_map(log, max_memory=parse_bytes(max_memory))
-    except LogReadError as err:
-        _verbose(err, verbose)
-        raise
+    text, mapped = starter_map(log, max_memory=parse_bytes(max_memory))
     atomic_write_text(out, text)
     echo(f"wrote {out}: {mapped} signal(s) mapped"
          + ("" if mapped else " (none found: every candidate source is listed, commented)"))
@@ -207,15 +205,19 @@ def map_cmd(
 
 @cli_errors
 def simulate_cmd(
-    path: str = typer.Option("L", "--path", help="L or U."),
-    soil: str = typer.Option("sandy-loam", "--soil", help="Soil preset."),
-    controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid."),  # noqa: E501
-    fmt: str = typer.Option("parquet", "--format",
+    path: str = typer.Option("L", "--path", metavar="L|U", help="The path driven: L or U."),
+    soil: str = typer.Option("sandy-loam", "--soil", metavar="NAME", help="Soil preset."),
+    controller: str = typer.Option("aitsm", "--controller", "--controllers", metavar="NAME",
+                                   help="aitsm, smc or pid."),
+    fmt: str = typer.Option("parquet", "--format", metavar="FORMAT",
                             help="mcap, bag, ros2, ros2-mcap, tlog, bin or parquet."),
-    out: Path = typer.Option(..., "-o", "--output", help="File (or bag folder) to write."),  # noqa: B008
-    seed: int = typer.Option(0, "--seed"),
-    duration: float | None = typer.Option(None, "--duration", help="Seconds (default: to "
-                                                                    "the path end)."),
+    out: Path = typer.Option(..., "-o", "--output", metavar="FILE",  # noqa: B008
+                             help="File (or bag folder) to write."),
+    seed: int = typer.Option(0, "--seed", metavar="N", help="Seed of the simulation."),
+    duration: float | None = typer.Option(None, "--duration", metavar="SECONDS",
+                                          help="Seconds (default: to the path end)."),
+    verbose: bool = cc.VERBOSE_OPTION,
+    quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Simulate a closed-loop field run and write it in a log format."""
     # lazy: the command loads the library when it runs (start-up)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -51,33 +50,35 @@ def _replay_bytes(samples: int, controllers: int) -> int:
 @cli_errors
 def replay_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Log or run file (any format)."),  # noqa: B008
-    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Comma-separated."),
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", metavar="NAME[,NAME...]",
+                                    help="Comma-separated."),
     gains: str = typer.Option(
-        "auto", "--gains",
+        "auto", "--gains", metavar="auto|paper|GAINS.toml",
         help="auto (designed for the plant and the log's rate; the default), paper (Table 1), "
              "or a path: Gains TOML ([aitsm], [smc], [pid]); controllers it leaves out: auto."),
-    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
-    params: Path | None = typer.Option(None, "--params", help="Params TOML ([left]/[right] m, n)."),  # noqa: B008
-    u_max: float = typer.Option(24.0, "--u-max", help="Command limit [V]."),
-    window: str | None = typer.Option(None, "--window", help="Metrics window T0:T1 [s]."),
-    rate_hz: float | None = typer.Option(None, "--rate-hz", help="Controller rate [Hz]."),
-    noise: float = typer.Option(0.0, "--noise", help="Measurement-noise σ [rad/s]."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
+    plant: str | None = typer.Option(None, "--plant", metavar="M,N", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", metavar="PARAMS.toml", help="Params TOML ([left]/[right] m, n)."),  # noqa: B008, E501
+    u_max: float = typer.Option(24.0, "--u-max", metavar="VOLTS", help="Command limit [V]."),
+    window: str | None = typer.Option(None, "--window", metavar="T0:T1", help="Metrics window T0:T1 [s]."),  # noqa: E501
+    rate_hz: float | None = typer.Option(None, "--rate-hz", metavar="HZ", help="Controller rate [Hz]."),  # noqa: E501
+    noise: float = typer.Option(0.0, "--noise", metavar="SIGMA", help="Measurement-noise σ [rad/s]."),  # noqa: E501
+    seed: int = typer.Option(0, "--seed", metavar="N", help="Seed of the noise."),
     preset: str | None = cc.PRESET_OPTION,
     map_path: Path | None = cc.MAP_OPTION,
     vehicle: Path | None = cc.VEHICLE_OPTION,
-    load: str = typer.Option("reconstructed", "--load",
+    load: str = typer.Option("reconstructed", "--load", metavar="reconstructed|exact|none",
                              help="Load from the log: reconstructed (smoothed), exact (the "
                                   "residual that replays the log as itself) or none. With "
                                   "--plant-model auto the coupled plant and the one-track "
                                   "fallback always take the exact residual."),
     plant_model: str = cc.PLANT_MODEL_OPTION,
     sensor: str = typer.Option(
-        "auto", "--sensor",
+        "auto", "--sensor", metavar="auto|mean|sample",
         help="What the log's ω is, for the coupled plant: mean (encoder counts differenced "
              "per period), sample, or auto (the mean when the log's loop dead time is at least "
              "half a period)."),
     as_json: bool = cc.JSON_OPTION,
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
     emit_params: tuple[str, str] | None = EMIT_OPTION,
     node_name: str = NODE_OPTION,
@@ -189,26 +190,20 @@ def _diverged_at(v: Any) -> float | None:
 
 
 def _print_table(run_path: Path, res: Any, records: list[dict[str, Any]], an: Any) -> None:
-    from rich.console import Console  # lazy: rich only when a terminal shows progress
-    from rich.markup import escape  # lazy: rich only when a terminal shows progress
-    from rich.table import Table  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a table is printed (start-up)
 
-    con = Console(highlight=False)
-    if not con.is_terminal:  # a pipe or a file: COLUMNS when set, else wide
-        cols_env = os.environ.get("COLUMNS", "")
-        con = Console(highlight=False, width=int(cols_env) if cols_env.isdigit() else 160)
+    con = cc.console()
     narrow = con.width < 130  # the full table is 123 columns: drop the least-read ones
-    t = Table(title=escape(clean(f"replay of {run_path} at {res.rate_hz:g} Hz, "
-                                 f"u_max = {res.u_max:g} V")))
     cols: tuple[str, ...] = ("rmse", "maxe", "iae", "energy", "tv_rate", "hf_share",
                              "reversal_rate", "saturated_share")
     if narrow:
         cols = ("rmse", "maxe", "tv_rate", "hf_share", "saturated_share")
-    for h in ("controller", "side", *cols, "verdict"):
-        t.add_column(h, justify="left" if h in ("controller", "side", "verdict") else "right")
     interval = "rmse_lo" in res.metrics.columns
-    if interval:
-        t.add_column("rmse 90 %", justify="right")
+    t = cc.table(escape(clean(f"replay of {run_path} at {res.rate_hz:g} Hz, "
+                              f"u_max = {res.u_max:g} V")),
+                 [(h, "left" if h in ("controller", "side", "verdict") else "right")
+                  for h in ("controller", "side", *cols, "verdict",
+                            *(("rmse 90 %",) if interval else ()))])
     for r in records:
         verdict = r["verdict"]
         at = _diverged_at(r["diverged_at"])

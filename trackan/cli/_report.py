@@ -27,17 +27,18 @@ __all__ = ["report_cmd"]
 @cli_errors
 def report_cmd(
     source: Path = typer.Argument(..., metavar="LOG_OR_OUTPUT_DIR", help="A log, a FieldRun, a batch file folder or a batch OUT folder."),  # noqa: B008, E501
-    out: Path | None = typer.Option(None, "-o", "--output", help="HTML file (default: report.html; index.html for a batch)."),  # noqa: B008, E501
-    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", help="Replayed controllers."),
-    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML."),  # noqa: B008
-    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
-    params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
-    sweep: Path | None = typer.Option(None, "--sweep", help="A sweep table (Parquet) to show."),  # noqa: B008
+    out: Path | None = typer.Option(None, "-o", "--output", metavar="REPORT.html", help="HTML file (default: report.html; index.html for a batch)."),  # noqa: B008, E501
+    controllers: str = typer.Option("aitsm,smc,pid", "--controllers", metavar="NAME[,NAME...]", help="Replayed controllers."),  # noqa: E501
+    gains: Path | None = typer.Option(None, "--gains", metavar="GAINS.toml", help="Gains TOML."),  # noqa: B008
+    plant: str | None = typer.Option(None, "--plant", metavar="M,N", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", metavar="PARAMS.toml", help="Params TOML from trackan identify."),  # noqa: B008, E501
+    sweep: Path | None = typer.Option(None, "--sweep", metavar="SWEEP.parquet", help="A sweep table (Parquet) to show."),  # noqa: B008, E501
     no_identify: bool = typer.Option(False, "--no-identify", help="Skip the identification."),
     preset: str | None = cc.PRESET_OPTION,
     map_path: Path | None = cc.MAP_OPTION,
     vehicle: Path | None = cc.VEHICLE_OPTION,
-    workers: int | None = typer.Option(None, "--workers", help="Processes rendering a batch OUT folder's reports (default: the CPU count; 1: one at a time)."),  # noqa: E501
+    workers: int | None = typer.Option(None, "--workers", metavar="N", help="Processes rendering a batch OUT folder's reports (default: the CPU count; 1: one at a time)."),  # noqa: E501
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
 ) -> None:
     """Write one HTML file: first how the logged run went (plant and gains used, its metrics and

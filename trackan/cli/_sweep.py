@@ -19,40 +19,43 @@ __all__ = ["sweep_cmd"]
 @cc.cli_errors
 def sweep_cmd(
     run_path: Path = typer.Argument(..., metavar="LOG", help="Any supported log or a FieldRun."),  # noqa: B008
-    controller: str = typer.Option("aitsm", "--controller", "--controllers", help="aitsm, smc or pid (one)."),  # noqa: E501
-    space_path: Path | None = typer.Option(None, "--space", help="Space TOML ([aitsm] k1 = {min, max, scale})."),  # noqa: B008, E501
-    grid: list[str] = typer.Option([], "--grid", help="NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT or NAME=V1,V2 (repeatable)."),  # noqa: B008, E501
-    method: str = typer.Option("grid", "--method", help="grid, random, lhs or optuna."),
-    samples: int | None = typer.Option(None, "--samples", help="Sets to draw (random, lhs, optuna)."),  # noqa: E501
-    seed: int = typer.Option(0, "--seed", help="Sampling seed."),
-    objective: str = typer.Option("rmse", "--objective", help="Metric to minimise (worst side)."),
-    chatter: str = typer.Option("tv_rate", "--chatter", help="Chattering index of the Pareto front."),  # noqa: E501
-    constraint: list[str] = typer.Option([], "--constraint", help='e.g. "tv_rate<=20" (repeatable).'),  # noqa: B008, E501
-    side: str = typer.Option("both", "--side", help="left, right or both."),
-    gains: Path | None = typer.Option(None, "--gains", help="Gains TOML whose [CONTROLLER] table gives the gains not swept (default: the gains designed for the plant, as replay --gains auto); it is replayed as a reference row too."),  # noqa: B008, E501
-    plant: str | None = typer.Option(None, "--plant", help="M,N for both sides."),
-    params: Path | None = typer.Option(None, "--params", help="Params TOML from trackan identify."),  # noqa: B008
-    u_max: float = typer.Option(24.0, "--u-max", help="Voltage limit [V]."),
-    window: str | None = typer.Option(None, "--window", help="T0:T1 [s]."),
-    top: int = typer.Option(10, "--top", help="Rows of the ranking to print."),
-    out: Path | None = typer.Option(None, "-o", "--output", help="Write the full table (Parquet)."),  # noqa: B008
-    emit_gains: Path | None = typer.Option(None, "--emit-gains", help="Write the best set as a gains TOML."),  # noqa: B008, E501
+    controller: str = typer.Option("aitsm", "--controller", "--controllers", metavar="NAME", help="aitsm, smc, pid or ardupilot-wrc (one)."),  # noqa: E501
+    space_path: Path | None = typer.Option(None, "--space", metavar="SPACE.toml", help="Space TOML ([aitsm] k1 = {min, max, scale}). Without --space or --grid: the default space, each tuned gain ×0.25 to ×4 of the unswept gains (--gains, else designed), log-spaced (5 points a gain on a grid): aitsm k1, k2, lambda0, eta2; smc k, eta; pid kp, ki, kd; ardupilot-wrc WRC_RATE_FF, _P, _I, _D (a gain at 0 stays 0)."),  # noqa: B008, E501
+    grid: list[str] = typer.Option([], "--grid", metavar="NAME=LO:HI:COUNT", help="NAME=LO:HI:COUNT, NAME=LO:HI:log:COUNT or NAME=V1,V2 (repeatable)."),  # noqa: B008, E501
+    method: str = typer.Option("grid", "--method", metavar="grid|random|lhs|optuna", help="grid, random, lhs or optuna."),  # noqa: E501
+    samples: int | None = typer.Option(None, "--samples", metavar="N", help="Sets to draw (random, lhs, optuna)."),  # noqa: E501
+    seed: int = typer.Option(0, "--seed", metavar="N", help="Sampling seed."),
+    objective: str = typer.Option("rmse", "--objective", metavar="METRIC", help="Metric to minimise (worst side)."),  # noqa: E501
+    chatter: str = typer.Option("tv_rate", "--chatter", metavar="METRIC", help="Chattering index of the Pareto front."),  # noqa: E501
+    constraint: list[str] = typer.Option([], "--constraint", metavar="METRIC<=VALUE", help='e.g. "tv_rate<=20" (repeatable; <, <=, >, >=, ==).'),  # noqa: B008, E501
+    side: str = typer.Option("both", "--side", metavar="left|right|both", help="left, right or both."),  # noqa: E501
+    gains: Path | None = typer.Option(None, "--gains", metavar="GAINS.toml", help="Gains TOML whose [CONTROLLER] table gives the gains not swept (default: the gains designed for the plant, as replay --gains auto); it is replayed as a reference row too."),  # noqa: B008, E501
+    plant: str | None = typer.Option(None, "--plant", metavar="M,N", help="M,N for both sides."),
+    params: Path | None = typer.Option(None, "--params", metavar="PARAMS.toml", help="Params TOML from trackan identify."),  # noqa: B008, E501
+    u_max: float = typer.Option(24.0, "--u-max", metavar="VOLTS", help="Voltage limit [V]."),
+    window: str | None = typer.Option(None, "--window", metavar="T0:T1", help="Metrics window T0:T1 [s]."),  # noqa: E501
+    top: int = typer.Option(10, "--top", metavar="N", help="Rows of the ranking to print."),
+    out: Path | None = typer.Option(None, "-o", "--output", metavar="SWEEP.parquet", help="Write the full table (Parquet)."),  # noqa: B008, E501
+    emit_gains: Path | None = typer.Option(None, "--emit-gains", metavar="GAINS.toml", help="Write the best set as a gains TOML."),  # noqa: B008, E501
     preset: str | None = cc.PRESET_OPTION,
     map_path: Path | None = cc.MAP_OPTION,
     vehicle: Path | None = cc.VEHICLE_OPTION,
     plant_model: str = cc.PLANT_MODEL_OPTION,
     as_json: bool = cc.JSON_OPTION,
+    verbose: bool = cc.VERBOSE_OPTION,
     quiet: bool = cc.QUIET_OPTION,
     emit_params: tuple[str, str] | None = EMIT_OPTION,
     node_name: str = NODE_OPTION,
 ) -> None:
-    """Replay many gain sets and rank them; print the best and the Pareto front."""
+    """Replay many gain sets and rank them; print the best and the Pareto front. Without
+    --space or --grid, a default space around the unswept gains (see --space). A best set on
+    an edge of the space is warned about on stderr, with the gain and the edge."""
     # lazy: the command loads the library when it runs (start-up)
-    from trackan.analysis.sweep import Space, parse_grid, sweep
+    from trackan.analysis.sweep import Space, default_space, parse_grid, sweep
 
     emit = check_emit(emit_params, [controller])
-    if (space_path is None) == (not grid):
-        raise ConfigError("give --space SPACE.toml or one or more --grid axes (not both)")
+    if space_path is not None and grid:
+        raise ConfigError("give --space SPACE.toml or one or more --grid axes, not both")
     if plant is not None and params is not None:
         raise ConfigError("give --plant or --params, not both")
     cc.check_count(seed, "--seed", 0, 2**63 - 1)
@@ -68,11 +71,12 @@ def sweep_cmd(
                               f"{', '.join(table) or 'none'}); the sweep is for {controller}")
         base = table[controller]
     wrc_base, wrc_lines = log_wrc_base(run_path, controller) if base is None else (None, [])
+    space: Space | None = None  # None: the default space, once the unswept gains are known
     if space_path is not None:
         space = Space.from_toml(space_path, controller)
-    else:
+    elif grid:
         space = Space(controller, tuple(parse_grid(g) for g in grid))
-    if method in ("grid", "random", "lhs", "optuna"):  # the sweep refuses other names itself
+    if space is not None and method in ("grid", "random", "lhs", "optuna"):
         space.size(method, samples)  # before the run is read or anything allocated
     # lazy: the command loads the library when it runs (start-up)
     from trackan.analysis.analyse import PLANT_MODELS, analyse, choose_gains, coupled_plant
@@ -95,13 +99,23 @@ def sweep_cmd(
         base, base_src = designed[controller], src[controller]
     else:
         base_src = f"given ({gains})"
+    space_line = []
+    if space is None:
+        space, line = default_space(controller, base)
+        space_line = [line]
     res = sweep(run, controller, space, side=side, objective=objective, chatter=chatter,
                 constraints=constraint, method=method, n=samples, seed=seed,
                 plant=an.coupled_plant if an.coupled_plant is not None else an.plant,
                 u_max=u_max, window=cc.parse_window(window), base=base,
                 disturbance="exact" if an.coupled_plant is None
                 and getattr(an, "fast_fit", None) is not None else None)
-    context = [cc.plant_line(an), *an.notes, f"unswept gains: {base_src}"]
+    context = [cc.plant_line(an), *an.notes, *res.notes, f"unswept gains: {base_src}",
+               *space_line]
+    for w in res.warnings:
+        typer.echo(f"trackan: warning: {clean(w)}", err=True)
+    if res.warnings and space_line:
+        typer.echo("trackan: note: the space was the default one; widen it with --grid "
+                   "NAME=LO:HI:log:COUNT (or --space SPACE.toml)", err=True)
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
@@ -115,7 +129,7 @@ def sweep_cmd(
         doc = res.summary(str(out) if out is not None else None)
         doc.update(plant_source=an.plant_source, plant_model=an.plant_model,
                    coupled_plant=cc.coupled_dict(an.coupled_plant), unswept_gains=base_src,
-                   notes=list(an.notes))
+                   notes=[*an.notes, *res.notes, *space_line])
         cc.print_json(doc)
         return
     _print(res, top, out, emit_gains, base_src)
@@ -125,19 +139,16 @@ def sweep_cmd(
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None,
            base_src: str = "given (--gains)") -> None:
-    from rich.console import Console  # lazy: rich only when a terminal shows progress
-    from rich.table import Table  # lazy: rich only when a terminal shows progress
+    from rich.markup import escape  # lazy: rich only when a table is printed (start-up)
 
-    con = Console(highlight=False)
-    if not con.is_terminal:
-        con = Console(highlight=False, width=160)
+    con = cc.console()
     swept = [c for c in res.gain_names if res.table[c].nunique() > 1]
     t = res.table
     ranked = t[t["feasible"]].sort_values(["objective", "chatter"]).head(top)
-    tab = Table(title=f"{res.controller} sweep: {res.n} gain sets, objective {res.objective} "
-                      f"(worst side), chattering index {res.chatter}")
-    for h in ("row", *swept, res.objective, res.chatter, "stable", "verdicts", "pareto"):
-        tab.add_column(h, justify="right")
+    tab = cc.table(escape(f"{res.controller} sweep: {res.n} gain sets, objective "
+                          f"{res.objective} (worst side), chattering index {res.chatter}"),
+                   [(h, "right") for h in ("row", *swept, res.objective, res.chatter,
+                                           "stable", "verdicts", "pareto")])
     for i, r in ranked.iterrows():
         stable = all(bool(r[f"{s}.stable"]) for s in res.sides)
         verdicts = "/".join(str(r[f"{s}.verdict"]) for s in res.sides)
@@ -161,7 +172,9 @@ def _print(res: Any, top: int, out: Path | None, emit: Path | None,
             continue
         d = t[t["origin"] == origin].iloc[0]
         stable = all(bool(d[f"{s}.stable"]) for s in res.sides)
-        label, predicted = (("defaults (Table 1 for AITSM/SMC)",
+        shown = ", ".join(f"{k} = {d[k]:.4g}" for k in swept)
+        label, predicted = ((f"{res.controller} defaults ({shown})" if shown else
+                             f"{res.controller} defaults",
                              f"predicted {'stable' if stable else 'unstable'}, ")
                             if origin == "defaults" else
                             (f"unswept gains as they are (row {d.name}, {base_src})", ""))

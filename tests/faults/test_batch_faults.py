@@ -208,3 +208,29 @@ def test_a_task_lost_with_its_workers_is_named_once_nothing_runs(
     watch.ended("x")
     watch.longest = 10.0  # the deadline grows with the work: the longest file so far
     assert watch.stall_s == pytest.approx(1.0) and watch.lost(["b"]) is None
+
+
+@pytest.mark.timeout(INTERRUPTED_BATCH_S)
+def test_a_forced_redo_that_fails_keeps_the_rows_done_before(tmp_path: Path) -> None:
+    """``force=True`` redoes a file done before; while it runs, and when the redo fails (a full
+    disk, a step that raises), the campaign's table keeps the rows done before: a failed redo
+    never leaves results.parquet emptier than it was."""
+    from distributed import Client, LocalCluster
+
+    d = tmp_path / "in"
+    d.mkdir()
+    log = d / "a_RAISE.parquet"
+    shutil.copy(SAMPLES / "bench_mixed_aitsm.parquet", log)
+    out = tmp_path / "out"
+    first = run_batch([log], out, workers=1)  # no sabotage yet: done
+    assert first.ok and len(first.results) == 2 * 4
+    before = pd.read_parquet(out / "results.parquet")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as cluster:
+        with Client(cluster) as client:
+            client.register_plugin(_Sabotage())
+        redo = run_batch([log], out, scheduler=cluster.scheduler_address, force=True)
+    assert not redo.ok and "injected failure" in _failures(out)["a_RAISE.parquet"]
+    after = pd.read_parquet(out / "results.parquet")
+    pd.testing.assert_frame_equal(after, before)
+    assert len(redo.results) == len(before)

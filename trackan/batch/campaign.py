@@ -662,6 +662,10 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
     failures: dict[str, str] = {text: why for text, why in problems}
     skipped: list[str] = []
     todo: list[tuple[Path, Path, str]] = []
+    # with force, the rows of a file done before (same content and options) stay in the
+    # table until the file is done again: a redo that fails (a full disk, say) never leaves
+    # the campaign's table emptier than it was
+    previous: dict[str, list[dict[str, Any]]] = {}
     layout = BatchLayout(out_p)
     for p in paths:
         slot = layout.slot(p).folder
@@ -674,19 +678,27 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
             failures[str(p)] = f"cannot be read ({err.strerror or err})"
             continue
         done = Slot(slot).done
-        if not force and done.is_file():
+        if done.is_file():
             try:
                 rec = json.loads(done.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 rec = {}
             if rec.get("key") == key and isinstance(rec.get("rows"), list):
-                results[str(p)] = rec["rows"]
-                skipped.append(str(p))
-                continue
+                if not force:
+                    results[str(p)] = rec["rows"]
+                    skipped.append(str(p))
+                    continue
+                previous[str(p)] = rec["rows"]  # still this file's result until redone
         todo.append((p, slot, key))
     processed: list[str] = []
     last_flush = -float("inf")
     earlier = _earlier_rows(layout, {layout.slot(p).folder for p in paths})
+
+    def current() -> list[dict[str, Any]]:
+        """The campaign table's rows: this batch's files (done now, or before and not yet
+        redone), then the earlier batches' files."""
+        kept = [r for f, rs in previous.items() if f not in results for r in rs]
+        return [r for rs in results.values() for r in rs] + kept + earlier
 
     def flush(force: bool = True) -> None:
         """Rewrite both tables (``force=False``: only if `FLUSH_EVERY_S` have passed: with
@@ -694,8 +706,7 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
         nonlocal last_flush
         if not force and time.monotonic() - last_flush < FLUSH_EVERY_S:
             return
-        rows = [r for rs in results.values() for r in rs] + earlier
-        table = pd.DataFrame(rows)
+        table = pd.DataFrame(current())
         atomic_write(layout.results, lambda t: table.to_parquet(t, index=False))
 
         def write_fail(t: Path) -> None:
@@ -728,7 +739,9 @@ def _run_locked(inputs: Sequence[str | Path], out_p: Path, steps: Sequence[str],
                    for f in results if layout.slot(Path(f)).report.is_file()}
         build_index(out_p, reports, pd.DataFrame([r for rs in results.values() for r in rs]),
                     sorted(failures.items()))
-    return BatchResult(pd.DataFrame([r for rs in results.values() for r in rs]),
+    mine = [r for rs in results.values() for r in rs]
+    mine += [r for f, rs in previous.items() if f not in results for r in rs]
+    return BatchResult(pd.DataFrame(mine),
                        sorted(failures.items()), skipped, processed, out_p,
                        workers=n_workers if todo else 0, notes=notes)
 

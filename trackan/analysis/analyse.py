@@ -225,7 +225,9 @@ def analyse(
     opts = ReplayOptions.of(replay_options)
     if not isinstance(source, FieldRun):
         stage(f"reading {Path(source).name}")
-    run = source if isinstance(source, FieldRun) else open_run(
+    # a run from memory is put on its tick as a read one is (`FieldRun.on_tick`: jitter
+    # aligned and said, gaps refused)
+    run = source.on_tick() if isinstance(source, FieldRun) else open_run(
         Path(source), preset=preset, signal_map=signal_map, vehicle=vehicle)
     if opts.window is not None:  # a window the run cannot fill fails before any work
         check_window(run.t, opts.window)

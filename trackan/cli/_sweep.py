@@ -111,11 +111,6 @@ def sweep_cmd(
                 and getattr(an, "fast_fit", None) is not None else None)
     context = [cc.plant_line(an), *an.notes, *res.notes, f"unswept gains: {base_src}",
                *space_line]
-    for w in res.warnings:
-        typer.echo(f"trackan: warning: {clean(w)}", err=True)
-    if res.warnings and space_line:
-        typer.echo("trackan: note: the space was the default one; widen it with --grid "
-                   "NAME=LO:HI:log:COUNT (or --space SPACE.toml)", err=True)
     if out is not None:
         res.to_parquet(out)
     if emit_gains is not None:
@@ -125,6 +120,12 @@ def sweep_cmd(
         wrote = write_emitted(emit, {controller: res.gains_of(res.best)}, node_name,
                               f"trackan sweep of {run_path}: best row {res.best}, "
                               f"{res.objective} {float(res.table['objective'].iloc[res.best]):.4g}")
+    # said with the results, once the outputs are written (a failed write stays one line)
+    for w in res.warnings:
+        typer.echo(f"trackan: warning: {clean(w)}", err=True)
+    if res.warnings and space_line:
+        typer.echo("trackan: note: the space was the default one; widen it with --grid "
+                   "NAME=LO:HI:log:COUNT (or --space SPACE.toml)", err=True)
     if as_json:
         doc = res.summary(str(out) if out is not None else None)
         doc.update(plant_source=an.plant_source, plant_model=an.plant_model,

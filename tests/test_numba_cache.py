@@ -75,3 +75,18 @@ def test_a_copy_of_the_package_elsewhere_loads_the_cache(tmp_path: Path) -> None
     assert "compiling the pid replay kernel" in first
     env["PYTHONPATH"] = str(tmp_path / "b")
     assert "compiling" not in _run_child(cache, tty=True, env=env)
+
+
+def test_a_cache_that_cannot_be_written_does_not_fail_the_work(tmp_path: Path) -> None:
+    """Over a file-size limit (a full disk acts alike) numba's cache write fails: the replay
+    still runs, and one warning per kernel says the code is not cached."""
+    code = ("import resource, warnings; "
+            "resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000)); "
+            "warnings.simplefilter('always'); " + _CHILD.replace("\n", "; ").strip("; ")
+            + "; print('replayed')")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300, check=False)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "replayed" in r.stdout
+    assert "UncachedWarning" in r.stderr and "it compiles again next time" in r.stderr

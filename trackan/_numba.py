@@ -19,12 +19,13 @@ import hashlib
 import os
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ["CACHE_DIR", "announce_compile", "is_compiled", "njit", "prange", "side_by_side",
-           "threads"]
+__all__ = ["CACHE_DIR", "UncachedWarning", "announce_compile", "is_compiled", "njit", "prange",
+           "side_by_side", "threads"]
 
 
 _PKG = Path(__file__).resolve().parent
@@ -70,6 +71,10 @@ if getattr(numba.config, "CACHE_DIR", None) != CACHE_DIR:  # numba was imported 
     setattr(numba.config, "CACHE_DIR", CACHE_DIR)  # noqa: B010 - numba's config is a module
 
 
+class UncachedWarning(UserWarning):
+    """Compiled code could not be written to the kernel cache (the work itself went on)."""
+
+
 def _package_locator() -> type | None:
     """numba's cache locator for trackan's own modules: the cache subfolder is named after the
     module's folder inside the package (``engine/kernels``), not after its absolute path as
@@ -103,6 +108,29 @@ def _package_locator() -> type | None:
             return super().from_function(py_func, py_file)
 
     impl._locator_classes.insert(0, PackageLocator)
+    cache = getattr(caching, "Cache", None)
+    save = getattr(cache, "save_overload", None)
+    if cache is not None and callable(save) and not getattr(save, "_trackan", False):
+
+        def save_overload(self: Any, sig: Any, data: Any) -> None:
+            """numba's cache write, for trackan's kernels one that cannot fail the work: a
+            cache folder that is full, read-only or over a file-size limit leaves the compiled
+            code uncached (said once per kernel, `UncachedWarning`); it compiles again next
+            time. Other functions' caches are numba's own."""
+            if not isinstance(getattr(getattr(self, "_impl", None), "locator", None),
+                              PackageLocator):
+                save(self, sig, data)
+                return
+            try:
+                save(self, sig, data)
+            except OSError as err:
+                warnings.warn(UncachedWarning(
+                    f"compiled code of {getattr(self, '_name', 'a kernel')} not cached in "
+                    f"{getattr(self, '_cache_path', CACHE_DIR)} ({err.strerror or err}): it "
+                    "compiles again next time"), stacklevel=2)
+
+        save_overload._trackan = True  # type: ignore[attr-defined]
+        cache.save_overload = save_overload
     return PackageLocator
 
 

@@ -90,3 +90,18 @@ def test_a_cache_that_cannot_be_written_does_not_fail_the_work(tmp_path: Path) -
     assert r.returncode == 0, r.stderr[-3000:]
     assert "replayed" in r.stdout
     assert "UncachedWarning" in r.stderr and "it compiles again next time" in r.stderr
+
+
+def test_a_child_process_uses_the_same_cache_folder(tmp_path: Path) -> None:
+    """The folder chosen is passed on in NUMBA_CACHE_DIR; a child (a batch worker, a test's
+    subprocess) takes it as it is instead of nesting a second ``trackan-<tag>`` in it."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    code = ("import trackan._numba as n, os; print(n.CACHE_DIR); "
+            "print(os.environ['NUMBA_CACHE_DIR'])")
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120, check=True).stdout.split()
+    assert Path(first[0]).parent == tmp_path and first[0] == first[1]
+    env["NUMBA_CACHE_DIR"] = first[1]
+    child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120, check=True).stdout.split()
+    assert child[0] == first[0]

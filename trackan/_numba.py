@@ -45,8 +45,9 @@ def _sources_tag() -> str:
 def _cache_dir() -> str:
     tag = _sources_tag()
     given = os.environ.get("NUMBA_CACHE_DIR")
-    if given:
-        return str(Path(given) / f"trackan-{tag}")
+    if given:  # a child process inherits the folder chosen here: not one level deeper
+        return given if Path(given).name == f"trackan-{tag}" else str(
+            Path(given) / f"trackan-{tag}")
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     for cand in (Path(base) / "trackan" / "numba" / tag,
                  Path(tempfile.gettempdir()) / f"trackan-numba-{os.getuid()}" / tag):

@@ -56,8 +56,8 @@ def test_log_text_is_escaped(evil_report: Path) -> None:
     text = evil_report.read_text(encoding="utf-8")
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
     assert "<script>alert(1)" not in text
-    for part in ("Import report", "Comparison (paper Table 2)", "Identification",
-                 "Spectrum of u", "left track", "Path (paper Figs 4, 9)"):
+    for part in ("Import report", "Every controller against the logged run", "Identification",
+                 "Spectrum of u", "Left track: each controller replayed", "Path driven (x, y)"):
         assert part in text
 
 
@@ -67,7 +67,7 @@ def test_first_screen_states_plant_gains_and_the_logged_run(evil_report: Path) -
     carry side, criterion and unit; every table has a header row."""
     text = evil_report.read_text(encoding="utf-8")
     first = text.index("How the run went")
-    assert first < text.index("Import report") and first < text.index("Comparison")
+    assert first < text.index("Import report") and first < text.index("Every controller against")
     head = text[first:text.index('id="fig-logged"')]
     assert "plant, left side" in head and ("identified from this log" in head
                                            or "nominal TR400" in head)
@@ -208,7 +208,7 @@ def test_sweep_section_names_metrics_flags_ties_and_keeps_reference_rows_apart(
         "chattering index: hf_share [–] (worst side)")
     par = next(f for f in figs.values() if f["data"][0]["type"] == "parcoords")
     dims = par["data"][0]["dimensions"]
-    assert [d["label"] for d in dims] == ["k1", "k2", "log10 maxe"]
+    assert [d["label"] for d in dims] == ["k1", "k2", "log10 of maxe [rad/s]"]
     assert max(dims[0]["values"]) == 2.0  # the Table 1 row (k1 = 20) is not on the axes
     assert "reference rows (not swept" in html
 

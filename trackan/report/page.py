@@ -1,28 +1,38 @@
-"""Self-contained HTML reports of a run: what the paper shows in Figs 4–12 and Table 2, for any
-log, in one file that opens offline.
+"""Self-contained HTML reports of a run, for any log, in one file that opens offline.
 
 `build_report(an, out, ...)` renders a `trackan.analysis.analyse.Analysis` (the analysis of a
 log, a FieldRun or a batch file folder is `trackan.batch.reports.build_report`'s: it analyses,
 then calls this); it reads no log and replays nothing. The first screen answers "how did my
-run go"; the report holds, in this order:
+run go" (`trackan.report.overview`); the report holds, in this order:
 
-* the plant used (identified or nominal, as the Analysis says) and the gains of each replayed
-  controller, with their source; the logged run's own metrics (controller ``logged``);
+* how the run went: the logged run's RMSE and MAXE per side with its verdict in plain words;
+  what would do better and how sure (each replayed controller's predicted figures with their
+  intervals, against the logged run); the plant (m, n per side, with units, and whether the
+  log determines each);
+* how the report was made: the plant model, the gains of each replayed controller with their
+  source, the replay's clock, limit and load; the analysis' notes;
 * the logged run: ω with ω_ref, the tracking error and the voltage of each side; the path
   (x, y), with the reference path when given;
 * per side, one figure of linked panels (zoom one, all follow; every time-axis figure follows
-  the others): the replays' ω, error and voltage with the logged trace on top, and AITSM's
-  adaptive λ̂, D̂0, D̂1. The ω, e and u axes are drawn to the logged range (+ 25 %): a replay
-  that leaves it (a saturating one at ±24 V) is named in the legend and in a note with its
-  full range, and hidden until its legend entry is clicked, instead of covering the log;
-* the Table 2 comparison (side, criterion, unit; MAXE, RMSE, improvement %) with the
-  chattering indices and verdicts (every column with its unit), and the spectrum (Welch) of u;
-* identification with intervals and the simulated-vs-logged speed; soil values when present;
+  the others): the replays' ω, error and voltage with the logged trace on top, and an adaptive
+  controller's estimates (AITSM's λ̂ [1/s], D̂0 [rad/s²], D̂1 [1/s]), each in its own panel when
+  it moves, else said in one line (with why, when the trace and gains say). The ω, e and u
+  axes are drawn to the logged range (+ 25 %): a replay that leaves it (a saturating one at
+  ±24 V) is named in the legend and in a note with its full range, and hidden until its
+  legend entry is clicked, instead of covering the log;
+* every controller against the logged run: MAXE and RMSE per side with the improvement of
+  the proposed controller (the paper's Table 2 layout), the chattering indices and verdicts
+  (every column with its unit), and the spectrum (Welch) of u of the replays and of the log;
+* identification with intervals and the simulated-vs-logged speed (or one line saying why
+  there is none); soil values when present;
 * for a sweep, the objective vs chattering scatter (axes name the metric and unit) with its
-  Pareto front and the best set (ties flagged), and a parallel-coordinates view of the swept
-  gain sets (reference rows such as Table 1 listed apart, so they do not squeeze the axes);
+  Pareto front, the best set (ties flagged) and the logged run, and a parallel-coordinates view
+  of the swept gain sets (reference rows such as Table 1 listed apart, so they do not squeeze
+  the axes; the colour bar beside the axes, never over them);
 * the run details and the import report (sources, rates, gaps, derived signals, warnings).
 
+Headings say what a panel shows (no figure numbers); a panel with nothing to show is not
+drawn flat or empty: one line says why it is missing.
 Every table has a caption and a header row.
 
 Self-contained and offline: plotly.js and the figure data are embedded, gzip-compressed and
@@ -66,6 +76,7 @@ from trackan.report._html import (
     trace,
 )
 from trackan.report.compare import build_compare_report
+from trackan.report.overview import overview
 from trackan.run import SIDES, FieldRun
 
 __all__ = ["DISPLAY_POINTS", "METRIC_LABELS", "build_index", "build_report", "minmax_downsample"]
@@ -122,7 +133,7 @@ def _more(n: int, what: str) -> str:
 def _path(rep: Page, run: FieldRun, ref: np.ndarray | None) -> None:
     if not {"x", "y"} <= set(run.data.columns):
         return
-    rep.h("Path (paper Figs 4, 9)")
+    rep.h("Path driven (x, y)")
     x, y = run.data["x"].to_numpy(), run.data["y"].to_numpy()
     step = max(1, x.size // DISPLAY_POINTS)
     data = [{"type": "scatter", "mode": "lines", "x": np.round(x[::step], 3).tolist(),
@@ -163,23 +174,14 @@ def _gains_text(gains: Any) -> str:
                      else f"{k} = {v}" for k, v in d.items())
 
 
-def _logged_rows(res: Any) -> pd.DataFrame | None:
-    if res is None or "logged" not in set(res.metrics.index.get_level_values("controller")):
-        return None
-    rows: pd.DataFrame = res.metrics.xs("logged", level="controller").reset_index()
-    return rows
-
-
-def _overview(rep: Page, an: Any) -> None:
-    """The first screen: what was run on which plant with which gains, and the log's own
-    metrics."""
+def _setup(rep: Page, an: Any) -> None:
+    """How the figures were made: the log, the plant model, the gains of each replayed
+    controller and where they came from, the replay's clock, limit and load."""
     run, res = an.run, an.result
-    rep.h("How the run went")
     rows: list[tuple[str, Any]] = [
         ("log", run.meta.source),
         ("duration [s], samples, control rate [Hz]",
          f"{run.duration:.3f}, {len(run.data):,}, {1.0 / run.dt:g}")]
-    src = _PLANT_SOURCES.get(an.plant_source, an.plant_source)
     model = getattr(an, "plant_model", "one-track")
     fast = getattr(an, "fast_fit", None)
     cp = getattr(an, "coupled_plant", None)
@@ -193,26 +195,20 @@ def _overview(rep: Page, an: Any) -> None:
                                         f"{s} {st}" for s, st in fast.status.items()) + ")"))
     else:
         rows.append(("plant model", "one-track: each drive alone under the logged load"))
+    src = _PLANT_SOURCES.get(an.plant_source, an.plant_source)
     for s, p in an.plant.items():
         lag = f", dead time {p.lag * 1e3:.2f} ms" if p.lag else ""
-        rows.append((f"plant, {s} side", f"m = {p.m:.5g} V·s²/rad, n = {p.n:.5g} V·s/rad"
-                                         f"{lag} ({src})"))
+        what = (" (the one-track drive fit; the coupled plant's m, n are in the plant table "
+                "above)" if model == "coupled" and cp is not None else "")
+        rows.append((f"plant, {s} side{what}", f"m = {p.m:.5g} V·s²/rad, n = {p.n:.5g} "
+                                               f"V·s/rad{lag} ({src})"))
     if res is not None:
         for c, g in res.gains.items():
             rows.append((f"gains, {c}: {_gains_label(an, c, g)}", _gains_text(g)))
         rows.append(("replay", f"{res.rate_hz:g} Hz, u limit ±{res.u_max:g} V, load "
                                f"{res.disturbance}"))
+    rep.h("How this report was made: plant model, gains, replay")
     rep.raw(kv(rows, "plant and gains used by this report"))
-    logged = _logged_rows(res)
-    if logged is None:
-        why = ("no replay ran" if res is None else "the run has no logged ω and u per side")
-        rep.p(f"no metrics of the logged run: {why}")
-        return
-    cols = ["side", "rmse", "maxe", "iae", "tv_rate", "hf_share", "reversal_rate",
-            "saturated_share", "verdict"]
-    rep.raw(html_table(logged[[c for c in cols if c in logged.columns]],
-                   caption="the logged run (controller: logged): tracking and chattering per "
-                           "side"))
 
 
 def _axis_range(*arrays: np.ndarray) -> tuple[float, float] | None:
@@ -274,12 +270,57 @@ def _logged(rep: Page, run: FieldRun) -> None:
             lay["yaxis" if i == 0 else f"yaxis{i + 1}"]["range"] = [round(r[0], 6),
                                                                     round(r[1], 6)]
     rep.h("Logged run: speed, error and voltage per side")
+    if not has_e:
+        rep.p("The log has no reference ω_ref: no tracking-error panel.")
+    if not has_u:
+        rep.p("The log has no voltage u: no voltage panel.")
     rep.fig(data, lay, linked=True, fid="fig-logged")
+
+
+#: an adaptive controller's estimates, by trace column: symbol, unit, the gain whose dead zone
+#: on |s| holds it still (docs/controllers.md §3: D̂ adapts while |s| ≥ ε1, λ̂ while |s| ≥ ε2)
+_ESTIMATES = {"lambda_hat": ("λ̂", "1/s", "eps2", "ε2"), "d0_hat": ("D̂0", "rad/s²", "eps1", "ε1"),
+              "d1_hat": ("D̂1", "1/s", "eps1", "ε1")}
+
+
+def _flat(y: np.ndarray) -> bool:
+    """Whether a series has nothing to show: no finite value, or one value throughout."""
+    fin = y[np.isfinite(y)]
+    return not fin.size or float(fin.max() - fin.min()) <= 1e-9 * max(1.0, float(
+        np.abs(fin).max()))
+
+
+def _still_estimates(res: Any, c: str, s: str, tr: pd.DataFrame, cols: Sequence[str]) -> str:
+    """One line: which estimates of controller ``c`` stay constant on side ``s`` (so they are
+    not drawn), and why, when the trace and the gains say."""
+    vals = []
+    for col in cols:
+        sym, unit, _g, _t = _ESTIMATES[col]
+        fin = tr[col].to_numpy(np.float64)
+        fin = fin[np.isfinite(fin)]
+        vals.append(f"{sym} at {fin[0]:.4g} {unit}" if fin.size else f"{sym} without a value")
+    line = (f"{c.upper()}'s {' and '.join(_ESTIMATES[c_][0] for c_ in cols)} stay constant "
+            f"on the {s} track ({', '.join(vals)}), so no panel is drawn for "
+            f"{'them' if len(cols) > 1 else 'it'}")
+    gain = {_ESTIMATES[c_][2:] for c_ in cols}
+    g = res.gains.get(c)
+    if len(gain) == 1 and "s" in tr.columns and g is not None:
+        name, sym = next(iter(gain))
+        thr = getattr(g, name, None)
+        sv = tr["s"].to_numpy(np.float64)
+        sv = np.abs(sv[np.isfinite(sv)])
+        if isinstance(thr, int | float) and sv.size:
+            line += (f": {'they adapt' if len(cols) > 1 else 'it adapts'} only while the "
+                     f"sliding variable |s| ≥ {sym} = {thr:g} rad/s, and |s| reached at most "
+                     f"{sv.max():.3g} rad/s on this run")
+    return line + "."
 
 
 def _replay_side(rep: Page, run: FieldRun, res: Any, s: str) -> None:
     """One side's replays with the logged trace on top; the ω, e and u panels are drawn to the
-    logged range, and a replay that leaves it is named in the legend and in a note."""
+    logged range, and a replay that leaves it is named in the legend and in a note. An
+    adaptive controller's estimates get a panel each (with its unit) when they move; one that
+    stays constant is said in a line instead of a flat panel."""
     cols = run.data.columns
     t = run.t
     w = run.data[f"{s}.omega"].to_numpy()
@@ -290,15 +331,25 @@ def _replay_side(rep: Page, run: FieldRun, res: Any, s: str) -> None:
               3: None if u is None else _axis_range(u)}
     units = {1: ("ω", "rad/s"), 2: ("e", "rad/s"), 3: ("u", "V")}
     titles = ["ω [rad/s]", "e = ω − ω_ref [rad/s]", "u [V]"]
-    # an adaptive controller's estimates (AITSM's λ̂, D̂0, D̂1), read from the traces' columns
-    if any("lambda_hat" in tr.columns for (_c, sd), tr in res.traces.items() if sd == s):
-        titles += ["λ̂ (AITSM)", "D̂0, D̂1 (AITSM)"]
+    ctrls = [c for c in dict.fromkeys(k[0] for k in res.traces) if (c, s) in res.traces]
+    # the estimates that move get a panel (axis 4 on); constant ones a line
+    est_axis: dict[str, int] = {}
+    still: list[str] = []
+    for col, (sym, unit, _g, _t) in _ESTIMATES.items():
+        owners = [c for c in ctrls if col in res.trace(c, s).columns]
+        if owners and any(not _flat(res.trace(c, s)[col].to_numpy(np.float64))
+                          for c in owners):
+            titles.append(f"{sym} [{unit}] ({', '.join(c.upper() for c in owners)})")
+            est_axis[col] = len(titles)
+    for c in ctrls:
+        tr = res.trace(c, s)
+        flat = [col for col in _ESTIMATES if col in tr.columns and col not in est_axis]
+        if flat:
+            still.append(_still_estimates(res, c, s, tr, flat))
     data: list[dict[str, Any]] = []
     off_notes: list[str] = []
     # replayed controllers first, the log on top: later traces are drawn over earlier ones
-    for c in dict.fromkeys(k[0] for k in res.traces):
-        if (c, s) not in res.traces:
-            continue
+    for c in ctrls:
         tr = res.trace(c, s)
         tt = tr.index.to_numpy()
         series = {1: tr["omega"].to_numpy(), 2: tr["e"].to_numpy(), 3: tr["u"].to_numpy()}
@@ -317,13 +368,10 @@ def _replay_side(rep: Page, run: FieldRun, res: Any, s: str) -> None:
         data.append(trace(tt, series[1], name, col, **kw))
         data.append(trace(tt, series[2], name, col, axis=2, legend=False, **kw))
         data.append(trace(tt, series[3], name, col, axis=3, legend=False, **kw))
-        if "lambda_hat" in tr.columns:
-            data.append(trace(tt, tr["lambda_hat"].to_numpy(), "λ̂", col, axis=4,
-                               legend=False, **kw))
-            data.append(trace(tt, tr["d0_hat"].to_numpy(), "D̂0", col, axis=5, legend=False,
-                               **kw))
-            data.append(trace(tt, tr["d1_hat"].to_numpy(), "D̂1", "#8c564b", axis=5,
-                               legend=False, dash="dot", **kw))
+        for est, ax in est_axis.items():
+            if est in tr.columns:
+                data.append(trace(tt, tr[est].to_numpy(), f"{_ESTIMATES[est][0]} {c}", col,
+                                  axis=ax, legend=False, **kw))
         if off:  # marked and hidden until asked for: it would cover the log
             for d in data[hidden:]:
                 d["visible"] = "legendonly"
@@ -339,12 +387,16 @@ def _replay_side(rep: Page, run: FieldRun, res: Any, s: str) -> None:
     for ax, r in ranges.items():
         if r is not None:
             lay["yaxis" if ax == 1 else f"yaxis{ax}"]["range"] = [round(r[0], 6), round(r[1], 6)]
-    rep.h(f"{s} track: the replays against the log (paper Figs 5–7, 10–12)")
+    rep.h(f"{s.capitalize()} track: each controller replayed against the logged run")
+    if u is None:
+        rep.p("The log has no voltage u of this side: the u panel shows the replays only.")
     if off_notes:
         rep.raw('<p class="warn">The ω, e and u panels show the logged range (+ 25 %). '
                 "Replays that leave it are hidden until you click their legend entry "
                 "(double-click a panel to rescale it to everything drawn); their full range: "
                 + esc("; ".join(off_notes)) + ".</p>")
+    for line in still:
+        rep.p(line)
     rep.fig(data, lay, linked=True, fid=f"fig-replay-{s}")
 
 
@@ -354,9 +406,8 @@ def _replays(rep: Page, run: FieldRun, res: Any) -> None:
             _replay_side(rep, run, res, s)
 
 
-def _comparison(rep: Page, res: Any, proposed: str | None) -> None:
-
-    rep.h("Comparison (paper Table 2)")
+def _comparison(rep: Page, run: FieldRun, res: Any, proposed: str | None) -> None:
+    rep.h("Every controller against the logged run: tracking and chattering")
     ctrls = list(dict.fromkeys(res.metrics.index.get_level_values("controller")))
     if proposed is not None and proposed in ctrls and len(ctrls) > 1:
         t2 = res.table2(proposed, [c for c in ctrls if c != proposed]).reset_index()
@@ -364,7 +415,8 @@ def _comparison(rep: Page, res: Any, proposed: str | None) -> None:
         labels = {c: f"improvement of {proposed} vs {c[len('improvement_vs_'):-len('_pct')]} [%]"
                   for c in t2.columns if str(c).startswith("improvement_vs_")}
         rep.raw(html_table(t2, labels=labels, caption=(
-            "Table 2 form: MAXE and RMSE per side and controller; improvement = (baseline − "
+            "MAXE and RMSE per side and controller, and how much better "
+            f"{proposed} does: improvement = (baseline − "
             f"{proposed}) / baseline, positive when the replayed {proposed} tracks better")))
     met = res.metrics.reset_index()
     cols = ["controller", "side", "rmse", "maxe", "iae", "tv_rate", "hf_share", "reversal_rate",
@@ -379,29 +431,63 @@ def _comparison(rep: Page, res: Any, proposed: str | None) -> None:
     rep.raw("<p>units: rmse, maxe [rad/s]; iae [rad]; tv_rate [V/s]; reversal_rate [1/s]. "
             "Chattering shows in tv_rate, hf_share (energy of u above 10 Hz) and the spectra "
             "below.</p>")
+    _spectrum(rep, run, res)
+
+
+def _psd(u: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Welch's PSD of u about its mean [V²/Hz] without the zero frequency; None when u holds
+    fewer than 64 finite samples or is constant."""
+    u = u[np.isfinite(u)]
+    if u.size < 64 or _flat(u):
+        return None
+    f, pxx = welch(u - u.mean(), fs=fs, nperseg=min(1024, u.size))
+    return f[1:], np.maximum(pxx[1:], 1e-20)
+
+
+def _spectrum(rep: Page, run: FieldRun, res: Any) -> None:
+    """The spectrum of u of every replay and of the logged run, per side."""
     rep.h("Spectrum of u (where chattering shows)")
     data = []
-    fs = 1.0 / res.dt
+    missing = []
     for (c, s), tr in res.traces.items():
-        u = tr["u"].to_numpy()
-        u = u[np.isfinite(u)]
-        if u.size < 64:
+        got = _psd(tr["u"].to_numpy(np.float64), 1.0 / res.dt)
+        if got is None:
+            missing.append(f"{c} {s}")
             continue
-        f, pxx = welch(u - u.mean(), fs=fs, nperseg=min(1024, u.size))
-        data.append({"type": "scatter", "mode": "lines", "x": f[1:].tolist(),
-                     "y": [float(f"{v:.4g}") for v in np.maximum(pxx[1:], 1e-20)],
-                     "name": esc(f"{c} {s}"),
+        data.append({"type": "scatter", "mode": "lines", "x": got[0].tolist(),
+                     "y": [float(f"{v:.4g}") for v in got[1]], "name": esc(f"{c} {s}"),
                      "line": {"color": COLORS.get(c, "#9467bd"),
                               "dash": "solid" if s == "left" else "dot"}})
-    if data:
-        rep.fig(data, {"height": 380, "xaxis": {"title": {"text": "f [Hz]"}, "type": "log"},
-                       "yaxis": {"title": {"text": "PSD of u [V²/Hz]"}, "type": "log"},
-                       "margin": {"l": 60, "r": 20, "t": 20, "b": 40}})
+    no_u = []
+    for s in SIDES:
+        if f"{s}.u" not in run.data.columns:
+            no_u.append(s)
+            continue
+        got = _psd(run.data[f"{s}.u"].to_numpy(np.float64), 1.0 / run.dt)
+        if got is None:
+            missing.append(f"logged {s}")
+            continue
+        data.append({"type": "scatter", "mode": "lines", "x": got[0].tolist(),
+                     "y": [float(f"{v:.4g}") for v in got[1]], "name": esc(f"logged {s}"),
+                     "line": {"color": _LOGGED_SIDE_COLORS[s], "width": 2,
+                              "dash": "solid" if s == "left" else "dot"}})
+    if no_u:
+        rep.p(f"The log has no voltage u of the {' and '.join(no_u)} side: the spectrum "
+              "shows the replays only there.")
+    if missing:
+        rep.p("Not in the spectrum (fewer than 64 finite samples of u, or u constant): "
+              + ", ".join(missing) + ".")
+    if not data:
+        rep.p("No spectrum: no u, logged or replayed, has a spectrum to show.")
+        return
+    rep.fig(data, {"height": 380, "xaxis": {"title": {"text": "f [Hz]"}, "type": "log"},
+                   "yaxis": {"title": {"text": "PSD of u [V²/Hz]"}, "type": "log"},
+                   "margin": {"l": 60, "r": 20, "t": 20, "b": 40}})
 
 
 def _identification(rep: Page, run: FieldRun, fit: Any, soil: Mapping[str, Any] | None
                     ) -> None:
-    rep.h("Identification")
+    rep.h("Identification: the drive model fitted to this log")
     rows = []
     for s, f in fit.sides.items():
         rows.append({"side": s, "verdict": f.verdict,
@@ -412,7 +498,9 @@ def _identification(rep: Page, run: FieldRun, fit: Any, soil: Mapping[str, Any] 
                      "R²": f.r2, "NRMSE": f.nrmse, "condition": f.condition_number})
     rep.raw(html_table(pd.DataFrame(rows), caption="drive fit per side (model docs/controllers.md)",
                    labels={"m": "m [V·s²/rad]", "n": "n [V·s/rad]", "NRMSE": "NRMSE [–]",
-                           "condition": "condition number (lower: better excited)"}))
+                           "m 95 %": "m 95 % [V·s²/rad]", "n 95 %": "n 95 % [V·s/rad]",
+                           "R²": "R² [–]",
+                           "condition": "condition number [–] (lower: better excited)"}))
     for s, f in fit.sides.items():
         for note in f.notes:
             rep.raw(f"<p>{esc(s)}: {esc(note)}</p>")
@@ -461,9 +549,28 @@ def _metric_label(metric: str | None, what: str) -> str:
     return f"{what}: {metric} [{METRIC_UNITS.get(metric, '–')}] (worst side)"
 
 
-def _sweep(rep: Page, table: pd.DataFrame) -> None:
+def _logged_point(table: pd.DataFrame, res: Any, obj_m: str | None, chat_m: str | None
+                  ) -> tuple[float, float] | None:
+    """The logged run's own (objective, chattering index) as the sweep measures them: the
+    worst of the sides the table holds; None when the replay gave no logged row or either
+    metric is not known."""
+    if res is None or obj_m is None or chat_m is None:
+        return None
+    if "logged" not in set(res.metrics.index.get_level_values("controller")):
+        return None
+    rows = res.metrics.xs("logged", level="controller")
+    sides = [s for s in SIDES if f"{s}.{obj_m}" in table.columns and s in rows.index]
+    if not sides or obj_m not in rows.columns or chat_m not in rows.columns:
+        return None
+    o = rows.loc[sides, obj_m].to_numpy(np.float64)
+    c = rows.loc[sides, chat_m].to_numpy(np.float64)
+    if not (np.isfinite(o).all() and np.isfinite(c).all()) or o.max() <= 0 or c.max() <= 0:
+        return None
+    return float(o.max()), float(c.max())
 
-    rep.h("Sweep")
+
+def _sweep(rep: Page, table: pd.DataFrame, res: Any = None) -> None:
+    rep.h("Gain sweep: tracking against chattering of each gain set")
     if not {"objective", "chatter", "pareto"} <= set(table.columns):
         rep.p("the sweep table lacks objective/chatter/pareto columns; not shown")
         return
@@ -490,6 +597,15 @@ def _sweep(rep: Page, table: pd.DataFrame) -> None:
             {"type": "scatter", "mode": "lines+markers", "x": par["objective"].tolist(),
              "y": par["chatter"].tolist(), "name": "Pareto front",
              "marker": {"color": "#d62728"}}]
+    point = _logged_point(table, res, obj_m, chat_m)
+    if point is None:
+        rep.p("The logged run is not on this plot: its own "
+              f"{obj_m or 'objective'} and {chat_m or 'chattering index'} are not known here "
+              "(no replay gave the log's own row, or u was not logged).")
+    else:
+        data.append({"type": "scatter", "mode": "markers", "x": [round(point[0], 6)],
+                     "y": [round(point[1], 4)], "name": "logged run",
+                     "marker": {"color": COLORS["logged"], "size": 12, "symbol": "star"}})
     rep.fig(data, {"height": 420, "xaxis": {"title": {"text": esc(x_label)}, "type": "log"},
                    "yaxis": {"title": {"text": esc(y_label)}, "type": "log"},
                    "margin": {"l": 70, "r": 20, "t": 20, "b": 50}})
@@ -517,14 +633,19 @@ def _sweep(rep: Page, table: pd.DataFrame) -> None:
                                                                              ).tolist()})
             else:
                 dims.append({"label": esc(g), "values": np.round(v, 6).tolist()})
-        dims.append({"label": esc(f"log10 {obj_m or 'objective'}"),
-                     "values": np.round(obj, 4).tolist()})
-        rep.fig([{"type": "parcoords", "line": {"color": np.round(obj, 4).tolist(),
-                                                "colorscale": "Viridis", "showscale": True,
-                                                "colorbar": {"title": {"text": esc(
-                                                    f"log10 {obj_m or 'objective'}")}}},
+        obj_label = (f"log10 of {obj_m} [{METRIC_UNITS.get(obj_m, '–')}]" if obj_m
+                     else "log10 of the objective")
+        dims.append({"label": esc(obj_label), "values": np.round(obj, 4).tolist()})
+        # the axes keep the left 80 % of the width, the colour bar the rest: the last axis'
+        # tick labels and the bar never share pixels
+        rep.fig([{"type": "parcoords", "domain": {"x": [0.0, 0.8], "y": [0.0, 1.0]},
+                  "line": {"color": np.round(obj, 4).tolist(), "colorscale": "Viridis",
+                           "showscale": True,
+                           "colorbar": {"title": {"text": esc(obj_label), "side": "right"},
+                                        "x": 0.9, "xanchor": "left", "thickness": 16}},
                   "dimensions": dims}], {"height": 420,
-                                         "margin": {"l": 60, "r": 60, "t": 60, "b": 30}})
+                                         "margin": {"l": 60, "r": 40, "t": 60, "b": 30}},
+                fid="fig-sweep-gains")
 
 
 def build_report(
@@ -559,7 +680,8 @@ def build_report(
     run = an.run
     rep = Page(title or f"trackan report: {Path(run.meta.source).name}")
     # the first screen: how the logged run went (plant, gains, its metrics and traces)
-    _overview(rep, an)
+    overview(rep, an)
+    _setup(rep, an)
     for note in an.notes:
         rep.p(note)
     _logged(rep, run)
@@ -567,18 +689,22 @@ def build_report(
     res = an.result
     if res is not None:
         _replays(rep, run, res)
-        _comparison(rep, res, an.proposed)
+        _comparison(rep, run, res, an.proposed)
         if res.notes:
             rep.raw("<ul>" + "".join(f"<li>{esc(n)}</li>" for n in res.notes) + "</ul>")
     if an.fit is not None:
         _identification(rep, run, an.fit, soil)
+    else:
+        rep.h("Identification: the drive model fitted to this log")
+        rep.p("No identification: " + (an.identify_error or "it was not asked for")
+              + ".")
     if firmware is not None:
         _wheel_rate_check(rep, firmware)
     if an.sweep is not None:
-        _sweep(rep, an.sweep.table)
+        _sweep(rep, an.sweep.table, res)
     elif sweep is not None:
         table_ = sweep if isinstance(sweep, pd.DataFrame) else _read_sweep(Path(sweep))
-        _sweep(rep, table_)
+        _sweep(rep, table_, res)
     _summary(rep, run)
     text = rep.render()
     if out is not None:

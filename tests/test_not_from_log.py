@@ -26,6 +26,19 @@ def no_voltage_bag(tmp_path: Path) -> Path:
     return _bag(tmp_path / "turtle.bag", {"odom": "/turtle1/odom", "cmd": "/turtle1/cmd_vel"})
 
 
+def _flat_run() -> ta.FieldRun:
+    """30 s at constant speed and voltage: nothing in it excites the drive's inertia."""
+    dt = 0.01
+    t = np.arange(3000) * dt
+    rng = np.random.default_rng(0)
+    d = {}
+    for s in ("left", "right"):
+        d[f"{s}.omega_ref"] = np.full_like(t, 2.0)
+        d[f"{s}.omega"] = 2.0 + 1e-3 * rng.standard_normal(t.size)
+        d[f"{s}.u"] = 1.025 * 2.0 + 0.3 + 1e-3 * rng.standard_normal(t.size)
+    return ta.FieldRun.from_frame(pd.DataFrame(d, index=pd.Index(t, name="t")), dt=dt)
+
+
 def _verdicts(an: ta.Analysis) -> dict[tuple[str, str], str]:
     assert an.result is not None
     return {k: str(v) for k, v in an.result.metrics["verdict"].items()}
@@ -62,16 +75,7 @@ def test_a_given_plant_is_the_callers_not_an_assumption(no_voltage_bag: Path) ->
 def test_a_plant_the_identification_did_not_determine_is_marked() -> None:
     """Constant speed and voltage: nothing excites m, the fit does not determine the drives,
     the replays stand on the nominal drive and say so."""
-    dt = 0.01
-    t = np.arange(3000) * dt
-    rng = np.random.default_rng(0)
-    d = {}
-    for s in ("left", "right"):
-        d[f"{s}.omega_ref"] = np.full_like(t, 2.0)
-        d[f"{s}.omega"] = 2.0 + 1e-3 * rng.standard_normal(t.size)
-        d[f"{s}.u"] = 1.025 * 2.0 + 0.3 + 1e-3 * rng.standard_normal(t.size)
-    run = ta.FieldRun.from_frame(pd.DataFrame(d, index=pd.Index(t, name="t")), dt=dt)
-    an = analyse(run, interval_draws=0)
+    an = analyse(_flat_run(), interval_draws=0)
     assert an.fit is not None and all(f.verdict != "ok" for f in an.fit.sides.values())
     assert an.mark == UNDETERMINED_MARK
     assert "did not determine the drive of left" in an.not_from_log[0]
@@ -99,3 +103,45 @@ def test_a_batch_lists_the_file_as_not_analysable(no_voltage_bag: Path, tmp_path
     mine = table[table["file"] == str(no_voltage_bag.resolve())]
     assert not (mine[mine["controller"] != LOGGED]["verdict"] == "ok").any()
     assert (table[table["file"] == str(good.resolve())]["not_from_log"] == "").all()
+
+
+def test_the_cli_exits_3_and_says_why(no_voltage_bag: Path, tmp_path: Path) -> None:
+    """replay, sweep and report write their output, mark the rows, say on stderr what the
+    results rest on, and exit 3 (`trackan.cli._common.EXIT_NOT_FROM_LOG`)."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from trackan.cli import app
+    from trackan.cli._common import EXIT_NOT_FROM_LOG
+
+    r = CliRunner().invoke(app, ["replay", str(no_voltage_bag), "-q"])
+    assert r.exit_code == EXIT_NOT_FROM_LOG == 3, r.output
+    rows = [ln for ln in r.stdout.splitlines() if ln.startswith(("│ aitsm", "│ smc", "│ pid"))]
+    assert len(rows) == 6 and all("nominal plant" in ln and "│ ok " not in ln for ln in rows)
+    assert "rest on what the log does not determine" in r.stderr
+    r = CliRunner().invoke(app, ["replay", str(no_voltage_bag), "-q", "--json"])
+    assert r.exit_code == 3
+    doc = json.loads(r.stdout)  # stdout stays one JSON document
+    assert "nominal TR400 drive" in doc["not_from_log"][0]
+    flat = tmp_path / "flat.parquet"
+    _flat_run().to_parquet(flat)
+    r = CliRunner().invoke(app, ["sweep", str(flat), "--controller", "pid", "-q",
+                                 "--samples", "16", "-o", str(tmp_path / "s.parquet")])
+    assert r.exit_code == 3, r.output
+    assert (tmp_path / "s.parquet").is_file() and "plant not determined" in r.stderr
+    r = CliRunner().invoke(app, ["sweep", str(no_voltage_bag), "--controller", "pid", "-q"])
+    assert r.exit_code == 2 and "missing column(s) left.u" in r.stderr  # refused, not made up
+    page = tmp_path / "r.html"
+    r = CliRunner().invoke(app, ["report", str(no_voltage_bag), "-q", "-o", str(page)])
+    assert r.exit_code == 3, r.output
+    assert page.is_file() and "nominal" in page.read_text(encoding="utf-8")
+
+
+def test_an_identified_log_exits_0(sample_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from trackan.cli import app
+
+    r = CliRunner().invoke(app, ["replay", str(sample_path), "-q", "--controllers", "pid"])
+    assert r.exit_code == 0, r.output

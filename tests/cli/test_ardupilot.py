@@ -22,13 +22,19 @@ from trackan.io.write import RoverOutputs, write_run
 from trackan.run import FieldRun
 
 runner = CliRunner()
+#: Exit code of the commands on `flown`: 6 s driven at the battery's limit, the drive fit is
+#: 'saturated' on both sides, so the replays and sweeps stand on the nominal drive — marked,
+#: exit 3 (`trackan.cli._common.EXIT_NOT_FROM_LOG`); the self-check is the log's own
+FLOWN_EXIT = 3
 FLOWN = ArduPilotWRCGains(WRC_RATE_FF=4.0, WRC_RATE_P=2.0, WRC_RATE_I=20.0, WRC_RATE_IMAX=50.0,
                           WRC_RATE_D=0.0, WRC_RATE_MAX=12.0, battery_v=14.75)
 
 
-def _ok(args: list[str]) -> str:
+def _ok(args: list[str], code: int = 0) -> str:
     r = runner.invoke(app, args)
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == code, r.output
+    if code == 3:  # done, on a plant the log does not determine: said on stderr
+        assert "rest on what the log does not determine" in r.stderr
     return r.stdout
 
 
@@ -50,13 +56,13 @@ def test_replay_uses_the_logged_gains_and_checks_itself(fmt: str, flown: FieldRu
                                                         tmp_path: Path) -> None:
     log = _rover_log(flown, tmp_path / f"rover.{fmt}", to_params(FLOWN))
     out = _ok(["replay", str(log), "--preset", "ardupilot-rover", "--controllers",
-               "ardupilot-wrc", "--u-max", "14.75"])
+               "ardupilot-wrc", "--u-max", "14.75"], code=FLOWN_EXIT)
     assert "the log's own gains (instance 0, WRC_*): WRC_RATE_FF = 4, WRC_RATE_P = 2" in out
     assert "100 % throttle = 14.75 V, the log's median battery voltage" in out
     checks = [ln for ln in out.splitlines() if ln.startswith("self-check")]
     assert len(checks) == (1 if fmt == "bin" else 2)
     doc = json.loads(_ok(["replay", str(log), "--preset", "ardupilot-rover", "--controllers",
-                          "ardupilot-wrc", "--u-max", "14.75", "--json"]))
+                          "ardupilot-wrc", "--u-max", "14.75", "--json"], code=FLOWN_EXIT))
     assert any(n.startswith("self-check left") for n in doc["notes"])
 
 
@@ -67,7 +73,8 @@ def test_sweep_emits_a_param_file_that_replays_to_the_same_metrics(flown: FieldR
     out = _ok(["sweep", str(log), "--preset", "ardupilot-rover", "--controller",
                "ardupilot-wrc", "--grid", "WRC_RATE_P=0.5:8:4", "--grid",
                "WRC_RATE_I=0:40:3", "--grid", "battery_v=14.75", "--u-max", "14.75",
-               "--emit-params", "ardupilot", str(best_param), "--emit-gains", str(best_toml)])
+               "--emit-params", "ardupilot", str(best_param), "--emit-gains", str(best_toml)],
+              code=FLOWN_EXIT)
     assert f"wrote {best_param} (ardupilot)" in out
     text = best_param.read_text(encoding="utf-8")
     assert "100 % throttle = battery 14.75 V" in text and "WRC_RATE_MAX 12 rad/s" in text
@@ -80,8 +87,9 @@ def test_sweep_emits_a_param_file_that_replays_to_the_same_metrics(flown: FieldR
     log2 = _rover_log(flown, tmp_path / "tuned.bin", params)
     args = ["--preset", "ardupilot-rover", "--controllers", "ardupilot-wrc", "--u-max", "14.75",
             "--json"]
-    a = json.loads(_ok(["replay", str(log2), *args]))["metrics"]
-    b = json.loads(_ok(["replay", str(log), *args, "--gains", str(best_toml)]))["metrics"]
+    a = json.loads(_ok(["replay", str(log2), *args], code=FLOWN_EXIT))["metrics"]
+    b = json.loads(_ok(["replay", str(log), *args, "--gains", str(best_toml)],
+                       code=FLOWN_EXIT))["metrics"]
     ma = {(r["controller"], r["side"]): r["rmse"] for r in a}
     mb = {(r["controller"], r["side"]): r["rmse"] for r in b}
     for side in ("left", "right"):
@@ -94,7 +102,7 @@ def test_ros2_yaml_from_sweep_and_replay(flown: FieldRun, tmp_path: Path) -> Non
     flown.to_parquet(run)
     y1, t1 = tmp_path / "pid.yaml", tmp_path / "pid.toml"
     _ok(["sweep", str(run), "--controller", "pid", "--grid", "kp=1:4:3", "--emit-params", "ros2",
-         str(y1), "--node-name", "wheel_controller", "--emit-gains", str(t1)])
+         str(y1), "--node-name", "wheel_controller", "--emit-gains", str(t1)], code=FLOWN_EXIT)
     doc = yaml.safe_load(y1.read_text(encoding="utf-8"))
     assert doc["wheel_controller"]["ros__parameters"]["pid"] == read_gains(t1)["pid"].to_dict()
     g = tmp_path / "g.toml"
@@ -102,7 +110,7 @@ def test_ros2_yaml_from_sweep_and_replay(flown: FieldRun, tmp_path: Path) -> Non
                  'variant = "model"\n', encoding="utf-8")
     y2 = tmp_path / "both.yaml"
     _ok(["replay", str(run), "--controllers", "smc,ardupilot-wrc", "--gains", str(g),
-         "--emit-params", "ros2", str(y2)])
+         "--emit-params", "ros2", str(y2)], code=FLOWN_EXIT)
     params = yaml.safe_load(y2.read_text(encoding="utf-8"))["trackan_controller"][
         "ros__parameters"]
     want = read_gains(g)

@@ -46,7 +46,10 @@ def test_report_of_a_batch_out_folder_renders_in_parallel(tmp_path: Path) -> Non
     out = tmp_path / "out"
     b = CliRunner().invoke(app, ["batch", str(d), "-o", str(out), "--steps", "import,replay",
                                  "--controllers", "smc", "--workers", "1"])
-    assert b.exit_code == 0, b.output
+    # no identify step: the replays stand on the nominal drive, so both files are listed as
+    # not analysable and the batch exits 3 (`trackan.cli._common.EXIT_NOT_FROM_LOG`)
+    assert b.exit_code == 3, b.output
+    assert "2 not analysable" in b.output
     r = CliRunner().invoke(app, ["report", str(out), "--workers", "2", "--no-identify",
                                  "--controllers", "smc"])
     assert r.exit_code == 0, r.output

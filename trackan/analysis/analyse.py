@@ -374,4 +374,5 @@ def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,
     out = analyse(source, controllers=(), preset=preset, signal_map=signal_map,
                   vehicle=vehicle)
     out.chose(choose_plant(out.run, out.fit, ReplayOptions(), plant_model=plant_model))
+    out.not_from_log, out.mark = not_from_log_of(out)
     return out

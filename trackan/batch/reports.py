@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -38,9 +38,11 @@ def build_report(
     signal_map: Any = None,
     vehicle: Any = None,
     reference_path: Any = None,
+    on_analysis: Callable[[Analysis], None] | None = None,
 ) -> str:
     """The report of ``source`` (`trackan.report.page.build_report`); written to ``out`` when
-    given. Returns the HTML.
+    given. Returns the HTML; ``on_analysis`` is given the Analysis rendered (the CLI's exit
+    code reads what it rests on).
 
     ``source``: an Analysis (rendered as it is), a FieldRun, a log path, or a batch file folder
     (its ``run.parquet``, with the ``sweep.parquet`` and the soil of the ``params.toml`` beside
@@ -65,8 +67,11 @@ def build_report(
             source = run
         an = analyse(source, preset=preset, signal_map=signal_map, vehicle=vehicle,
                      identify=identify, controllers=controllers, gains=gains, plant=plant)
-    return page.build_report(an, out, title=title, sweep=sweep, soil=soil,
+    html = page.build_report(an, out, title=title, sweep=sweep, soil=soil,
                              reference_path=reference_path, firmware=wheel_rate_check(an.run))
+    if on_analysis is not None:
+        on_analysis(an)
+    return html
 
 
 def check_report_source(path: Path) -> None:

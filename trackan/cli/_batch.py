@@ -34,7 +34,9 @@ def batch_cmd(
 ) -> None:
     """Run each log through the steps as one Dask task; results.parquet and failures.csv in OUT.
 
-    Exits 1 when any file failed (every other file is still processed)."""
+    Exits 1 when any file failed (every other file is still processed), else 3 when a file's
+    results rest on what its log does not determine (listed as not analysable, its rows
+    marked)."""
     import math  # lazy: the command loads it when it runs (start-up)
 
     # lazy: the command loads the library when it runs (start-up)
@@ -61,7 +63,11 @@ def batch_cmd(
 
     def done(path: str, ok: bool, msg: str) -> None:
         if not as_json and ok:
-            echo(f"done: {path}" + (f" {msg[3:]}" if msg.startswith("ok (") else ""))
+            if msg.startswith("not analysable ("):
+                why = msg[len("not analysable ("):-1]
+                echo(f"done, not analysable ({why}): {path}")
+            else:
+                echo(f"done: {path}" + (f" {msg[3:]}" if msg.startswith("ok (") else ""))
 
     res = run_batch(inputs, out, steps=[s.strip() for s in steps.split(",") if s.strip()],
                     scheduler=scheduler, workers=workers, preset=preset, signal_map=map_path,
@@ -71,8 +77,10 @@ def batch_cmd(
                     sweep_controller=sweep_controller, sweep_n=samples, force=force,
                     on_done=done, on_note=lambda t: echo(f"trackan: note: {t}", err=True),
                     lock_wait=lock_wait)
+    unanalysable = res.not_analysable
     summary = {"processed": res.processed, "skipped": res.skipped,
                "failed": [{"file": f, "error": e} for f, e in res.failures],
+               "not_analysable": [{"file": f, "why": w} for f, w in unanalysable],
                "results": str(res.out / "results.parquet"),
                "failures": str(res.out / "failures.csv"), "rows": len(res.results),
                "workers": res.workers, "notes": res.notes}
@@ -81,8 +89,13 @@ def batch_cmd(
     else:
         for f, e in res.failures:
             echo(f"failed: {f}: {e}", err=True)
+        for f, w in unanalysable:
+            echo(f"not analysable: {f}: {w}", err=True)
         echo(f"{len(res.processed)} processed, {len(res.skipped)} skipped (unchanged), "
-             f"{len(res.failures)} failed; wrote {summary['results']} "
-             f"({summary['rows']} rows) and {summary['failures']}")
+             f"{len(res.failures)} failed, {len(unanalysable)} not analysable (their rows "
+             f"marked); wrote {summary['results']} ({summary['rows']} rows) and "
+             f"{summary['failures']}")
     if res.failures:
         raise typer.Exit(1)
+    if unanalysable:
+        raise typer.Exit(cc.EXIT_NOT_FROM_LOG)

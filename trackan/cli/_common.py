@@ -29,6 +29,7 @@ if TYPE_CHECKING:  # numpy and pandas stay out of the CLI's start-up (trackan --
 __all__ = [
     "CONTEXT_SETTINGS",
     "EXIT_BAD_INPUT",
+    "EXIT_NOT_FROM_LOG",
     "JSON_OPTION",
     "MAP_OPTION",
     "MAX_RATE_HZ",
@@ -44,6 +45,7 @@ __all__ = [
     "console",
     "default_output",
     "echo",
+    "exit_not_from_log",
     "load_run",
     "outputs_checked",
     "parse_plant",
@@ -55,7 +57,12 @@ __all__ = [
     "table",
 ]
 
+#: Exit codes (the README's "Exit codes"): 0 done as asked; 1 a batch in which a file failed;
+#: 2 bad input or options (one line on stderr says what); 3 done, but the results rest on what
+#: the log does not determine (a nominal plant: `trackan.analysis.analyse.Analysis.not_from_log`)
+#: — the rows are marked and a line on stderr says why.
 EXIT_BAD_INPUT = 2
+EXIT_NOT_FROM_LOG = 3
 #: The app's and every command's context: ``-h`` as well as ``--help``.
 CONTEXT_SETTINGS: dict[str, Any] = {"help_option_names": ["-h", "--help"]}
 # the options the commands that read a log share, declared once
@@ -363,17 +370,29 @@ def coupled_dict(p: Any) -> dict[str, Any] | None:
             "track_gauge": p.track_gauge, "lag_s": p.lag, "substeps": p.substeps}
 
 
+def _drive_text(side: str, p: Any) -> str:
+    return (f"{side} m = {p.m:.4g} V·s²/rad, n = {p.n:.4g} V·s/rad"
+            + (f", dead time {p.lag * 1e3:.2f} ms" if getattr(p, "lag", 0.0) else ""))
+
+
 def plant_line(an: Any) -> str:
-    """Which plant the replays used, and why."""
+    """Which plant the replays used, where each number came from, with units."""
     p = getattr(an, "coupled_plant", None)
     if getattr(an, "plant_model", "one-track") == "coupled" and p is not None:
+        # lazy: the identification's rule for whether the log split m_eff (a CLI-side read)
+        from trackan.identify.replay_plant import BODY_SHARE_PRIOR, split_determined
+
+        fit = getattr(an, "coupled_fit", None)
+        split = ("" if fit is None or split_determined(fit) else
+                 f"; m and the body's M are split from the effective inertia m_eff by a prior "
+                 f"({BODY_SHARE_PRIOR * 100:.0f} % to the body): the log determines m_eff, not the "
+                 f"split")
         return (f"plant: coupled (both drives, thrust on slip, body), identified from this log —"
-                f" left m = {p.left.m:.4g}, n = {p.left.n:.4g}; right m = {p.right.m:.4g}, "
-                f"n = {p.right.n:.4g}; slip stiffness {p.slip_stiffness:.4g} V, body "
-                f"M = {p.body_mass:.4g} V·s²/m, dead time {p.lag * 1e3:.2f} ms")
+                f" {_drive_text('left', p.left)}; {_drive_text('right', p.right)}; slip "
+                f"stiffness {p.slip_stiffness:.4g} V, body M = {p.body_mass:.4g} V·s²/m, dead "
+                f"time {p.lag * 1e3:.2f} ms{split}")
     src = an.plant_source
-    text = "; ".join(f"{s} m = {p.m:.4g}, n = {p.n:.4g}" + (
-        f", dead time {p.lag * 1e3:.2f} ms" if p.lag else "") for s, p in an.plant.items())
+    text = "; ".join(_drive_text(s, p) for s, p in an.plant.items())
     fast = getattr(an, "fast_fit", None)
     if fast is not None:
         how = ", ".join(f"{s} {st}" for s, st in fast.status.items())
@@ -391,3 +410,17 @@ def plant_line(an: Any) -> str:
         why = "nominal TR400 drive" + (f" ({an.identify_error})" if an.identify_error else
                                        " (the log does not determine m and n)")
     return f"plant: {text} — {why}"
+
+
+def exit_not_from_log(an: Any, what: str) -> None:
+    """End a command whose output is written with `EXIT_NOT_FROM_LOG` when ``an``'s results
+    rest on what its log does not determine, with one line on stderr saying what; else
+    return."""
+    lines = list(getattr(an, "not_from_log", None) or ())
+    if not lines:
+        return
+    mark = getattr(an, "mark", None) or "not from this log"
+    typer.echo(f"trackan: {clean(what)} rest on what the log does not determine "
+               f"(rows marked {mark!r}, exit {EXIT_NOT_FROM_LOG}): "
+               f"{clean('; '.join(lines))}", err=True)
+    raise typer.Exit(EXIT_NOT_FROM_LOG)

@@ -148,11 +148,13 @@ def replay_cmd(
                     "dead_time": an.lag_fit.to_dict() if an.lag_fit is not None else None,
                     "intervals": list(an.prediction.notes) if an.prediction is not None
                     else None,
-                    "sensor": _sensor_dict(an.sensor)})
-        return
-    _print_table(run_path, res, records, an)
-    for line in [*wrc_lines, *([wrote] if wrote else [])]:
-        print(clean(line))
+                    "sensor": _sensor_dict(an.sensor),
+                    "not_from_log": list(an.not_from_log)})
+    else:
+        _print_table(run_path, res, records, an)
+        for line in [*wrc_lines, *([wrote] if wrote else [])]:
+            print(clean(line))
+    cc.exit_not_from_log(an, "the replayed rows")
 
 
 def _sensor_dict(est: Any) -> dict[str, Any] | None:

@@ -98,8 +98,12 @@ def report_cmd(
         return
     check_report_source(source)
     target = out or Path("report.html")
+    seen: list[Any] = []
     build_report(source, target, controllers=ctls, gains=g, plant=pl, sweep=sweep,
-                 identify=not no_identify, preset=preset, signal_map=map_path, vehicle=vehicle)
+                 identify=not no_identify, preset=preset, signal_map=map_path, vehicle=vehicle,
+                 on_analysis=seen.append)
     echo(f"wrote {target} ({target.stat().st_size / 1e6:.2f} MB) "
          f"in {time.perf_counter() - t0:.1f} s")
+    for an in seen:
+        cc.exit_not_from_log(an, "the report's replays")
 

@@ -130,12 +130,14 @@ def sweep_cmd(
         doc = res.summary(str(out) if out is not None else None)
         doc.update(plant_source=an.plant_source, plant_model=an.plant_model,
                    coupled_plant=cc.coupled_dict(an.coupled_plant), unswept_gains=base_src,
-                   notes=[*an.notes, *res.notes, *space_line])
+                   notes=[*an.notes, *res.notes, *space_line],
+                   not_from_log=list(an.not_from_log))
         cc.print_json(doc)
-        return
-    _print(res, top, out, emit_gains, base_src)
-    for line in [*context, *wrc_lines, *([wrote] if wrote else [])]:
-        typer.echo(clean(line))
+    else:
+        _print(res, top, out, emit_gains, base_src)
+        for line in [*context, *wrc_lines, *([wrote] if wrote else [])]:
+            typer.echo(clean(line))
+    cc.exit_not_from_log(an, "the swept rows and the best gains")
 
 
 def _print(res: Any, top: int, out: Path | None, emit: Path | None,

@@ -1,6 +1,6 @@
 """trackan: read tracked-robot field logs, identify the robot, replay drive controllers offline.
 
-The public API, by name (see README.md for the glossary of signals and units). Names are
+The public API, by name (see docs/python.md for the glossary of signals and units). Names are
 imported when first used (PEP 562), so ``import trackan`` and the command line start fast;
 every subpackage is reachable as an attribute (``trackan.analysis``, ``trackan.report`` …).
 """

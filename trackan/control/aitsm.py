@@ -261,7 +261,7 @@ def _notes(g: AITSMGains) -> tuple[str, ...]:
     return ()
 
 
-#: Corrected-law gains that suit the 100 Hz drive bench (Table 1's diverge there: the README's
+#: Corrected-law gains that suit the 100 Hz drive bench (Table 1's diverge there: docs/python.md,
 #: "What it says about the paper's own gains"): what the simulator drives AITSM with when no
 #: gains are given.
 BENCH_GAINS = AITSMGains(k1=0.5, k2=2.0, lambda0=5.0, eta2=10.0)

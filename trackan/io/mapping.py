@@ -1,6 +1,6 @@
 """Signal maps: which source field becomes which canonical signal.
 
-A map is TOML (README, "Signal maps")::
+A map is TOML (docs/logs.md, "Signal maps")::
 
     [vehicle]                      # optional: sprocket_radius, track_gauge, track_length, ...
     sprocket_radius = 0.12

@@ -193,7 +193,8 @@ table {{ border-collapse: collapse; margin: 0.5em 0 1em; font-size: 0.9em; }}
 th, td {{ border: 1px solid #ccc; padding: 2px 8px; text-align: right; }}
 th {{ background: #f3f3f3; }} td:first-child, th:first-child {{ text-align: left; }}
 table.kv td, table.kv th, table.text td {{ text-align: left; }}
-p.verdict {{ font-size: 1.1em; margin: 0.4em 0; }}
+p.verdict {{ font-size: 1.1em; margin: 0.4em 0; }} h1 {{ font-size: 1.6em; margin: 0.2em 0; }}
+h2 {{ margin: 0.8em 0 0.4em; }}
 caption {{ caption-side: top; text-align: left; font-weight: 600; padding: 2px 0; }}
 .fig {{ width: 100%; min-height: 200px; }} .warn {{ color: #a33; }} code {{ font-size: 0.9em; }}
 #status {{ color: #777; font-size: 0.85em; }}

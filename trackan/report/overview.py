@@ -265,18 +265,28 @@ def _change(v: float, base: float) -> float:
     return 100 * (v - base) / base if math.isfinite(v) and base > 0 else math.nan
 
 
+def _with(v: str, lo: float, hi: float, fmt: Any = _g) -> str:
+    """A value with its interval in parentheses (none: the value alone)."""
+    r = _range(lo, hi, fmt)
+    return v if r == "–" else f"{v} ({r})"
+
+
 def _candidates_table(cands: Sequence[Candidate], logged: dict[str, Tracking], level: str
                       ) -> pd.DataFrame:
-    rows = []
+    """The logged run's rows (measured: no interval), then each replayed row with its
+    interval and its change against the logged RMSE."""
+    rows = [{"controller": "logged (measured)", "side": t.side, "RMSE [rad/s]": _g(t.rmse),
+             "RMSE vs logged [%]": "–", "MAXE [rad/s]": _g(t.maxe),
+             "verdict": t.verdict if t.verdict is not None else "not formed",
+             "plant draws that ran away [%]": "–"} for t in logged.values()]
     for c in cands:
         base = logged[c.side].rmse if c.side in logged else math.nan
         rows.append({
             "controller": _label(c.controller), "side": c.side,
-            "RMSE [rad/s]": _g(c.rmse), f"RMSE {level} [rad/s]": _range(c.rmse_lo, c.rmse_hi),
-            "RMSE vs logged [%]": _pct(_change(c.rmse, base)),
-            f"RMSE vs logged, {level} [%]": _range(_change(c.rmse_lo, base),
-                                                   _change(c.rmse_hi, base), _pct),
-            "MAXE [rad/s]": _g(c.maxe), f"MAXE {level} [rad/s]": _range(c.maxe_lo, c.maxe_hi),
+            "RMSE [rad/s]": _with(_g(c.rmse), c.rmse_lo, c.rmse_hi),
+            "RMSE vs logged [%]": _with(_pct(_change(c.rmse, base)), _change(c.rmse_lo, base),
+                                        _change(c.rmse_hi, base), _pct),
+            "MAXE [rad/s]": _with(_g(c.maxe), c.maxe_lo, c.maxe_hi),
             "verdict": c.verdict,
             "plant draws that ran away [%]": ("–" if not math.isfinite(c.runaway)
                                               else f"{100 * c.runaway:.0f}")})
@@ -315,11 +325,11 @@ def plant_rows(an: Any) -> pd.DataFrame:
             meff = getattr(cf, "m_eff", {}).get(s) if cf is not None else None
             m_det = _status(m_st) if cf is not None else "given"
             if m_st not in (None, "ok") and meff is not None:
-                m_det += (f": the log fixes only m + M·r_s/2 = {_g(meff[0], 4)} V·s²/rad"
-                          f"{_ci(tuple(meff[1]), '90 %')}; a stated prior splits it")
+                m_det += (f": only m + M·r_s/2 = {_g(meff[0], 4)} V·s²/rad"
+                          f"{_ci(tuple(meff[1]), '90 %')} is; a stated prior splits it")
             n_text = f"{_g(p.n, 4)}{_ci(ci.get(f'{s}.n'), '90 %') if n_st == 'ok' else ''}"
             n_det = _status(n_st) if cf is not None else "given"
-            src = "coupled plant identified from this log" if cf is not None else "given"
+            src = "coupled plant, from this log" if cf is not None else "given"
         elif fast is not None and s in fast.plant:
             p = fast.plant[s]
             m_st = fast.status.get(s)
@@ -378,7 +388,7 @@ def overview(rep: Page, an: Any) -> None:
                 "</p>")
     for line in missing:
         rep.raw(f'<p class="verdict warn">{esc(line)}</p>')
-    if tracking:
+    if tracking and not candidates(an):  # else the logged rows head the predictions' table
         rep.raw(html_table(pd.DataFrame([{
             "side": t.side, "RMSE [rad/s]": _g(t.rmse, 4), "MAXE [rad/s]": _g(t.maxe, 4),
             "verdict": t.verdict if t.verdict is not None else "not formed"}
@@ -404,9 +414,10 @@ def overview(rep: Page, an: Any) -> None:
             rep.p("These predictions rest on what this log did not determine (listed under "
                   "the plant below).")
         rep.raw(html_table(_candidates_table(cands, logged, level), caption=(
-            "each replayed controller on this log's references: predicted metrics as the next "
-            "log would measure them, their interval, and the change against the logged "
-            "RMSE (negative: better)")))
+            "the logged run (controller: logged), measured, then each replayed controller on "
+            f"this log's references: predicted as the next log would measure it, with its "
+            f"{level} in parentheses, and the change against the logged RMSE (negative: "
+            "better)")))
         notes = [(c, n) for c in cands for n in (c.note,) if n]
         if notes:
             rep.raw("<details><summary>about the intervals</summary><ul>" + "".join(

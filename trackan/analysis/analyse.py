@@ -110,6 +110,9 @@ class Analysis:
             a plant the caller gave. The replayed rows' verdicts then carry `mark` instead of
             ``ok`` (`mark_verdicts`).
         mark: the mark of those rows (`NOMINAL_MARK` or `UNDETERMINED_MARK`), else None.
+        ref_derivative: how the replays took dω_ref/dt (`trackan.engine.core.REF_DERIVATIVES`):
+            the rule under which the logged controller replays its log, when it was found;
+            else the options' (``"central"`` by default).
     """
 
     run: FieldRun
@@ -133,6 +136,7 @@ class Analysis:
     fast_fit: Any = None
     not_from_log: list[str] = field(default_factory=list)
     mark: str | None = None
+    ref_derivative: str = "central"
 
     @property
     def determined(self) -> bool:
@@ -231,7 +235,7 @@ def analyse(
         Path(source), preset=preset, signal_map=signal_map, vehicle=vehicle)
     if opts.window is not None:  # a window the run cannot fill fails before any work
         check_window(run.t, opts.window)
-    out = Analysis(run)
+    out = Analysis(run, ref_derivative=opts.ref_derivative)
     if identify:
         stage("identifying the drives (m, n, load)")
         try:
@@ -276,7 +280,8 @@ def analyse(
                               Space.from_mapping(sweep.controller, sweep.space),
                               method=sweep.method, n=sweep.n, seed=sweep.seed,
                               plant=choice.replay_plant, progress=False,
-                              disturbance="exact" if choice.fast is not None else None)
+                              disturbance="exact" if choice.fast is not None else None,
+                              ref_derivative=out.ref_derivative)
     return out
 
 
@@ -297,9 +302,12 @@ def _replay(out: Analysis, choice: PlantChoice, controllers: tuple[str, ...],
         if logged is None and run.meta.logged_controller is not None:
             logged = (run.meta.logged_controller.name, dict(run.meta.logged_controller.gains))
         stage("finding which controller made the log")
-        out.logged_controller, notes = find_logged(run, controllers, used, choice.coupled,
-                                                   u_max=opts.u_max, logged=logged)
+        out.logged_controller, notes, rule = find_logged(
+            run, controllers, used, choice.coupled, u_max=opts.u_max, logged=logged)
         out.notes.extend(notes)
+        # the robot's rule for dω_ref/dt, under which its controller replays its log
+        out.ref_derivative = rule
+        opts = opts.with_(ref_derivative=rule)
         if draws >= 2:
             stage(f"drawing {draws} plants for the intervals")
             plants, out.slope_fit, notes = coupled_draws(run, choice.coupled_fit,

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from trackan.engine.core import REF_DERIVATIVES
 from trackan.errors import ConfigError
 from trackan.metrics import DEFAULT_THRESHOLDS, VerdictThresholds
 
@@ -57,6 +58,9 @@ class ReplayOptions:
             sample), or ``"auto"`` (the default): the mean when the loop's dead time the log
             determines is at least half a period — what a period mean is to the loop — else
             the sample.
+        ref_derivative: how the controllers take dω_ref/dt (`trackan.engine.replay`):
+            ``"central"`` (the default) or ``"backward"``; an analysis takes the rule with
+            which the logged controller replays its log (`trackan.predict.logged`).
     """
 
     u_max: float = 24.0
@@ -70,6 +74,7 @@ class ReplayOptions:
     cutoff_hz: float = 10.0
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS
     sensor: str = "auto"
+    ref_derivative: str = "central"
 
     @classmethod
     def of(cls, value: ReplayOptions | Mapping[str, Any] | None) -> ReplayOptions:
@@ -93,6 +98,9 @@ class ReplayOptions:
         if opts.sensor not in SENSOR_CHOICES:
             raise ConfigError(f"the sensor must be one of {', '.join(SENSOR_CHOICES)}, got "
                               f"{opts.sensor!r}")
+        if opts.ref_derivative not in REF_DERIVATIVES:
+            raise ConfigError(f"ref_derivative must be one of {', '.join(REF_DERIVATIVES)}, "
+                              f"got {opts.ref_derivative!r}")
         if isinstance(opts.load, str) and opts.load not in LOADS:
             raise ConfigError(f"the load must be one of {', '.join(LOADS)} or a mapping side → "
                               f"array, got {opts.load!r}")
@@ -117,7 +125,8 @@ class ReplayOptions:
         sides and the exact residual (the load, the clock and the sides left out)."""
         kw: dict[str, Any] = {"u_max": self.u_max, "window": self.window, "noise": self.noise,
                               "seed": self.seed, "omega_bound": self.omega_bound,
-                              "cutoff_hz": self.cutoff_hz, "thresholds": self.thresholds}
+                              "cutoff_hz": self.cutoff_hz, "thresholds": self.thresholds,
+                              "ref_derivative": self.ref_derivative}
         if not plant_fixed:
             kw |= {"rate_hz": self.rate_hz, "sides": self.sides, "disturbance": self.load}
         return kw

@@ -543,8 +543,12 @@ def sweep(
     client: Any = None,
     base: Any = None,
     disturbance: str | None = None,
+    ref_derivative: str = "central",
 ) -> SweepResult:
     """Sweep ``controller``'s gains over ``space`` on ``run`` (module docstring).
+
+    ``ref_derivative``: how the replays take dω_ref/dt (`trackan.engine.replay`; an analysis
+    passes the rule it found the logged controller to run).
 
     ``base``: a gain set of ``controller`` (e.g. from a gains file) that the gains neither
     swept nor fixed by the space take their values from, instead of the defaults; it is also
@@ -576,6 +580,7 @@ def sweep(
         ((run.t >= window[0]) & (run.t <= window[1])).sum())
 
     kw: dict[str, Any] = {"side": side, "plant": plant, "u_max": u_max, "window": window,
+                          "ref_derivative": ref_derivative,
                           "disturbance": disturbance}
     notes: list[str] = []
 

@@ -91,6 +91,7 @@ from trackan.run import SIDES, FieldRun
 
 __all__ = [
     "DEFAULT_OMEGA_BOUND",
+    "REF_DERIVATIVES",
     "ReplayResult",
     "check_window",
     "replay",
@@ -103,6 +104,8 @@ DEFAULT_OMEGA_BOUND = 1e3
 _FROM_LOG = ("reconstructed", "exact")
 #: The controller name of the log's own metrics.
 LOGGED = "logged"
+#: How the replays take the reference's derivative dω_ref/dt (`_refs`).
+REF_DERIVATIVES: tuple[str, ...] = ("central", "backward")
 #: The metrics of the command u (NaN in the log's own rows when the log has no u).
 U_METRICS: tuple[str, ...] = ("energy", "tv_rate", "hf_share", "reversal_rate",
                               "saturated_share")
@@ -319,12 +322,22 @@ def _noise_of(noise: float | Mapping[str, Any] | None, seed: int, i: int, side: 
     return _side_array("noise", side, noise[side], n)
 
 
-def _refs(run: FieldRun, side: str, t: np.ndarray, dt: float, rate_hz: float | None
-          ) -> tuple[np.ndarray, np.ndarray]:
+def _refs(run: FieldRun, side: str, t: np.ndarray, dt: float, rate_hz: float | None,
+          ref_derivative: str = "central") -> tuple[np.ndarray, np.ndarray]:
+    """A side's reference on the replay clock and its derivative by the rule
+    ``ref_derivative`` (`REF_DERIVATIVES`): ``"central"`` (differences of the neighbours,
+    one-sided at the ends: a reference known in advance) or ``"backward"`` (the change over the
+    period just ended, 0 at the start: what a controller fed one reference at a time, by a path
+    follower say, can take)."""
     ref_log = run.side(side, "omega_ref")
     ref = ref_log if rate_hz is None else np.interp(t, run.t, ref_log)
-    dref = np.gradient(ref, dt) if ref.size > 1 else np.zeros_like(ref)
-    return ref, dref
+    if ref.size < 2:
+        return ref, np.zeros_like(ref)
+    if ref_derivative == "backward":
+        dref = np.zeros_like(ref)
+        dref[1:] = np.diff(ref) / dt
+        return ref, dref
+    return ref, np.gradient(ref, dt)
 
 
 def _prepare(
@@ -337,13 +350,17 @@ def _prepare(
     rate_hz: float | None,
     window: tuple[float, float] | None,
     state_filter: StateFilter | None = None,
+    ref_derivative: str = "central",
 ) -> tuple[_Prepared, str]:
     bad = [s for s in sides if s not in SIDES]
+    if ref_derivative not in REF_DERIVATIVES:
+        raise ReplayError(f"ref_derivative must be one of {', '.join(REF_DERIVATIVES)}, got "
+                          f"{ref_derivative!r}")
     if bad or not sides:
         raise ReplayError(f"sides must be among {SIDES}, got {list(sides)}")
     if isinstance(plant, CoupledPlant):
         return _prepare_coupled(run, sides, plant, disturbance, noise, seed, rate_hz, window,
-                                state_filter)
+                                state_filter, ref_derivative)
     if state_filter is not None:
         raise ReplayError("state_filter applies to the coupled plant's inversion; the plant "
                           "here is one-track (pass plant=CoupledPlant(...))")
@@ -371,7 +388,7 @@ def _prepare(
     dt, t, sl, hold = _clock(run, rate_hz, window)
     refs, drefs, dists, noises, w0s = [], [], [], [], []
     for i, side in enumerate(sides):
-        ref, dref = _refs(run, side, t, dt, rate_hz)
+        ref, dref = _refs(run, side, t, dt, rate_hz, ref_derivative)
         if isinstance(disturbance, str):
             if disturbance == "none":
                 d_log = np.zeros(n_log)
@@ -433,6 +450,7 @@ def _prepare_coupled(
     rate_hz: float | None,
     window: tuple[float, float] | None,
     state_filter: StateFilter | None,
+    ref_derivative: str = "central",
 ) -> tuple[_Prepared, str]:
     """The coupled plant's inputs: both sides always (they share the body; ``sides`` are the
     ones reported), residuals d_L, d_R, R, Mz on the replay clock."""
@@ -535,7 +553,7 @@ def _prepare_coupled(
                          f"at the log's rate")
     refs, drefs, noises = [], [], []
     for i, side in enumerate(SIDES):
-        ref, dref = _refs(run, side, t, dt, rate_hz)
+        ref, dref = _refs(run, side, t, dt, rate_hz, ref_derivative)
         refs.append(ref)
         drefs.append(dref)
         noises.append(_noise_of(noise, seed, i, side, t.size))
@@ -776,6 +794,7 @@ def replay(
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
     logged: bool = True,
     state_filter: StateFilter | None = None,
+    ref_derivative: str = "central",
 ) -> ReplayResult:
     """Replay controllers on the logged references of ``run`` (see the module docstring).
 
@@ -808,6 +827,9 @@ def replay(
         state_filter: coupled plant only: a function applied to the (N, 4) logged states
             (ω_L, ω_R, v, yaw rate) before the inversion, returning the same shape (e.g. a
             sensor-noise estimator's smoother); None inverts the states as logged (exact).
+        ref_derivative: how the controllers take dω_ref/dt (`REF_DERIVATIVES`, `_refs`):
+            ``"central"`` (the default) or ``"backward"`` (the change over the last period;
+            the logged controller replays its log exactly only with the rule it ran).
     """
     _check_common(u_max, omega_bound)
     unknown = [c for c in controllers if c not in CONTROLLERS]
@@ -821,7 +843,7 @@ def replay(
     coupled = isinstance(plant, CoupledPlant)
     run, gap_note = _gap_free(run, _sides_of(sides), disturbance, coupled)
     pr, dist_name = _prepare(run, _sides_of(sides), plant, disturbance, noise, seed, rate_hz,
-                             window, state_filter)
+                             window, state_filter, ref_derivative)
     log_cutoff, _ = fit_cutoff(cutoff_hz, run.dt)
     rows: list[dict[str, Any]] = (_logged_rows(run, pr.reported, u_max, window, log_cutoff,
                                                thresholds) if logged else [])
@@ -905,6 +927,7 @@ def replay_batch(
     cutoff_hz: float = 10.0,
     thresholds: VerdictThresholds = DEFAULT_THRESHOLDS,
     state_filter: StateFilter | None = None,
+    ref_derivative: str = "central",
 ) -> pd.DataFrame:
     """Metrics of many gain sets of one controller, no traces (for sweeps).
 
@@ -912,8 +935,8 @@ def replay_batch(
     dataclass (absent columns take the defaults), or a list of gain dataclasses. Returns one row
     per gain set and side: ``set`` (row number), ``side``, every gain field, then the metric
     columns of `replay` plus ``projection_share``. ``plant``, ``disturbance`` and
-    ``state_filter`` as in `replay` (a `trackan.model.plant.CoupledPlant` runs both sides of
-    every set together; ``side`` picks the rows returned).
+    ``state_filter``, ``ref_derivative`` as in `replay` (a `trackan.model.plant.CoupledPlant`
+    runs both sides of every set together; ``side`` picks the rows returned).
     """
     _check_common(u_max, omega_bound)
     if controller not in CONTROLLERS:
@@ -931,7 +954,7 @@ def replay_batch(
     if gap_note:
         warnings.warn(gap_note, stacklevel=2)
     pr, _ = _prepare(run, _sides_of(side), plant, disturbance, noise, seed, rate_hz, window,
-                     state_filter)
+                     state_filter, ref_derivative)
     cutoff_hz, _note = fit_cutoff(cutoff_hz, pr.dt)
     gain_cols = pd.DataFrame([g.to_dict() for g in glist])
     per_side, _ = _metrics_for(sp, mat, glist, pr, u_max, omega_bound, cutoff_hz, thresholds,

@@ -185,7 +185,9 @@ def test_absurd_rates_are_refused_before_the_log_is_read(tmp_path: Path, rate: s
 
 def test_a_slow_clock_measures_chattering_below_its_nyquist_rate(short_log: Path) -> None:
     r = runner.invoke(app, ["replay", str(short_log), "--rate-hz", "15", "--controllers", "smc"])
-    assert r.exit_code == 0, r.output
+    # a log this short does not determine the drives: the rows are marked, exit 3 (issue 25)
+    assert r.exit_code == 3, r.output
+    assert "plant not determined" in r.stdout
     assert "measured above 3.75 Hz (a quarter of the rate)" in r.stdout
 
 

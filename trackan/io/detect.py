@@ -347,7 +347,7 @@ def starter_map(path: Path, inv: Inventory, ranked: Sequence[Choice]) -> tuple[s
              "# Uncommented signals are what "
              + (f"preset {best.preset} finds" if best else "no preset found") + "; edit, then:",
              "#   trackan import LOG --map THIS.toml -o run.parquet",
-             "# A source is TOPIC_OR_MESSAGE:FIELD.PATH[INDEX_OR_NAME] (docs/logs.md, Signal maps).",
+             "# A source is TOPIC_OR_MESSAGE:FIELD.PATH[INDEX_OR_NAME] (docs/logs.md, maps).",
              "", "[vehicle]",
              "# sprocket_radius = 0.12   # [m] drive sprocket (or wheel) radius",
              "# track_gauge = 0.55       # [m] centre-to-centre distance of the tracks",

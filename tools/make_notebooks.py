@@ -14,30 +14,45 @@ HERE = Path(__file__).resolve().parents[1] / "notebooks"
 
 NOTEBOOKS = {
     "01_quickstart": [
-        ("md", "# trackan quickstart\n\nOpen a bundled field log (a MAVLink tlog), identify "
-               "each track's drive, replay AITSM, SMC and PID on the logged references, and "
-               "plot the result."),
-        ("code", "from pathlib import Path\n\nimport plotly.graph_objects as go\n\n"
-                 "import trackan as ta\n\nSAMPLES = Path('..') / 'data_samples'\n"
-                 "run = ta.open_run(SAMPLES / 'field_U_dry_sand_aitsm.tlog')\nrun"),
-        ("code", "rep = run.meta.import_report\n[(s.name, s.decoded, s.rate_hz) for s in "
-                 "rep.sources]"),
-        ("md", "## Identify the drive\n\nOn a driving log the track also pushes the body, "
-               "so m is the effective inertia the controller sees (see the README)."),
-        ("code", "fit = ta.identify_drive(run, load_model='constant')\n"
-                 "{s: (f.verdict, round(f.m, 4), [round(x, 4) for x in f.ci['m']], "
-                 "round(f.n, 4)) for s, f in fit.sides.items()}"),
-        ("md", "## Replay the three controllers against the identified plant"),
-        ("code", "from trackan.analysis.simulate import BENCH_GAINS\n\n"
-                 "res = ta.replay(run, plant=fit.params(), gains={'aitsm': BENCH_GAINS})\n"
-                 "res.table2()"),
-        ("code", "tr = res.trace('aitsm', 'left')\nfig = go.Figure()\n"
-                 "fig.add_scatter(x=run.t, y=run.side('left', 'omega_ref'), name='ω_ref')\n"
-                 "fig.add_scatter(x=tr.index, y=tr['omega'], name='replayed AITSM')\n"
-                 "fig.update_layout(xaxis_title='t [s]', yaxis_title='ω [rad/s]', height=350)\n"
-                 "fig"),
-        ("code", "assert set(res.metrics.index.get_level_values('controller')) == "
-                 "{'aitsm', 'smc', 'pid'}"),
+        ("md", "# trackan quickstart: your log, how the run went, which gains, export\n\n"
+               "The workflow on a log of your own: open it (here a bundled MAVLink tlog of a "
+               "field run; put your file's path in `LOG`), see how the run went, what would "
+               "do better and how sure that is, search gains on the same plant, and write "
+               "them in the robot's own format."),
+        ("code", "from pathlib import Path\n\nimport trackan as ta\n\n"
+                 "LOG = Path('..') / 'data_samples' / 'field_L_sandy_loam_aitsm.tlog'\n"
+                 "an = ta.analyse(LOG)   # what `trackan replay LOG` runs\n"
+                 "an.plant_model, an.logged_controller"),
+        ("md", "## How did the run go\n\nThe log's own row (`logged`): the tracking error of "
+               "the logged speed against the logged reference [rad/s], how rough the command "
+               "was [V/s], and a verdict. `not_from_log` lists what the results rest on that "
+               "the log does not determine (empty: every number rests on this log)."),
+        ("code", "met = an.result.metrics\n"
+                 "met.loc['logged', ['rmse', 'maxe', 'tv_rate', 'verdict']]"),
+        ("code", "an.not_from_log"),
+        ("md", "## What would do better, and how sure\n\nEach controller replayed on the "
+               "same references against the plant identified from this log, with 90 % "
+               "intervals."),
+        ("code", "met[['rmse', 'rmse_lo', 'rmse_hi', 'tv_rate', 'tv_rate_lo', 'tv_rate_hi', "
+                 "'verdict']]"),
+        ("md", "## Which gains\n\nA sweep of PID around its designed gains (each ×0.25 to "
+               "×4, the default space of `trackan sweep`) on the same plant, replayed as the "
+               "analysis replays."),
+        ("code", "from trackan.analysis.sweep import default_space, sweep\n\n"
+                 "base = an.result.gains['pid']\nspace, said = default_space('pid', base)\n"
+                 "res = sweep(an.run, 'pid', space, method='lhs', n=64, seed=0, base=base,\n"
+                 "            plant=an.choice.replay_plant, constraints=['tv_rate<=40'],\n"
+                 "            disturbance='exact' if an.choice.fast is not None else None,\n"
+                 "            ref_derivative=an.ref_derivative, progress=False)\n"
+                 "print(said)\nres.gains_of(res.best), res.metrics_of(res.best)['left']['rmse']"),
+        ("md", "## Export\n\nThe chosen gains as a gains file (`trackan replay --gains`) and "
+               "as a ROS 2 parameter file."),
+        ("code", "from trackan.control.emit import ros2_yaml_text\n\n"
+                 "print(res.gains_toml())\n"
+                 "print(ros2_yaml_text({'pid': res.gains_of(res.best)}))"),
+        ("code", "assert an.determined and res.best is not None\n"
+                 "assert set(met.index.get_level_values('controller')) == "
+                 "{'logged', 'aitsm', 'smc', 'pid'}"),
     ],
     "02_tuning_sweep": [
         ("md", "# Tuning sweep\n\nSearch corrected-AITSM gains on a sample log; the paper's "

@@ -179,6 +179,8 @@ def test_without_voltages_the_logged_runs_tracking_is_still_shown() -> None:
         if controllers:
             assert "chattering not judged (the log has no voltage u)" in first
             assert "no chattering" not in first
+            # replays on the nominal drive are marked and give no advice
+            assert "No prediction for this robot" in first and "predicted to track" not in first
         else:
             assert "no verdict was formed" in first and "measured here" in first
             assert "No prediction:" in first

@@ -405,14 +405,21 @@ def overview(rep: Page, an: Any) -> None:
         no_interval = ("this analysis formed no interval (it drew no plants; the notes below "
                        "say which plant it ran on)")
         logged = {t.side: t for t in tracking}
-        for s in SIDES:
-            if any(c.side == s for c in cands):
-                rep.raw(f'<p class="better" data-side="{esc(s)}">'
-                        f"{esc(better_sentence(s, logged.get(s), cands, level, no_interval))}"
-                        "</p>")
+        mark = getattr(an, "mark", None)
+        if mark is not None:  # replays on a plant the log does not determine: no advice
+            rep.raw(f'<p class="better warn">No prediction for this robot: the replays ran on '
+                    f"a plant this log does not determine ({esc(mark)}: see the plant below), "
+                    "so which controller would do better cannot be said from this log. The "
+                    "rows below are those replays, marked, not predictions.</p>")
+        else:
+            for s in SIDES:
+                if any(c.side == s for c in cands):
+                    rep.raw(f'<p class="better" data-side="{esc(s)}">'
+                            f"{esc(better_sentence(s, logged.get(s), cands, level, no_interval))}"
+                            "</p>")
         if getattr(an, "not_from_log", None):
-            rep.p("These predictions rest on what this log did not determine (listed under "
-                  "the plant below).")
+            rep.p("These figures rest on what this log did not determine (listed under the "
+                  "plant below).")
         rep.raw(html_table(_candidates_table(cands, logged, level), caption=(
             "the logged run (controller: logged), measured, then each replayed controller on "
             f"this log's references: predicted as the next log would measure it, with its "

@@ -40,8 +40,11 @@ def test_report_renders_the_analysis_it_is_given(sample_path: Path) -> None:
 
     an = analyse(ta.FieldRun.read_parquet(sample_path), controllers=("pid",))
     html = build_report(an)
-    assert "Identification" in html and "Comparison" in html
+    # the report's plain headings (issue 25): the comparison and the identification sections
+    compared = "Every controller against the logged run"
+    assert compared in html and "Identification: the drive model" in html
+    assert "No identification:" not in html
     an.result = None
     an.fit = None
     html = build_report(an)  # nothing recomputed: no comparison, no identification
-    assert "Comparison" not in html and "Identification" not in html
+    assert compared not in html and "No identification: it was not asked for" in html

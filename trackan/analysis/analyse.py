@@ -375,12 +375,26 @@ def coupled_plant(source: FieldRun | str | Path, plant_model: str = "auto", *,
     """The plant a sweep of ``source`` runs on, without replaying anything
     (``Analysis.choice``; ``Analysis.coupled_plant`` when it is the coupled plant, else
     ``Analysis.plant``, the fallback's with ``Analysis.fast_fit`` when the log allows it), with
-    the notes saying why."""
+    the notes saying why; on the coupled plant also the logged controller and the rule for the
+    reference's derivative it ran (``Analysis.ref_derivative``: what the sweep replays with)."""
     if plant_model not in PLANT_MODELS:
         raise ConfigError(f"plant_model must be one of {', '.join(PLANT_MODELS)}, got "
                           f"{plant_model!r}")
     out = analyse(source, controllers=(), preset=preset, signal_map=signal_map,
                   vehicle=vehicle)
-    out.chose(choose_plant(out.run, out.fit, ReplayOptions(), plant_model=plant_model))
+    choice = choose_plant(out.run, out.fit, ReplayOptions(), plant_model=plant_model)
+    out.chose(choice)
     out.not_from_log, out.mark = not_from_log_of(out)
+    if choice.coupled is not None and choice.lag_fit is not None:
+        # the robot's rule for dω_ref/dt, found as `analyse` finds it (the default
+        # controllers with their designed gains, and the one the log names), so a sweep
+        # replays as the replay does
+        run = out.run
+        used, _ = choose_gains(DEFAULT_CONTROLLERS, "auto", choice.design, run.dt)
+        logged = (None if run.meta.logged_controller is None else
+                  (run.meta.logged_controller.name, dict(run.meta.logged_controller.gains)))
+        stage("finding which controller made the log")
+        out.logged_controller, notes, out.ref_derivative = find_logged(
+            run, DEFAULT_CONTROLLERS, used, choice.coupled, logged=logged)
+        out.notes.extend(notes)
     return out

@@ -108,7 +108,8 @@ def sweep_cmd(
                 plant=an.coupled_plant if an.coupled_plant is not None else an.plant,
                 u_max=u_max, window=cc.parse_window(window), base=base,
                 disturbance="exact" if an.coupled_plant is None
-                and getattr(an, "fast_fit", None) is not None else None)
+                and getattr(an, "fast_fit", None) is not None else None,
+                ref_derivative=an.ref_derivative)
     context = [cc.plant_line(an), *an.notes, *res.notes, f"unswept gains: {base_src}",
                *space_line]
     if out is not None:

@@ -145,3 +145,23 @@ def test_an_identified_log_exits_0(sample_path: Path) -> None:
 
     r = CliRunner().invoke(app, ["replay", str(sample_path), "-q", "--controllers", "pid"])
     assert r.exit_code == 0, r.output
+
+
+def test_what_the_import_did_is_said_by_the_commands_that_read_a_log(tmp_path: Path) -> None:
+    """Options take effect or say why not, and what the import did to the data (timestamp
+    jitter aligned) is on stderr of replay, not only in `trackan import`'s report."""
+    from typer.testing import CliRunner
+
+    from trackan.cli import app
+
+    base = ta.FieldRun.read_parquet(SAMPLES / "bench_mixed_aitsm.parquet")
+    rng = np.random.default_rng(3)
+    t = base.t + rng.uniform(-1e-3, 1e-3, base.t.size)  # ±1 ms about the 10 ms tick
+    t[0] = base.t[0]
+    jittered = tmp_path / "jitter.parquet"
+    ta.FieldRun(base.data.set_axis(pd.Index(t, name="t")), base.meta).to_parquet(jittered)
+    r = CliRunner().invoke(app, ["replay", str(jittered), "--controllers", "pid", "-q",
+                                 "--preset", "ros-diff-drive"])
+    assert r.exit_code == 0, r.output
+    assert "trackan: warning: time jitters about its 10 ms tick" in r.stderr
+    assert "preset 'ros-diff-drive' not used: the file is a trackan run" in r.stderr

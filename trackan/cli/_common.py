@@ -63,6 +63,8 @@ __all__ = [
 #: — the rows are marked and a line on stderr says why.
 EXIT_BAD_INPUT = 2
 EXIT_NOT_FROM_LOG = 3
+#: Import warnings a command that reads a log shows on stderr (the rest: ``trackan import``).
+IMPORT_WARNINGS_SHOWN = 8
 #: The app's and every command's context: ``-h`` as well as ``--help``.
 CONTEXT_SETTINGS: dict[str, Any] = {"help_option_names": ["-h", "--help"]}
 # the options the commands that read a log share, declared once
@@ -283,8 +285,15 @@ def load_run(path: Path, *, preset: str | None = None, signal_map: Path | None =
 
     check_rate(rate_hz)
     stage(f"reading {path.name}")
-    return open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
-                    rate_hz=rate_hz)
+    run = open_run(path, preset=preset, signal_map=signal_map, vehicle=vehicle,
+                   rate_hz=rate_hz)
+    said = run.meta.import_report.warnings
+    for w in said[:IMPORT_WARNINGS_SHOWN]:  # what the import did to the data: said, not hidden
+        typer.echo(f"trackan: warning: {clean(w, 400)}", err=True)
+    if len(said) > IMPORT_WARNINGS_SHOWN:
+        typer.echo(f"trackan: warning: and {len(said) - IMPORT_WARNINGS_SHOWN} more import "
+                   f"warning(s): trackan import {clean(str(path))} lists them all", err=True)
+    return run
 
 
 def read_gains_file(path: Path) -> dict[str, Any]:

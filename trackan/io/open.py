@@ -100,6 +100,14 @@ def open_run(
     fmt = sniff_format(p)
     if fmt == "parquet":
         run = FieldRun.read_parquet(p, max_memory=max_memory)
+        unused = [w for w, given in (("the signal map", signal_map is not None),
+                                     (f"preset {preset!r}", preset not in AUTO)) if given]
+        if unused:  # an option given must take effect or say why it does not
+            rep = run.meta.import_report
+            run = FieldRun(run.data, dataclasses.replace(run.meta, import_report=(
+                dataclasses.replace(rep, warnings=(*rep.warnings, (
+                    f"{p.name}: {' and '.join(unused)} not used: the file is a trackan run, "
+                    "whose signals are mapped already (a map or preset reads raw logs)"))))))
         return with_vehicle(run, Path(vehicle)) if vehicle is not None else run
     if not (rate_hz > 0 and np.isfinite(rate_hz)):
         raise ConfigError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
